@@ -1,0 +1,15 @@
+"""granular-crack: cracking avalanches in piles of brittle grains (Slanina's model).
+
+Quick start::
+
+    import granular_crack as gc
+    result = gc.simulate(gc.Scene(width=200, height=200, alpha=0.9, beta=0.25,
+                                  seed=1, max_avalanches=5000))
+"""
+
+from granular_crack._version import __version__
+from granular_crack.engine import simulate, stress_field
+from granular_crack.result import Result
+from granular_crack.scene import Scene
+
+__all__ = ["Result", "Scene", "__version__", "simulate", "stress_field"]

@@ -1,0 +1,191 @@
+"""Full-recomputation kernels: the whole stress field after every sweep.
+
+The straightforward compiled engine, and the baseline the incremental one
+is measured against. Same arithmetic, in the same order, as the reference
+backend, so both give the same field bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Kernel return codes: 0..3 index trace.STOP_REASONS; NEED_VARIATES asks the
+# caller to refill the variate buffer (state_i[I_NEED] of them) and call again.
+NEED_VARIATES = -1
+
+# Layout of the integer state vector, kept between kernel calls.
+I_T, I_PHASE, I_TRIGGER, I_POS, I_CRACKED, I_SIZE, I_SWEEPS, I_NEED = range(8)
+N_STATE_I = 8
+# Phases: between avalanches, first sweep pending (trigger included), later sweep pending.
+PH_LOAD, PH_FIRST, PH_SWEEP = 0, 1, 2
+
+RENORMALISE_BY = 2.0**256
+RENORMALISE_BELOW = 2.0**-256
+
+
+@njit(cache=True, nogil=True)
+def propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress):  # noqa: ANN001, ANN201
+    """Fill ``stress (N,)`` from ``f (L,)`` and ``share (E,)``; grains in topological order."""
+    for g in range(stress.shape[0]):
+        a = parent_ptr[g]
+        b = parent_ptr[g + 1]
+        if a == b:
+            stress[g] = f[column[g]]
+        else:
+            total = 0.0
+            for j in range(a, b):
+                total = total + share[parent_edge[j]] * stress[parent_idx[j]]
+            stress[g] = total
+
+
+@njit(cache=True, nogil=True)
+def column_mean(f):  # noqa: ANN001, ANN201
+    total = 0.0
+    for k in range(f.shape[0]):
+        total += f[k]
+    return total / f.shape[0]
+
+
+@njit(cache=True, nogil=True)
+def reroute(parent, edge, grain, child_ptr, child_idx, share, cracked, variates, pos):  # noqa: ANN001, ANN201
+    """Move ``grain``'s share of ``parent`` to its other intact children; return new ``pos``.
+
+    The twin of ``granular_crack.crack.threshold.reroute``.
+    """
+    a = child_ptr[parent]
+    b = child_ptr[parent + 1]
+    n_other = 0
+    total = 0.0
+    last = -1
+    for e in range(a, b):
+        c = child_idx[e]
+        if c != grain and not cracked[c]:
+            n_other += 1
+            total += share[e]
+            last = e
+    if n_other == 0:
+        rem = 1.0
+        for e in range(a, b - 1):
+            share[e] = rem * variates[pos]
+            rem = rem - share[e]
+            pos += 1
+        share[b - 1] = rem
+        return pos
+    moved = share[edge]
+    share[edge] = 0.0
+    for e in range(a, b):
+        c = child_idx[e]
+        if e != last and c != grain and not cracked[c]:
+            if total > 0.0:
+                share[e] += moved * share[e] / total
+            else:
+                share[e] += moved / n_other
+    rest = 0.0
+    for e in range(a, b):
+        if e != last:
+            rest += share[e]
+    share[last] = 1.0 - rest
+    return pos
+
+
+@njit(cache=True, nogil=True)
+def run(  # noqa: ANN201, PLR0913, PLR0912, PLR0915
+    child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column,  # noqa: ANN001
+    f, share, stress, thresholds, cracked, crack_time,  # noqa: ANN001
+    alpha, tie_tol, max_avalanches, max_fraction,  # noqa: ANN001
+    variates, state_i, state_f,  # noqa: ANN001
+    out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,  # noqa: ANN001
+    candidates,  # noqa: ANN001
+):
+    """Run avalanches (extremal loading, threshold crack rule) until a stop or a refill.
+
+    Resumable: all progress lives in the arrays and in ``state_i`` /
+    ``state_f`` (``state_f[0]`` is the scale), so after ``NEED_VARIATES`` the
+    caller refills ``variates``, resets ``state_i[I_POS]`` and calls again.
+    """
+    n = stress.shape[0]
+    limit_factor = 1.0 - tie_tol
+    while True:
+        if state_i[I_PHASE] == PH_LOAD:
+            t = state_i[I_T]
+            n_cracked = state_i[I_CRACKED]
+            if n_cracked == n:
+                return 0
+            if n_cracked / n >= max_fraction:
+                return 1
+            if t >= max_avalanches:
+                return 2
+            peak = 0.0
+            trigger = -1
+            for g in range(n):
+                if not cracked[g]:
+                    r = stress[g] / thresholds[g]
+                    if r > peak:
+                        peak = r
+                        trigger = g
+            if trigger < 0:
+                return 3
+            scale = 1.0 / peak
+            if not np.isfinite(scale):
+                return 3
+            state_f[0] = scale
+            t += 1
+            state_i[I_T] = t
+            out_force[t - 1] = scale * column_mean(f)
+            out_trigger[t - 1] = trigger
+            state_i[I_TRIGGER] = trigger
+            state_i[I_SIZE] = 0
+            state_i[I_SWEEPS] = 0
+            state_i[I_PHASE] = PH_FIRST
+
+        scale = state_f[0]
+        t = state_i[I_T]
+        first = state_i[I_PHASE] == PH_FIRST
+        trigger = state_i[I_TRIGGER]
+        m = 0
+        need = 0
+        for g in range(n):
+            if not cracked[g] and (
+                scale * stress[g] >= thresholds[g] * limit_factor or (first and g == trigger)
+            ):
+                candidates[m] = g
+                m += 1
+                for j in range(parent_ptr[g], parent_ptr[g + 1]):
+                    p = parent_idx[j]
+                    need += child_ptr[p + 1] - child_ptr[p] - 1
+        if m == 0:
+            out_sizes[t - 1] = state_i[I_SIZE]
+            out_sweeps[t - 1] = state_i[I_SWEEPS]
+            out_nu[t - 1] = state_i[I_CRACKED] / n
+            out_force_after[t - 1] = scale * column_mean(f)
+            state_i[I_PHASE] = PH_LOAD
+            peak_f = 0.0
+            for k in range(f.shape[0]):
+                peak_f = max(peak_f, f[k])
+            if 0.0 < peak_f < RENORMALISE_BELOW:
+                for k in range(f.shape[0]):
+                    f[k] *= RENORMALISE_BY
+                propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)
+            continue
+        pos = state_i[I_POS]
+        if pos + need > variates.shape[0]:
+            state_i[I_NEED] = need
+            return NEED_VARIATES
+        for c in range(m):
+            g = candidates[c]
+            cracked[g] = True
+            crack_time[g] = t
+        for c in range(m):
+            g = candidates[c]
+            f[column[g]] *= alpha
+            for j in range(parent_ptr[g], parent_ptr[g + 1]):
+                pos = reroute(
+                    parent_idx[j], parent_edge[j], g, child_ptr, child_idx, share, cracked, variates, pos
+                )
+        state_i[I_POS] = pos
+        state_i[I_CRACKED] += m
+        state_i[I_SIZE] += m
+        state_i[I_SWEEPS] += 1
+        state_i[I_PHASE] = PH_SWEEP
+        propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)

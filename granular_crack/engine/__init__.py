@@ -1,0 +1,88 @@
+"""The simulation engine: scene -> components -> state -> backend kernel -> result."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from granular_crack._version import __version__
+from granular_crack.components import Components, build
+from granular_crack.engine import numba_backend, reference
+from granular_crack.engine.state import PileState
+from granular_crack.engine.stream import VariateStream
+from granular_crack.engine.trace import Limits
+from granular_crack.result import Result
+from granular_crack.scene import BACKENDS, Scene
+
+_BACKENDS = {"reference": reference.run, "numba": numba_backend.run}
+
+
+def initial_state(scene: Scene, components: Components) -> tuple[PileState, VariateStream]:
+    """The pile before any crack, and the variate stream that continues its random numbers.
+
+    Random numbers come from ``numpy.random.default_rng(scene.seed)`` in a
+    fixed order: initial shares, then thresholds, then the variate stream.
+    """
+    rng = np.random.default_rng(scene.seed)
+    graph = components.lattice.graph()
+    share = components.transfer.initial_shares(graph, rng)
+    thresholds = np.ascontiguousarray(components.crack.thresholds(graph, rng), dtype=np.float64)
+    if thresholds.shape != (graph.n_grains,) or not (np.isfinite(thresholds).all() and (thresholds > 0).all()):
+        raise ValueError(
+            f"crack rule {components.crack.name!r}: thresholds must be finite, > 0 and of shape "
+            f"({graph.n_grains},)"
+        )
+    state = PileState(
+        graph=graph,
+        f=np.ones(graph.n_columns, dtype=np.float64),
+        share=share,
+        thresholds=thresholds,
+        cracked=np.zeros(graph.n_grains, dtype=np.bool_),
+        crack_time=np.zeros(graph.n_grains, dtype=np.int64),
+        stress=np.zeros(graph.n_grains, dtype=np.float64),
+    )
+    return state, VariateStream(components.transfer, rng)
+
+
+def simulate(scene: Scene, backend: str | None = None) -> Result:
+    """Run ``scene`` avalanche by avalanche until its stop rule fires.
+
+    Args:
+        scene: what to run.
+        backend: overrides ``scene.backend`` (``"numba"`` or ``"reference"``).
+            Both give the same crack times and sizes for the same scene.
+    """
+    backend = scene.backend if backend is None else backend
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r} is not allowed: backend must be one of {', '.join(BACKENDS)}")
+    start = time.perf_counter()
+    components = build(scene)
+    state, stream = initial_state(scene, components)
+    limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
+    trace = _BACKENDS[backend](state, stream, components.crack, components.loading, limits)
+    return Result(
+        scene=scene,
+        backend=backend,
+        force=trace.force,
+        force_after=trace.force_after,
+        sizes=trace.sizes,
+        sweeps=trace.sweeps,
+        cracked_fraction=trace.cracked_fraction,
+        trigger=trace.trigger,
+        crack_time=state.crack_time.reshape(state.graph.shape),
+        stop_reason=trace.stop_reason,
+        wall_time=time.perf_counter() - start,
+        version=__version__,
+    )
+
+
+def stress_field(scene: Scene) -> NDArray[np.float64]:
+    """Stress under ``f_k = 1`` before any crack, ``ndarray(float64, lattice shape)``.
+
+    The same initial shares as ``simulate(scene)`` uses.
+    """
+    components = build(scene)
+    state, _ = initial_state(scene, components)
+    return reference.stress_field(state.graph, state.f, state.share).reshape(state.graph.shape)

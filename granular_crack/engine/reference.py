@@ -1,0 +1,102 @@
+"""The reference backend: plain NumPy, the whole field recomputed after every sweep.
+
+Written to be read, and the oracle every faster backend is tested against.
+It runs any components, compiled or not, through their Python methods.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from granular_crack.engine.state import RENORMALISE_BELOW, RENORMALISE_BY, PileState
+from granular_crack.engine.stream import VariateStream
+from granular_crack.engine.trace import Limits, Trace
+from granular_crack.lattice.base import LatticeGraph
+
+
+class LevelPlan:
+    """Per-level gather tables of a lattice, for vectorised propagation.
+
+    For level ``l``: ``grains[l]`` ``(n_l,)``, and ``parents[l]``,
+    ``edges[l]``, ``valid[l]``, each ``(n_l, P)`` with ``P`` the largest number
+    of parents, padded where a grain has fewer.
+    """
+
+    def __init__(self, graph: LatticeGraph) -> None:
+        self.graph = graph
+        order = np.argsort(graph.level, kind="stable")
+        bounds = np.searchsorted(graph.level[order], np.arange(graph.level.max() + 2))
+        counts = np.diff(graph.parent_ptr)
+        width = int(counts.max()) if len(counts) else 0
+        self.grains: list[NDArray[np.int64]] = []
+        self.parents: list[NDArray[np.int64]] = []
+        self.edges: list[NDArray[np.int64]] = []
+        self.valid: list[NDArray[np.bool_]] = []
+        for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+            grains = order[lo:hi]
+            slot = np.arange(width)
+            valid = slot[None, :] < counts[grains][:, None]
+            pos = np.where(valid, graph.parent_ptr[grains][:, None] + slot[None, :], 0)
+            self.grains.append(grains)
+            self.parents.append(graph.parent_idx[pos] if graph.n_edges else pos)
+            self.edges.append(graph.parent_edge[pos] if graph.n_edges else pos)
+            self.valid.append(valid)
+
+    def propagate(self, f: NDArray[np.float64], share: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The stress field ``(N,)`` from piston forces ``f`` and edge shares."""
+        g = self.graph
+        stress = np.empty(g.n_grains, dtype=np.float64)
+        top = self.grains[0]
+        stress[top] = f[g.column[top]]
+        for grains, parents, edges, valid in zip(
+            self.grains[1:], self.parents[1:], self.edges[1:], self.valid[1:], strict=True
+        ):
+            total = np.zeros(len(grains))
+            for j in range(parents.shape[1]):
+                total = total + np.where(valid[:, j], share[edges[:, j]] * stress[parents[:, j]], 0.0)
+            stress[grains] = total
+        return stress
+
+
+def run(state: PileState, stream: VariateStream, crack, loading, limits: Limits) -> Trace:  # type: ignore[no-untyped-def]
+    """Run avalanches until a stop rule fires; return the per-avalanche trace."""
+    plan = LevelPlan(state.graph)
+    n = state.graph.n_grains
+    trace = Trace.empty(limits.capacity(n))
+    state.stress = plan.propagate(state.f, state.share)
+    t = 0
+    while True:
+        reason = limits.reason(t, int(state.cracked.sum()), n)
+        if reason:
+            break
+        trigger = loading.load(state)
+        if trigger < 0:
+            reason = "no_load"
+            break
+        t += 1
+        force = state.scale * float(np.mean(state.f))
+        at = crack.at_threshold(state)
+        at[trigger] = True  # the trigger is at threshold by construction, rounding aside
+        size = sweeps = 0
+        while at.any():
+            grains = np.flatnonzero(at)
+            state.cracked[grains] = True
+            state.crack_time[grains] = t
+            crack.crack(state, grains, stream)
+            size += len(grains)
+            sweeps += 1
+            state.stress = plan.propagate(state.f, state.share)
+            at = crack.at_threshold(state)
+        force_after = state.scale * float(np.mean(state.f))
+        trace.record(t, force, force_after, size, sweeps, state.cracked.sum() / n, trigger)
+        peak = state.f.max()
+        if 0.0 < peak < RENORMALISE_BELOW:
+            state.f *= RENORMALISE_BY
+            state.stress = plan.propagate(state.f, state.share)
+    return trace.finish(t, reason)
+
+
+def stress_field(graph: LatticeGraph, f: NDArray[np.float64], share: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The stress field of ``f`` and ``share`` on ``graph``, ``(N,)``."""
+    return LevelPlan(graph).propagate(f, share)

@@ -1,0 +1,53 @@
+"""The variate stream: every random number drawn after set-up comes through here.
+
+Variates are drawn from the transfer rule in blocks of a fixed size, so the
+sequence a run consumes does not depend on when a backend asks for more:
+the reference backend takes them one redraw at a time, the compiled one
+hands the kernel a buffer and refills it between kernel calls, and both see
+the same numbers in the same order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from granular_crack.transfer.base import TransferRule
+
+BLOCK = 16384
+
+
+class VariateStream:
+    """A buffered stream of transfer-rule variates.
+
+    Attributes:
+        buffer: ``ndarray(float64, (B,))`` drawn but possibly unconsumed variates.
+        pos: index of the next unconsumed variate in ``buffer``.
+    """
+
+    def __init__(self, rule: TransferRule, rng: np.random.Generator, block: int = BLOCK) -> None:
+        self.rule = rule
+        self.rng = rng
+        self.block = block
+        self.buffer: NDArray[np.float64] = np.empty(0, dtype=np.float64)
+        self.pos = 0
+
+    def ensure(self, n: int) -> None:
+        """Make at least ``n`` unconsumed variates available from ``pos``."""
+        missing = n - (len(self.buffer) - self.pos)
+        if missing <= 0:
+            return
+        blocks = -(-missing // self.block)
+        fresh = [
+            self.rule._checked(self.rule.sample(self.rng, self.block), self.block)
+            for _ in range(blocks)
+        ]
+        self.buffer = np.concatenate([self.buffer[self.pos :], *fresh])
+        self.pos = 0
+
+    def take(self, n: int) -> NDArray[np.float64]:
+        """Consume the next ``n`` variates."""
+        self.ensure(n)
+        out = self.buffer[self.pos : self.pos + n]
+        self.pos += n
+        return out

@@ -1,0 +1,160 @@
+"""The lattice-geometry interface: which grains exist and who loads whom.
+
+A lattice is a directed acyclic graph of grains. Load enters at the *top
+grains* (grains without parents) from the piston, one piston segment
+("column") per top grain, and flows from each grain to its children. The
+engine never looks at coordinates: it sees only the flat arrays of
+:class:`LatticeGraph`, so any geometry that can be written as such a graph
+works with every backend.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import attrs
+import numpy as np
+from numpy.typing import NDArray
+
+IntArray = NDArray[np.int64]
+
+
+def _frozen_array(value: object) -> IntArray:
+    array = np.ascontiguousarray(value, dtype=np.int64)
+    array.setflags(write=False)
+    return array
+
+
+@attrs.frozen(eq=False)
+class LatticeGraph:
+    """A lattice as flat integer arrays, in the form the kernels consume.
+
+    Grains are numbered ``0 .. N-1`` in topological order: every parent has a
+    smaller number than its children. For grid-like lattices this is the
+    row-major order of :attr:`shape`.
+
+    Edges are numbered ``0 .. E-1`` grouped by parent: the children of grain
+    ``g`` are ``child_idx[child_ptr[g]:child_ptr[g+1]]``, and the share of
+    ``g``'s load that edge ``e`` carries is ``share[e]`` in the engine's state.
+
+    Attributes:
+        shape: grid shape of per-grain outputs; ``prod(shape) == N``.
+        n_columns: number of piston segments ``L`` (length of ``f``).
+        child_ptr: ``ndarray(int64, (N+1,))`` CSR offsets of the children.
+        child_idx: ``ndarray(int64, (E,))`` child grain of each edge.
+        parent_ptr: ``ndarray(int64, (N+1,))`` CSR offsets of the parents.
+        parent_idx: ``ndarray(int64, (E,))`` parent grains, each grain's in
+            the lattice's own order (the crack rule visits them in it).
+        parent_edge: ``ndarray(int64, (E,))`` edge from that parent to the grain.
+        column: ``ndarray(int64, (N,))`` piston segment of each grain: a top
+            grain is loaded by ``f[column]``, a cracked grain lowers it.
+        level: ``ndarray(int64, (N,))`` generation: top grains 0, every other
+            grain one more than its deepest parent (rows, for a grid).
+    """
+
+    shape: tuple[int, ...]
+    n_columns: int
+    child_ptr: IntArray = attrs.field(converter=_frozen_array)
+    child_idx: IntArray = attrs.field(converter=_frozen_array)
+    parent_ptr: IntArray = attrs.field(converter=_frozen_array)
+    parent_idx: IntArray = attrs.field(converter=_frozen_array)
+    parent_edge: IntArray = attrs.field(converter=_frozen_array)
+    column: IntArray = attrs.field(converter=_frozen_array)
+    level: IntArray = attrs.field(converter=_frozen_array)
+
+    @property
+    def n_grains(self) -> int:
+        """Number of grains ``N``."""
+        return int(self.column.shape[0])
+
+    @property
+    def n_edges(self) -> int:
+        """Number of load-carrying contacts ``E``."""
+        return int(self.child_idx.shape[0])
+
+    def n_children(self) -> IntArray:
+        """``ndarray(int64, (N,))``: how many children each grain has."""
+        return np.diff(self.child_ptr)
+
+    @classmethod
+    def from_children(
+        cls,
+        children: list[list[int]],
+        column: list[int] | IntArray,
+        n_columns: int,
+        shape: tuple[int, ...] | None = None,
+        parent_order: list[list[int]] | None = None,
+    ) -> LatticeGraph:
+        """Build the arrays from a list of child lists (slow; for small or plugin lattices).
+
+        Args:
+            children: ``children[g]`` lists the children of grain ``g``, all ``> g``.
+            column: piston segment of each grain, in ``0 .. n_columns-1``.
+            n_columns: number of piston segments.
+            shape: output grid shape (default ``(N,)``).
+            parent_order: optional ``parent_order[g]``, the parents of ``g`` in
+                the order the crack rule must visit them (default: ascending).
+        """
+        n = len(children)
+        child_ptr = np.zeros(n + 1, dtype=np.int64)
+        child_ptr[1:] = np.cumsum([len(c) for c in children])
+        child_idx = np.array([c for cs in children for c in cs], dtype=np.int64)
+        parents: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+        for g, cs in enumerate(children):
+            for j, c in enumerate(cs):
+                if not g < c < n:
+                    raise ValueError(
+                        f"children[{g}] contains {c}: children must be numbered above their parent "
+                        f"(topological order) and below N={n}"
+                    )
+                parents[c].append((g, int(child_ptr[g]) + j))
+        if parent_order is not None:
+            for g in range(n):
+                rank = {p: r for r, p in enumerate(parent_order[g])}
+                parents[g].sort(key=lambda pe: rank[pe[0]])
+        parent_ptr = np.zeros(n + 1, dtype=np.int64)
+        parent_ptr[1:] = np.cumsum([len(p) for p in parents])
+        parent_idx = np.array([p for ps in parents for p, _ in ps], dtype=np.int64)
+        parent_edge = np.array([e for ps in parents for _, e in ps], dtype=np.int64)
+        level = np.zeros(n, dtype=np.int64)
+        for g in range(n):
+            if parents[g]:
+                level[g] = 1 + max(level[p] for p, _ in parents[g])
+        return cls(
+            shape=shape or (n,),
+            n_columns=n_columns,
+            child_ptr=child_ptr,
+            child_idx=child_idx,
+            parent_ptr=parent_ptr,
+            parent_idx=parent_idx,
+            parent_edge=parent_edge,
+            column=np.asarray(column, dtype=np.int64),
+            level=level,
+        )
+
+
+class Lattice(ABC):
+    """Base class of lattice geometries.
+
+    Override :meth:`graph` (and give the class a unique ``name``). The graph
+    is built once per run; it must be deterministic (no randomness here: the
+    random parts of a pile live in the transfer and crack rules).
+    """
+
+    name: ClassVar[str]
+
+    @abstractmethod
+    def graph(self) -> LatticeGraph:
+        """Return the lattice as flat arrays (see :class:`LatticeGraph`)."""
+
+    def to_networkx(self):  # type: ignore[no-untyped-def]
+        """The lattice as a ``networkx.DiGraph`` (parent -> child edges, with ``column``)."""
+        import networkx as nx
+
+        g = self.graph()
+        dg = nx.DiGraph()
+        dg.add_nodes_from((int(i), {"column": int(c)}) for i, c in enumerate(g.column))
+        parents = np.repeat(np.arange(g.n_grains), g.n_children())
+        dg.add_edges_from(zip(parents.tolist(), g.child_idx.tolist(), strict=True))
+        return dg

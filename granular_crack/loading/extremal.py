@@ -1,0 +1,41 @@
+"""The paper's loading: quasi-static, extremal scaling of the piston force."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import attrs
+import numpy as np
+
+from granular_crack.loading.base import LoadingProtocol
+
+if TYPE_CHECKING:
+    from granular_crack.engine.state import PileState
+
+
+@attrs.frozen
+class ExtremalLoading(LoadingProtocol):
+    """Scale every ``f_k`` by one factor so the most loaded intact grain is at threshold.
+
+    "Most loaded" is the largest ``stress / threshold``; ties go to the
+    lowest grain number. The scale lives in ``state.scale`` (the stress field
+    is linear in ``f``), so loading costs no recomputation of the field.
+    """
+
+    name = "extremal"
+
+    def load(self, state: PileState) -> int:
+        ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
+        trigger = int(np.argmax(ratio))
+        peak = ratio[trigger]
+        if not peak > 0.0:
+            return -1
+        scale = 1.0 / peak
+        if not np.isfinite(scale):
+            return -1
+        state.scale = float(scale)
+        return trigger
+
+    @property
+    def compiled(self) -> bool:
+        return True

@@ -1,0 +1,71 @@
+"""The result of a run: per-avalanche columns and the crack map."""
+
+from __future__ import annotations
+
+import attrs
+import numpy as np
+from numpy.typing import NDArray
+
+from granular_crack.scene import Scene
+
+
+@attrs.frozen(eq=False)
+class Result:
+    """What a run produced. Avalanches are numbered from 1; index ``t-1`` is avalanche ``t``.
+
+    Attributes:
+        scene: the scene that was run (its ``seed`` reproduces the run).
+        backend: the backend that ran it.
+        force: ``ndarray(float64, (T,))``, ``F(t) = mean_k f_k`` when avalanche ``t`` starts.
+        force_after: ``ndarray(float64, (T,))``, ``F`` after avalanche ``t``.
+        sizes: ``ndarray(int64, (T,))``, grains cracked in avalanche ``t``.
+        sweeps: ``ndarray(int64, (T,))``, sweeps in avalanche ``t``.
+        cracked_fraction: ``ndarray(float64, (T,))``, ``nu`` after avalanche ``t``.
+        trigger: ``ndarray(int64, (T,))``, grain number that started avalanche ``t``.
+        crack_time: ``ndarray(int64, lattice shape)``, e.g. ``(H, W)``: the
+            avalanche that cracked each grain, 0 if intact.
+        stop_reason: ``all_cracked``, ``max_cracked_fraction``, ``max_avalanches`` or ``no_load``.
+        wall_time: seconds the run took (set-up and compilation included).
+        version: package version that produced it.
+    """
+
+    scene: Scene
+    backend: str
+    force: NDArray[np.float64]
+    force_after: NDArray[np.float64]
+    sizes: NDArray[np.int64]
+    sweeps: NDArray[np.int64]
+    cracked_fraction: NDArray[np.float64]
+    trigger: NDArray[np.int64]
+    crack_time: NDArray[np.int64]
+    stop_reason: str
+    wall_time: float
+    version: str
+
+    @property
+    def n_avalanches(self) -> int:
+        """Number of avalanches ``T``."""
+        return int(self.force.shape[0])
+
+    @property
+    def seed(self) -> int:
+        """The seed of the run."""
+        return self.scene.seed
+
+    def summary(self, window: tuple[int, int] | None = None) -> dict[str, object]:
+        """Headline numbers: avalanches, final ``nu``, mean force over ``window``, stop reason.
+
+        ``window`` is an inclusive range of avalanche numbers; by default the
+        last 80 % of the run (the paper's stationary window at 5000 is 1001..5000).
+        """
+        t = self.n_avalanches
+        lo, hi = window if window else (t // 5 + 1, t)
+        part = self.force[max(lo, 1) - 1 : hi]
+        return {
+            "avalanches": t,
+            "cracked_fraction": float(self.cracked_fraction[-1]) if t else 0.0,
+            "mean_force": float(part.mean()) if part.size else float("nan"),
+            "mean_force_window": (max(lo, 1), min(hi, t)),
+            "stop_reason": self.stop_reason,
+            "wall_time": self.wall_time,
+        }

@@ -1,0 +1,67 @@
+"""The scene: a declarative, validated, frozen description of one run."""
+
+from __future__ import annotations
+
+import attrs
+
+from granular_crack.validation import (
+    at_least,
+    in_interval,
+    one_of,
+    optional_at_least,
+    positive_finite,
+)
+
+BACKENDS = ("numba", "reference")
+
+
+@attrs.frozen(kw_only=True)
+class Scene:
+    """One run of the model: lattice size, components, seed and stop rule.
+
+    Every value is checked on construction; a bad one raises ``ValueError``
+    naming the parameter, the value and what is allowed. Derive a changed
+    copy with ``attrs.evolve(scene, alpha=0.5)``.
+
+    Args:
+        width: grains per row ``L`` (>= 3).
+        height: rows ``H`` (>= 1).
+        alpha: ductility, ``f -> alpha f`` on a crack, in [0, 1].
+        beta: disorder, q uniform on ``((1-beta)/2, (1+beta)/2)``, in [0, 1].
+        seed: seed of the run's ``numpy.random.Generator`` (PCG64), >= 0.
+        threshold: crack threshold ``w_thr`` (> 0, finite; default 1).
+        tie_tol: grains within ``tie_tol`` (relative) of the threshold crack
+            in the same sweep, in [0, 1e-3] (default 1e-12).
+        max_avalanches: stop after this many avalanches (>= 1), or None.
+        max_cracked_fraction: stop once the cracked fraction ``nu`` reaches
+            this, in (0, 1], or None. With neither limit a run goes on until
+            every grain is cracked or no intact grain carries load.
+        backend: ``"numba"`` (default, compiled) or ``"reference"`` (NumPy oracle).
+        lattice, transfer, q_distribution, crack, loading: component names.
+    """
+
+    width: int = attrs.field(validator=at_least("width", 3))
+    height: int = attrs.field(validator=at_least("height", 1))
+    alpha: float = attrs.field(validator=in_interval("alpha", 0.0, 1.0))
+    beta: float = attrs.field(validator=in_interval("beta", 0.0, 1.0))
+    seed: int = attrs.field(default=0, validator=at_least("seed", 0))
+    threshold: float = attrs.field(default=1.0, validator=positive_finite("threshold"))
+    tie_tol: float = attrs.field(default=1e-12, validator=in_interval("tie_tol", 0.0, 1e-3))
+    max_avalanches: int | None = attrs.field(
+        default=None, validator=optional_at_least("max_avalanches", 1)
+    )
+    max_cracked_fraction: float | None = attrs.field(
+        default=None,
+        validator=in_interval("max_cracked_fraction", 0.0, 1.0, low_open=True, optional=True),
+    )
+    backend: str = attrs.field(default="numba", validator=one_of("backend", BACKENDS))
+    lattice: str = "rotated-square"
+    transfer: str = "q-model"
+    q_distribution: str = "uniform"
+    crack: str = "threshold"
+    loading: str = "extremal"
+
+    @property
+    def n_grains(self) -> int:
+        """``width * height``."""
+        return self.width * self.height

@@ -1,0 +1,88 @@
+"""attrs validators whose errors name the parameter, the value and what is allowed."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+Validator = Callable[[Any, Any, Any], None]
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def at_least(name: str, low: int) -> Validator:
+    """An integer ``>= low``."""
+
+    def check(_inst: Any, _attr: Any, value: Any) -> None:
+        if not _is_int(value) or value < low:
+            raise ValueError(f"{name}={value!r} is not allowed: {name} must be an integer >= {low}")
+
+    return check
+
+
+def optional_at_least(name: str, low: int) -> Validator:
+    """``None`` or an integer ``>= low``."""
+    inner = at_least(name, low)
+
+    def check(inst: Any, attr: Any, value: Any) -> None:
+        if value is not None:
+            inner(inst, attr, value)
+
+    return check
+
+
+def in_interval(
+    name: str,
+    low: float,
+    high: float,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+    optional: bool = False,
+) -> Validator:
+    """A finite real number in the interval from ``low`` to ``high``."""
+    lb = "(" if low_open else "["
+    hb = ")" if high_open else "]"
+    allowed = f"a finite number in {lb}{low}, {high}{hb}"
+
+    def check(_inst: Any, _attr: Any, value: Any) -> None:
+        if value is None and optional:
+            return
+        ok = _is_real(value) and math.isfinite(value)
+        if ok:
+            ok = (value > low if low_open else value >= low) and (
+                value < high if high_open else value <= high
+            )
+        if not ok:
+            raise ValueError(f"{name}={value!r} is not allowed: {name} must be {allowed}")
+
+    return check
+
+
+def positive_finite(name: str) -> Validator:
+    """A finite real number ``> 0``."""
+
+    def check(_inst: Any, _attr: Any, value: Any) -> None:
+        if not (_is_real(value) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{name}={value!r} is not allowed: {name} must be a finite number > 0")
+
+    return check
+
+
+def one_of(name: str, allowed: tuple[str, ...]) -> Validator:
+    """One of a fixed set of strings."""
+
+    def check(_inst: Any, _attr: Any, value: Any) -> None:
+        if value not in allowed:
+            raise ValueError(
+                f"{name}={value!r} is not allowed: {name} must be one of {', '.join(allowed)}"
+            )
+
+    return check
