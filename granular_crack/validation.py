@@ -81,8 +81,6 @@ def one_of(name: str, allowed: tuple[str, ...]) -> Validator:
 
     def check(_inst: Any, _attr: Any, value: Any) -> None:
         if value not in allowed:
-            raise ValueError(
-                f"{name}={value!r} is not allowed: {name} must be one of {', '.join(allowed)}"
-            )
+            raise ValueError(f"{name}={value!r} is not allowed: {name} must be one of {', '.join(allowed)}")
 
     return check

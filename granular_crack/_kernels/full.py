@@ -25,7 +25,7 @@ RENORMALISE_BELOW = 2.0**-256
 
 
 @njit(cache=True, nogil=True)
-def propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress):  # noqa: ANN001, ANN201
+def propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress):
     """Fill ``stress (N,)`` from ``f (L,)`` and ``share (E,)``; grains in topological order."""
     for g in range(stress.shape[0]):
         a = parent_ptr[g]
@@ -40,7 +40,7 @@ def propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress):  #
 
 
 @njit(cache=True, nogil=True)
-def column_mean(f):  # noqa: ANN001, ANN201
+def column_mean(f):
     total = 0.0
     for k in range(f.shape[0]):
         total += f[k]
@@ -48,7 +48,7 @@ def column_mean(f):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True, nogil=True)
-def reroute(parent, edge, grain, child_ptr, child_idx, share, cracked, variates, pos):  # noqa: ANN001, ANN201
+def reroute(parent, edge, grain, child_ptr, child_idx, share, cracked, variates, pos):
     """Move ``grain``'s share of ``parent`` to its other intact children; return new ``pos``.
 
     The twin of ``granular_crack.crack.threshold.reroute``.
@@ -90,13 +90,33 @@ def reroute(parent, edge, grain, child_ptr, child_idx, share, cracked, variates,
 
 
 @njit(cache=True, nogil=True)
-def run(  # noqa: ANN201, PLR0913, PLR0912, PLR0915
-    child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column,  # noqa: ANN001
-    f, share, stress, thresholds, cracked, crack_time,  # noqa: ANN001
-    alpha, tie_tol, max_avalanches, max_fraction,  # noqa: ANN001
-    variates, state_i, state_f,  # noqa: ANN001
-    out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,  # noqa: ANN001
-    candidates,  # noqa: ANN001
+def run(
+    child_ptr,
+    child_idx,
+    parent_ptr,
+    parent_idx,
+    parent_edge,
+    column,
+    f,
+    share,
+    stress,
+    thresholds,
+    cracked,
+    crack_time,
+    alpha,
+    tie_tol,
+    max_avalanches,
+    max_fraction,
+    variates,
+    state_i,
+    state_f,
+    out_force,
+    out_force_after,
+    out_sizes,
+    out_sweeps,
+    out_nu,
+    out_trigger,
+    candidates,
 ):
     """Run avalanches (extremal loading, threshold crack rule) until a stop or a refill.
 

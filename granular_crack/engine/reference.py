@@ -6,6 +6,8 @@ It runs any components, compiled or not, through their Python methods.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -33,7 +35,7 @@ class LevelPlan:
         self.parents: list[NDArray[np.int64]] = []
         self.edges: list[NDArray[np.int64]] = []
         self.valid: list[NDArray[np.bool_]] = []
-        for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+        for lo, hi in itertools.pairwise(bounds):
             grains = order[lo:hi]
             slot = np.arange(width)
             valid = slot[None, :] < counts[grains][:, None]
@@ -97,6 +99,8 @@ def run(state: PileState, stream: VariateStream, crack, loading, limits: Limits)
     return trace.finish(t, reason)
 
 
-def stress_field(graph: LatticeGraph, f: NDArray[np.float64], share: NDArray[np.float64]) -> NDArray[np.float64]:
+def stress_field(
+    graph: LatticeGraph, f: NDArray[np.float64], share: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """The stress field of ``f`` and ``share`` on ``graph``, ``(N,)``."""
     return LevelPlan(graph).propagate(f, share)

@@ -39,8 +39,7 @@ class VariateStream:
             return
         blocks = -(-missing // self.block)
         fresh = [
-            self.rule._checked(self.rule.sample(self.rng, self.block), self.block)
-            for _ in range(blocks)
+            self.rule._checked(self.rule.sample(self.rng, self.block), self.block) for _ in range(blocks)
         ]
         self.buffer = np.concatenate([self.buffer[self.pos :], *fresh])
         self.pos = 0

@@ -62,9 +62,9 @@ class RotatedSquareLattice(Lattice):
         parent_ptr[1:] = np.cumsum(np.where(has_parents, 2, 0))
         parent_idx = np.stack([left_top, right_top], axis=1)[has_parents].ravel()
         # Edge numbers: a parent p owns edges child_ptr[p] (left) and +1 (right).
-        parent_edge = np.stack(
-            [child_ptr[left_top.clip(0)] + 1, child_ptr[right_top.clip(0)]], axis=1
-        )[has_parents].ravel()
+        parent_edge = np.stack([child_ptr[left_top.clip(0)] + 1, child_ptr[right_top.clip(0)]], axis=1)[
+            has_parents
+        ].ravel()
         return LatticeGraph(
             shape=(h, w),
             n_columns=w,

@@ -1,0 +1,149 @@
+"""The engine end to end: determinism, backends agree, termination at the extremes."""
+
+from __future__ import annotations
+
+import attrs
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import granular_crack as gc
+
+STOP_REASONS = {"all_cracked", "max_cracked_fraction", "max_avalanches", "no_load"}
+
+
+def check_consistent(r: gc.Result) -> None:
+    """What must hold of any result, whatever the scene."""
+    assert r.stop_reason in STOP_REASONS
+    t = r.n_avalanches
+    for name in ("force", "force_after", "cracked_fraction"):
+        assert np.isfinite(getattr(r, name)).all(), name
+    assert r.crack_time.shape == (r.scene.height, r.scene.width)
+    assert (r.sizes >= 1).all() and (r.sweeps >= 1).all()
+    assert r.sizes.sum() == np.count_nonzero(r.crack_time)
+    assert r.crack_time.min() >= 0 and r.crack_time.max() <= t
+    np.testing.assert_array_equal(np.bincount(r.crack_time.ravel(), minlength=t + 1)[1:], r.sizes)
+    n = r.scene.n_grains
+    np.testing.assert_allclose(r.cracked_fraction, np.cumsum(r.sizes) / n)
+    assert (r.force >= 0).all() and (r.force_after <= r.force * (1 + 1e-12)).all()
+    if r.stop_reason == "all_cracked":
+        assert (r.crack_time > 0).all()
+    if r.stop_reason == "max_avalanches":
+        assert t == r.scene.max_avalanches
+
+
+scenes = st.builds(
+    gc.Scene,
+    width=st.integers(3, 40),
+    height=st.integers(1, 40),
+    alpha=st.one_of(st.sampled_from([0.0, 1.0]), st.floats(0.0, 1.0)),
+    beta=st.one_of(st.sampled_from([0.0, 1.0]), st.floats(0.0, 1.0)),
+    seed=st.integers(0, 2**63),
+    max_avalanches=st.one_of(st.none(), st.integers(1, 150)),
+    max_cracked_fraction=st.one_of(st.none(), st.floats(0.05, 1.0)),
+)
+
+
+@settings(max_examples=80)
+@given(scenes)
+def test_reference_and_numba_agree(scene: gc.Scene) -> None:
+    if scene.max_avalanches is None and scene.max_cracked_fraction is None and scene.n_grains > 400:
+        scene = attrs.evolve(scene, max_avalanches=150)
+    ref = gc.simulate(scene, backend="reference")
+    fast = gc.simulate(scene, backend="numba")
+    check_consistent(ref)
+    assert fast.stop_reason == ref.stop_reason
+    np.testing.assert_array_equal(fast.crack_time, ref.crack_time)
+    np.testing.assert_array_equal(fast.sizes, ref.sizes)
+    np.testing.assert_array_equal(fast.sweeps, ref.sweeps)
+    np.testing.assert_array_equal(fast.trigger, ref.trigger)
+    for name in ("force", "force_after", "cracked_fraction"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=1e-12, err_msg=name)
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+def test_the_same_scene_twice_gives_the_same_run(backend: str) -> None:
+    scene = gc.Scene(width=30, height=25, alpha=0.7, beta=0.4, seed=11, max_avalanches=200)
+    a, b = gc.simulate(scene, backend=backend), gc.simulate(scene, backend=backend)
+    for name in ("force", "force_after", "sizes", "sweeps", "cracked_fraction", "trigger", "crack_time"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    c = gc.simulate(attrs.evolve(scene, seed=12), backend=backend)
+    assert not np.array_equal(a.crack_time, c.crack_time)
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+@pytest.mark.parametrize("alpha", [0.0, 1.0, 0.5])
+@pytest.mark.parametrize("beta", [0.0, 1.0, 0.3])
+@pytest.mark.parametrize(("width", "height"), [(3, 1), (3, 7), (12, 1), (9, 10)])
+def test_every_extreme_run_terminates_cleanly(
+    backend: str, alpha: float, beta: float, width: int, height: int
+) -> None:
+    scene = gc.Scene(width=width, height=height, alpha=alpha, beta=beta, seed=5)
+    r = gc.simulate(scene, backend=backend)
+    check_consistent(r)
+    assert r.stop_reason in {"all_cracked", "no_load"}
+    if alpha == 0.0:
+        # once every column has cracked, no force reaches an intact grain
+        assert r.stop_reason == "no_load" or (r.crack_time > 0).all()
+
+
+def test_beta_zero_cracks_everything_in_one_sweep() -> None:
+    r = gc.simulate(gc.Scene(width=8, height=6, alpha=0.9, beta=0.0))
+    np.testing.assert_array_equal(r.sizes, [48])
+    np.testing.assert_array_equal(r.sweeps, [1])
+    assert r.stop_reason == "all_cracked"
+
+
+def test_alpha_zero_stops_when_no_intact_grain_is_loaded() -> None:
+    r = gc.simulate(gc.Scene(width=20, height=20, alpha=0.0, beta=0.5, seed=3))
+    assert r.stop_reason == "no_load"
+    assert (r.crack_time == 0).any()
+
+
+def test_height_one_is_a_row_of_top_grains() -> None:
+    r = gc.simulate(gc.Scene(width=5, height=1, alpha=0.5, beta=0.5))
+    # f = 1 everywhere: one avalanche of 5 tied grains
+    np.testing.assert_array_equal(r.sizes, [5])
+    np.testing.assert_allclose(r.force, [1.0])
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+def test_stop_rules(backend: str) -> None:
+    base = gc.Scene(width=20, height=20, alpha=0.9, beta=0.25, seed=2, backend=backend)
+    r = gc.simulate(attrs.evolve(base, max_avalanches=17))
+    assert r.stop_reason == "max_avalanches" and r.n_avalanches == 17
+    r = gc.simulate(attrs.evolve(base, max_cracked_fraction=0.5))
+    assert r.stop_reason == "max_cracked_fraction"
+    assert r.cracked_fraction[-1] >= 0.5 > r.cracked_fraction[-2]
+    r = gc.simulate(base)
+    assert r.stop_reason == "all_cracked" and r.cracked_fraction[-1] == 1.0
+
+
+def test_stress_field_before_any_crack() -> None:
+    scene = gc.Scene(width=13, height=9, alpha=0.9, beta=0.7, seed=4)
+    w = gc.stress_field(scene)
+    assert w.shape == (9, 13)
+    np.testing.assert_allclose(w.sum(axis=1), 13.0, rtol=1e-13)
+    np.testing.assert_array_equal(w[0], 1.0)
+    # the first avalanche starts at the largest stress of this very field
+    r = gc.simulate(attrs.evolve(scene, max_avalanches=1))
+    np.testing.assert_allclose(r.force[0], 1.0 / w.max(), rtol=1e-14)
+    assert r.trigger[0] == np.argmax(w)
+
+
+def test_uniform_q_stays_inside_its_interval() -> None:
+    w = gc.stress_field(gc.Scene(width=3, height=2, alpha=0.5, beta=0.0))
+    np.testing.assert_array_equal(w, 1.0)
+
+
+def test_the_papers_headline_figure() -> None:
+    """200 x 200, alpha 0.9, beta 0.25: F fluctuates around F_av ~ 0.55 from t = 1000 to 5000,
+    after a transient where it drops and rises again."""
+    scene = gc.Scene(width=200, height=200, alpha=0.9, beta=0.25, seed=1, max_avalanches=5000)
+    r = gc.simulate(scene)
+    check_consistent(r)
+    f_av = r.force[1000:5000].mean()
+    assert 0.52 <= f_av <= 0.60
+    assert r.force[:500].min() < f_av
+    assert r.force[:20].mean() > f_av  # starts above the plateau: the drop is real

@@ -1,0 +1,66 @@
+"""Bad scene values are refused with a message naming the parameter, the value and the range."""
+
+from __future__ import annotations
+
+import re
+
+import attrs
+import pytest
+
+import granular_crack as gc
+
+GOOD = dict(width=10, height=10, alpha=0.9, beta=0.25, seed=1)
+
+BAD = [
+    ("width", 2, "integer >= 3"),
+    ("width", 0, "integer >= 3"),
+    ("width", 10.0, "integer >= 3"),
+    ("width", True, "integer >= 3"),
+    ("height", 0, "integer >= 1"),
+    ("height", -5, "integer >= 1"),
+    ("alpha", -0.1, r"\[0.0, 1.0\]"),
+    ("alpha", 1.5, r"\[0.0, 1.0\]"),
+    ("alpha", float("nan"), r"\[0.0, 1.0\]"),
+    ("alpha", "0.5", r"\[0.0, 1.0\]"),
+    ("beta", 1.0000001, r"\[0.0, 1.0\]"),
+    ("beta", float("inf"), r"\[0.0, 1.0\]"),
+    ("threshold", 0.0, "finite number > 0"),
+    ("threshold", -1.0, "finite number > 0"),
+    ("threshold", float("inf"), "finite number > 0"),
+    ("tie_tol", -1e-12, r"\[0.0, 0.001\]"),
+    ("tie_tol", 0.5, r"\[0.0, 0.001\]"),
+    ("seed", -1, "integer >= 0"),
+    ("seed", 1.5, "integer >= 0"),
+    ("max_avalanches", 0, "integer >= 1"),
+    ("max_cracked_fraction", 0.0, r"\(0.0, 1.0\]"),
+    ("max_cracked_fraction", 1.2, r"\(0.0, 1.0\]"),
+    ("backend", "cuda", "numba, reference"),
+]
+
+
+@pytest.mark.parametrize(("name", "value", "allowed"), BAD, ids=[f"{n}={v!r}" for n, v, _ in BAD])
+def test_bad_values_name_parameter_value_and_range(name: str, value: object, allowed: str) -> None:
+    with pytest.raises(ValueError, match="^" + re.escape(f"{name}={value!r} is not allowed")) as err:
+        gc.Scene(**{**GOOD, name: value})
+    assert re.search(allowed, str(err.value)), str(err.value)
+
+
+def test_good_extremes_are_accepted() -> None:
+    for alpha in (0.0, 1.0):
+        for beta in (0.0, 1.0):
+            gc.Scene(width=3, height=1, alpha=alpha, beta=beta, max_cracked_fraction=1.0, tie_tol=0.0)
+
+
+def test_scenes_are_frozen_and_evolve() -> None:
+    s = gc.Scene(**GOOD)
+    with pytest.raises(attrs.exceptions.FrozenInstanceError):
+        s.alpha = 0.1  # type: ignore[misc]
+    t = attrs.evolve(s, alpha=0.1)
+    assert t.alpha == 0.1 and s.alpha == 0.9
+    with pytest.raises(ValueError, match="alpha"):
+        attrs.evolve(s, alpha=2.0)
+
+
+def test_unknown_backend_at_simulate_time() -> None:
+    with pytest.raises(ValueError, match="backend='gpu'"):
+        gc.simulate(gc.Scene(**GOOD), backend="gpu")
