@@ -1,17 +1,17 @@
-"""Resolve a scene's component names to component objects."""
+"""Resolve a scene's component names to component objects through the plugin registry."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import attrs
 
-from granular_crack.crack import CrackRule, ThresholdCrackRule
-from granular_crack.lattice import Lattice, RotatedSquareLattice
-from granular_crack.loading import ExtremalLoading, LoadingProtocol
+from granular_crack.crack import CrackRule
+from granular_crack.lattice import Lattice
+from granular_crack.loading import LoadingProtocol
+from granular_crack.registry import INTERFACES, Registry, get_registry
 from granular_crack.scene import Scene
-from granular_crack.transfer import QModel, TransferRule, UniformQ
+from granular_crack.transfer import TransferRule
 
 
 @attrs.frozen
@@ -24,36 +24,30 @@ class Components:
     loading: LoadingProtocol
 
 
-Factory = Callable[[Scene], Any]
-
-BUILTIN: dict[str, dict[str, Factory]] = {
-    "lattice": {"rotated-square": lambda s: RotatedSquareLattice(width=s.width, height=s.height)},
-    "q_distribution": {"uniform": lambda s: UniformQ(beta=s.beta)},
-    "crack": {
-        "threshold": lambda s: ThresholdCrackRule(
-            alpha=s.alpha, threshold=s.threshold, tie_tol=s.tie_tol
+def _make(registry: Registry, key: str, scene: Scene) -> Any:
+    cls = registry.get(key, getattr(scene, key))
+    component = cls.from_scene(scene, registry)
+    base = INTERFACES[key].base_class()
+    if not isinstance(component, base):
+        raise TypeError(
+            f"{key}={getattr(scene, key)!r}: {cls.__qualname__}.from_scene returned {component!r}, "
+            f"not a {INTERFACES[key].base}"
         )
-    },
-    "loading": {"extremal": lambda s: ExtremalLoading()},
-}
+    return component
 
 
-def _pick(kind: str, name: str, scene: Scene) -> Any:
-    table = BUILTIN[kind]
-    if name not in table:
-        raise ValueError(
-            f"{kind}={name!r} is not a known component: available are {', '.join(sorted(table))}"
-        )
-    return table[name](scene)
+def build(scene: Scene, registry: Registry | None = None) -> Components:
+    """The components a scene names, with the scene's parameters.
 
-
-def build(scene: Scene) -> Components:
-    """The components a scene names, with the scene's parameters."""
-    if scene.transfer != "q-model":
-        raise ValueError(f"transfer={scene.transfer!r} is not a known component: available are q-model")
+    Args:
+        scene: names the components (``scene.lattice``, ...) and their parameters.
+        registry: where names are looked up; by default the process-wide
+            :func:`~granular_crack.registry.get_registry`.
+    """
+    registry = get_registry() if registry is None else registry
     return Components(
-        lattice=_pick("lattice", scene.lattice, scene),
-        transfer=QModel(distribution=_pick("q_distribution", scene.q_distribution, scene)),
-        crack=_pick("crack", scene.crack, scene),
-        loading=_pick("loading", scene.loading, scene),
+        lattice=_make(registry, "lattice", scene),
+        transfer=_make(registry, "transfer", scene),
+        crack=_make(registry, "crack", scene),
+        loading=_make(registry, "loading", scene),
     )

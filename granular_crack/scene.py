@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import attrs
 
+from granular_crack.parameters import Params, params_validator, to_params
 from granular_crack.validation import (
     at_least,
     in_interval,
@@ -37,7 +38,15 @@ class Scene:
             this, in (0, 1], or None. With neither limit a run goes on until
             every grain is cracked or no intact grain carries load.
         backend: ``"numba"`` (default, compiled) or ``"reference"`` (NumPy oracle).
-        lattice, transfer, q_distribution, crack, loading: component names.
+        lattice, transfer, q_distribution, crack, loading: component names,
+            resolved through the plugin registry (``granular-crack plugins``
+            lists them).
+        lattice_params, transfer_params, q_params, crack_params,
+            loading_params: each component's own parameters, a mapping of
+            names to str, int, float, bool or None, stored as an immutable,
+            hashable :class:`~granular_crack.parameters.Params` (a ``dict``).
+            The component checks them when the scene is run, for example
+            ``q_distribution="beta", q_params={"a": 2.0}``.
     """
 
     width: int = attrs.field(validator=at_least("width", 3))
@@ -47,9 +56,7 @@ class Scene:
     seed: int = attrs.field(default=0, validator=at_least("seed", 0))
     threshold: float = attrs.field(default=1.0, validator=positive_finite("threshold"))
     tie_tol: float = attrs.field(default=1e-12, validator=in_interval("tie_tol", 0.0, 1e-3))
-    max_avalanches: int | None = attrs.field(
-        default=None, validator=optional_at_least("max_avalanches", 1)
-    )
+    max_avalanches: int | None = attrs.field(default=None, validator=optional_at_least("max_avalanches", 1))
     max_cracked_fraction: float | None = attrs.field(
         default=None,
         validator=in_interval("max_cracked_fraction", 0.0, 1.0, low_open=True, optional=True),
@@ -60,6 +67,21 @@ class Scene:
     q_distribution: str = "uniform"
     crack: str = "threshold"
     loading: str = "extremal"
+    lattice_params: Params = attrs.field(
+        factory=Params, converter=to_params, validator=params_validator("lattice_params")
+    )
+    transfer_params: Params = attrs.field(
+        factory=Params, converter=to_params, validator=params_validator("transfer_params")
+    )
+    q_params: Params = attrs.field(
+        factory=Params, converter=to_params, validator=params_validator("q_params")
+    )
+    crack_params: Params = attrs.field(
+        factory=Params, converter=to_params, validator=params_validator("crack_params")
+    )
+    loading_params: Params = attrs.field(
+        factory=Params, converter=to_params, validator=params_validator("loading_params")
+    )
 
     @property
     def n_grains(self) -> int:

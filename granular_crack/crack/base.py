@@ -9,22 +9,32 @@ import numpy as np
 from numpy.typing import NDArray
 
 from granular_crack.lattice.base import LatticeGraph
+from granular_crack.parameters import Configurable
 
 if TYPE_CHECKING:
     from granular_crack.engine.state import PileState
     from granular_crack.engine.stream import VariateStream
 
 
-class CrackRule(ABC):
+class CrackRule(Configurable, ABC):
     """Base class of crack rules.
 
     Override :meth:`thresholds`, :meth:`at_threshold` and :meth:`crack`. These
     are the plain-Python path used by the ``reference`` backend; a rule that
     also fits the compiled threshold kernel says so by returning its
-    parameters from :meth:`kernel_parameters`.
+    parameters from :meth:`kernel_parameters`. The smallest useful change is
+    often a subclass of :class:`~granular_crack.crack.ThresholdCrackRule`
+    overriding only :meth:`thresholds` (per-grain thresholds): it keeps the
+    compiled path. A rule without one runs on the reference backend (the
+    default engine falls back to it with a warning).
+
+    A scene builds the rule as ``cls(**scene.crack_params)`` plus the scene
+    fields named in ``scene_parameters``.
     """
 
     name: ClassVar[str]
+    interface: ClassVar[str] = "crack rule"
+    params_field: ClassVar[str] = "crack_params"
 
     @abstractmethod
     def thresholds(self, graph: LatticeGraph, rng: np.random.Generator) -> NDArray[np.float64]:

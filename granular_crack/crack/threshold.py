@@ -39,6 +39,7 @@ class ThresholdCrackRule(CrackRule):
     """
 
     name = "threshold"
+    scene_parameters = ("alpha", "threshold", "tie_tol")
 
     alpha: float = attrs.field(validator=in_interval("alpha", 0.0, 1.0))
     threshold: float = attrs.field(default=1.0, validator=positive_finite("threshold"))
@@ -71,9 +72,7 @@ def reroute(state: PileState, parent: int, edge: int, grain: int, stream: Variat
     g_ = state.graph
     a, b = int(g_.child_ptr[parent]), int(g_.child_ptr[parent + 1])
     share = state.share
-    others = [
-        e for e in range(a, b) if g_.child_idx[e] != grain and not state.cracked[g_.child_idx[e]]
-    ]
+    others = [e for e in range(a, b) if g_.child_idx[e] != grain and not state.cracked[g_.child_idx[e]]]
     if not others:
         share[a:b] = stick_breaking(stream.take(b - a - 1), b - a)
         return

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 from numpy.typing import NDArray
@@ -10,6 +11,7 @@ from numpy.typing import NDArray
 from granular_crack._version import __version__
 from granular_crack.components import Components, build
 from granular_crack.engine import numba_backend, reference
+from granular_crack.engine.progress import ProgressCallback, watch
 from granular_crack.engine.state import PileState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits
@@ -17,6 +19,27 @@ from granular_crack.result import Result
 from granular_crack.scene import BACKENDS, Scene
 
 _BACKENDS = {"reference": reference.run, "numba": numba_backend.run}
+
+
+class BackendFallbackWarning(UserWarning):
+    """The compiled backend cannot run a scene's components; the reference backend runs it."""
+
+
+def compiled_support(components: Components) -> str:
+    """Why the compiled backend cannot run ``components``, or ``""`` if it can.
+
+    The compiled kernels implement the threshold crack rule (any per-grain
+    thresholds; the rule says so through ``kernel_parameters()``) and the
+    loading protocols whose ``compiled`` is True. Lattices and transfer rules
+    never need a compiled path: the kernels read the lattice's arrays and the
+    variates come from the transfer rule's vectorised ``sample`` in blocks.
+    """
+    crack, loading = components.crack, components.loading
+    if crack.kernel_parameters() is None:
+        return f"crack rule {crack.name!r} has no compiled path (kernel_parameters() returns None)"
+    if not loading.compiled:
+        return f"loading protocol {loading.name!r} has no compiled path (compiled is False)"
+    return ""
 
 
 def initial_state(scene: Scene, components: Components) -> tuple[PileState, VariateStream]:
@@ -29,7 +52,9 @@ def initial_state(scene: Scene, components: Components) -> tuple[PileState, Vari
     graph = components.lattice.graph()
     share = components.transfer.initial_shares(graph, rng)
     thresholds = np.ascontiguousarray(components.crack.thresholds(graph, rng), dtype=np.float64)
-    if thresholds.shape != (graph.n_grains,) or not (np.isfinite(thresholds).all() and (thresholds > 0).all()):
+    if thresholds.shape != (graph.n_grains,) or not (
+        np.isfinite(thresholds).all() and (thresholds > 0).all()
+    ):
         raise ValueError(
             f"crack rule {components.crack.name!r}: thresholds must be finite, > 0 and of shape "
             f"({graph.n_grains},)"
@@ -46,22 +71,49 @@ def initial_state(scene: Scene, components: Components) -> tuple[PileState, Vari
     return state, VariateStream(components.transfer, rng)
 
 
-def simulate(scene: Scene, backend: str | None = None) -> Result:
+def simulate(scene: Scene, backend: str | None = None, progress: ProgressCallback | None = None) -> Result:
     """Run ``scene`` avalanche by avalanche until its stop rule fires.
 
     Args:
         scene: what to run.
         backend: overrides ``scene.backend`` (``"numba"`` or ``"reference"``).
-            Both give the same crack times and sizes for the same scene.
+            Both give the same crack times and sizes for the same scene. If
+            ``"numba"`` cannot run a component (a crack rule or loading
+            protocol without a compiled path), the run falls back to
+            ``"reference"`` with a :class:`BackendFallbackWarning`, and
+            ``Result.backend`` says ``"reference"``.
+        progress: called with a :class:`~granular_crack.engine.progress.Progress`
+            at the start, a few times a second from a watcher thread while the
+            run goes on, and once at the end (``done=True``). It only reads
+            the pile: the result is the same with or without it.
     """
     backend = scene.backend if backend is None else backend
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r} is not allowed: backend must be one of {', '.join(BACKENDS)}")
     start = time.perf_counter()
     components = build(scene)
+    if backend == "numba":
+        why = compiled_support(components)
+        if why:
+            # A component written in plain Python still runs with the default
+            # engine; Result.backend records what actually ran.
+            warnings.warn(
+                f"backend='numba' cannot run this scene ({why}); running it on backend='reference'",
+                BackendFallbackWarning,
+                stacklevel=2,
+            )
+            backend = "reference"
     state, stream = initial_state(scene, components)
     limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
-    trace = _BACKENDS[backend](state, stream, components.crack, components.loading, limits)
+    with watch(
+        state.crack_time,
+        state.cracked,
+        progress,
+        max_avalanches=scene.max_avalanches,
+        max_cracked_fraction=scene.max_cracked_fraction,
+    ) as finish:
+        trace = _BACKENDS[backend](state, stream, components.crack, components.loading, limits)
+        finish(trace.force.shape[0], float(trace.cracked_fraction[-1]) if trace.force.shape[0] else 0.0)
     return Result(
         scene=scene,
         backend=backend,

@@ -17,6 +17,8 @@ import attrs
 import numpy as np
 from numpy.typing import NDArray
 
+from granular_crack.parameters import Configurable
+
 IntArray = NDArray[np.int64]
 
 
@@ -134,15 +136,27 @@ class LatticeGraph:
         )
 
 
-class Lattice(ABC):
+class Lattice(Configurable, ABC):
     """Base class of lattice geometries.
 
-    Override :meth:`graph` (and give the class a unique ``name``). The graph
+    Override :meth:`graph` and give the class a unique ``name``. The graph
     is built once per run; it must be deterministic (no randomness here: the
     random parts of a pile live in the transfer and crack rules).
+
+    A scene builds the lattice as ``cls(width=scene.width,
+    height=scene.height, **scene.lattice_params)``; a lattice without a width
+    and height sets ``scene_parameters = ()`` (or overrides ``from_scene``).
+    Set ``conserves_level_totals = False`` if load does not pass from every
+    level to the next one entire (the conformance check then only checks that
+    stresses are non-negative).
     """
 
     name: ClassVar[str]
+    interface: ClassVar[str] = "lattice"
+    params_field: ClassVar[str] = "lattice_params"
+    scene_parameters: ClassVar[tuple[str, ...]] = ("width", "height")
+    #: Every level (row) carries the total piston force, as long as shares sum to one.
+    conserves_level_totals: ClassVar[bool] = True
 
     @abstractmethod
     def graph(self) -> LatticeGraph:

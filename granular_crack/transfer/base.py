@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from granular_crack.lattice.base import LatticeGraph
+from granular_crack.parameters import Configurable
 
 FloatArray = NDArray[np.float64]
 
@@ -35,10 +36,16 @@ def stick_breaking(variates: FloatArray, n_children: int) -> FloatArray:
     return shares
 
 
-class TransferRule(ABC):
-    """Base class of stress-transfer rules. Override :meth:`sample`."""
+class TransferRule(Configurable, ABC):
+    """Base class of stress-transfer rules. Override :meth:`sample`.
+
+    A scene builds the rule as ``cls(**scene.transfer_params)`` (set
+    ``scene_parameters`` to take scene fields such as ``("beta",)``).
+    """
 
     name: ClassVar[str]
+    interface: ClassVar[str] = "transfer rule"
+    params_field: ClassVar[str] = "transfer_params"
 
     @abstractmethod
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:

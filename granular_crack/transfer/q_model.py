@@ -8,19 +8,35 @@ offer other laws without touching the rule.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import attrs
 import numpy as np
 
+from granular_crack.parameters import Configurable, construct
 from granular_crack.transfer.base import FloatArray, TransferRule
 from granular_crack.validation import in_interval
 
+if TYPE_CHECKING:
+    from typing import Self
 
-class QDistribution(ABC):
-    """Base class of q distributions on [0, 1]. Override :meth:`sample`."""
+    from granular_crack.registry import Registry
+    from granular_crack.scene import Scene
+
+
+class QDistribution(Configurable, ABC):
+    """Base class of q distributions on [0, 1]. Override :meth:`sample`.
+
+    ``sample`` is called with large ``n`` (the engine draws in blocks of
+    :data:`granular_crack.engine.stream.BLOCK`), so a vectorised NumPy
+    implementation is as fast as a compiled one. A scene builds the law as
+    ``cls(**scene.q_params)``; set ``scene_parameters = ("beta",)`` to take
+    the scene's ``beta`` as well.
+    """
 
     name: ClassVar[str]
+    interface: ClassVar[str] = "q distribution"
+    params_field: ClassVar[str] = "q_params"
 
     @abstractmethod
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
@@ -35,6 +51,7 @@ class UniformQ(QDistribution):
     """
 
     name = "uniform"
+    scene_parameters = ("beta",)
 
     beta: float = attrs.field(validator=in_interval("beta", 0.0, 1.0))
 
@@ -50,6 +67,14 @@ class QModel(TransferRule):
     name = "q-model"
 
     distribution: QDistribution
+
+    @classmethod
+    def from_scene(cls, scene: Scene, registry: Registry) -> Self:
+        """The q-model with the q distribution ``scene.q_distribution`` (and ``scene.q_params``)."""
+        law = registry.get("q_distribution", scene.q_distribution)
+        return construct(
+            cls, scene, {**scene.transfer_params, "distribution": law.from_scene(scene, registry)}
+        )
 
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
         return self.distribution.sample(rng, n)

@@ -1,0 +1,67 @@
+"""Recorders: named observables computed from a finished run.
+
+A recorder is the fifth extension point: it turns a
+:class:`~granular_crack.Result` into a mapping of names to arrays or
+numbers (what an output file or an analysis keeps). Built-ins: ``summary``,
+``avalanches`` and ``crack-map``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import attrs
+
+from granular_crack.parameters import Configurable
+
+if TYPE_CHECKING:
+    from granular_crack.result import Result
+
+
+class Recorder(Configurable, ABC):
+    """Base class of recorders. Override :meth:`record` and give the class a unique ``name``."""
+
+    name: ClassVar[str]
+    interface: ClassVar[str] = "recorder"
+
+    @abstractmethod
+    def record(self, result: Result) -> dict[str, Any]:
+        """Observables of ``result``: names to ``numpy`` arrays or scalars."""
+
+
+@attrs.frozen
+class SummaryRecorder(Recorder):
+    """The headline numbers of :meth:`Result.summary`."""
+
+    name = "summary"
+
+    def record(self, result: Result) -> dict[str, Any]:
+        return dict(result.summary())
+
+
+@attrs.frozen
+class AvalancheRecorder(Recorder):
+    """The per-avalanche columns: ``force``, ``force_after``, ``sizes``, ``sweeps``, ``cracked_fraction``."""
+
+    name = "avalanches"
+
+    def record(self, result: Result) -> dict[str, Any]:
+        return {
+            "force": result.force,
+            "force_after": result.force_after,
+            "sizes": result.sizes,
+            "sweeps": result.sweeps,
+            "cracked_fraction": result.cracked_fraction,
+            "trigger": result.trigger,
+        }
+
+
+@attrs.frozen
+class CrackMapRecorder(Recorder):
+    """The crack map: the avalanche that cracked each grain (0 if intact), lattice shape."""
+
+    name = "crack-map"
+
+    def record(self, result: Result) -> dict[str, Any]:
+        return {"crack_time": result.crack_time}
