@@ -1,0 +1,125 @@
+"""Run files: one HDF5 file per run, self-describing, written atomically.
+
+Layout (format ``granular-crack-run``, version 1; plain datasets and
+attributes only, nothing pickled):
+
+- root attributes: ``format``, ``format_version``, ``version`` (package
+  version that made the run), ``seed``, ``backend``, ``stop_reason``,
+  ``wall_time`` (s), ``n_avalanches``, ``scene_toml`` (the scene as a scene
+  file: the run can be repeated from this text alone);
+- group ``avalanches``: one dataset per column, length ``T``: ``force``,
+  ``force_after``, ``cracked_fraction`` (float64), ``sizes``, ``sweeps``,
+  ``trigger`` (int64); avalanche ``t`` is row ``t - 1``;
+- dataset ``crack_time``: int64, the lattice shape (``(H, W)``), the
+  avalanche that cracked each grain, 0 if intact.
+
+The file is written under a temporary name in the same folder and renamed
+onto the final name (``os.replace``) only once complete, so an interrupted
+write never leaves a half file under the final name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from granular_crack.result import Result
+from granular_crack.scenefile import scene_from_toml, scene_to_toml
+
+FORMAT = "granular-crack-run"
+FORMAT_VERSION = 1
+
+#: The per-avalanche columns: name -> dtype.
+COLUMNS: dict[str, type] = {
+    "force": np.float64,
+    "force_after": np.float64,
+    "sizes": np.int64,
+    "sweeps": np.int64,
+    "cracked_fraction": np.float64,
+    "trigger": np.int64,
+}
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; on success rename it onto ``path``.
+
+    On any error the temporary file is removed and ``path`` is left as it was.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def save(result: Result, path: str | Path, *, compression: str | None = "gzip") -> Path:
+    """Write ``result`` to an HDF5 run file at ``path`` (atomically); return the path."""
+    import h5py
+
+    path = Path(path)
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
+        h5.attrs["format"] = FORMAT
+        h5.attrs["format_version"] = FORMAT_VERSION
+        h5.attrs["version"] = result.version
+        h5.attrs["seed"] = result.seed
+        h5.attrs["backend"] = result.backend
+        h5.attrs["stop_reason"] = result.stop_reason
+        h5.attrs["wall_time"] = float(result.wall_time)
+        h5.attrs["n_avalanches"] = result.n_avalanches
+        h5.attrs["scene_toml"] = scene_to_toml(result.scene)
+        group = h5.create_group("avalanches")
+        for name, dtype in COLUMNS.items():
+            data = np.asarray(getattr(result, name), dtype=dtype)
+            group.create_dataset(name, data=data, compression=compression if data.size else None)
+        h5.create_dataset(
+            "crack_time", data=np.asarray(result.crack_time, dtype=np.int64), compression=compression
+        )
+    return path
+
+
+def _text(value: object) -> str:
+    return value.decode("utf-8") if isinstance(value, bytes) else str(value)
+
+
+def load(path: str | Path) -> Result:
+    """Read a run file written by :func:`save` back into the same :class:`Result`."""
+    import h5py
+
+    path = Path(path)
+    with h5py.File(path, "r") as h5:
+        fmt = _text(h5.attrs.get("format", ""))
+        if fmt != FORMAT:
+            raise ValueError(f"{path}: not a granular-crack run file (format={fmt!r}, expected {FORMAT!r})")
+        version = int(h5.attrs["format_version"])
+        if version > FORMAT_VERSION:
+            raise ValueError(
+                f"{path}: run-file format_version={version} is newer than this package reads "
+                f"(<= {FORMAT_VERSION}); upgrade granular-crack"
+            )
+        scene = scene_from_toml(_text(h5.attrs["scene_toml"]), source=f"{path}:scene_toml")
+        columns = {
+            name: np.asarray(h5["avalanches"][name][()], dtype=dtype) for name, dtype in COLUMNS.items()
+        }
+        crack_time = np.asarray(h5["crack_time"][()], dtype=np.int64)
+        return Result(
+            scene=scene,
+            backend=_text(h5.attrs["backend"]),
+            crack_time=crack_time,
+            stop_reason=_text(h5.attrs["stop_reason"]),
+            wall_time=float(h5.attrs["wall_time"]),
+            version=_text(h5.attrs["version"]),
+            **columns,
+        )
