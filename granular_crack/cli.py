@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import shutil
 import sys
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import click
 
@@ -17,6 +21,7 @@ def main() -> None:
 
 
 @main.command()
+@click.argument("scene_file", required=False, type=click.Path(dir_okay=False, path_type=str))
 @click.option("--width", default=200, show_default=True, help="Grains per row L (>= 3).")
 @click.option("--height", default=200, show_default=True, help="Rows H (>= 1).")
 @click.option("--alpha", default=0.9, show_default=True, help="Ductility, in [0, 1].")
@@ -29,8 +34,14 @@ def main() -> None:
 @click.option("--threshold", default=1.0, show_default=True, help="Crack threshold w_thr.")
 @click.option("--backend", default="numba", show_default=True,
               type=click.Choice(["numba", "reference"]))
+@click.option("--out", "out", default=None, type=click.Path(dir_okay=False, path_type=str),
+              help="Write the run to this HDF5 file (written atomically).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@click.pass_context
 def run(
+    ctx: click.Context,
+    scene_file: str | None,
     width: int,
     height: int,
     alpha: float,
@@ -40,33 +51,142 @@ def run(
     max_cracked_fraction: float | None,
     threshold: float,
     backend: str,
+    out: str | None,
+    quiet: bool,
     as_json: bool,
 ) -> None:
-    """Run one scene (by default the paper's 200 x 200, alpha 0.9, beta 0.25) and summarise it."""
-    from granular_crack import Scene, simulate
+    """Run one scene and summarise it.
 
+    Without SCENE_FILE the scene is the paper's 200 x 200, alpha 0.9, beta
+    0.25 (the flag defaults). With SCENE_FILE (TOML, see docs/scenes.md)
+    the file gives the scene and only the flags given on the command line
+    override it. A progress bar is drawn on stderr when it is a terminal.
+    """
+    import attrs
+
+    from granular_crack import simulate
+    from granular_crack.scene import Scene
+    from granular_crack.scenefile import load_scene
+
+    values = {
+        "width": width, "height": height, "alpha": alpha, "beta": beta, "seed": seed,
+        "threshold": threshold, "max_avalanches": max_avalanches or None,
+        "max_cracked_fraction": max_cracked_fraction, "backend": backend,
+    }  # fmt: skip
     try:
-        scene = Scene(
-            width=width, height=height, alpha=alpha, beta=beta, seed=seed, threshold=threshold,
-            max_avalanches=max_avalanches or None, max_cracked_fraction=max_cracked_fraction,
-            backend=backend,
-        )  # fmt: skip
+        if scene_file is None:
+            scene = Scene(**values)
+        else:
+            given = {
+                key: value
+                for key, value in values.items()
+                if ctx.get_parameter_source(key) is not click.core.ParameterSource.DEFAULT
+            }
+            scene = attrs.evolve(load_scene(scene_file), **given)
     except ValueError as err:
         raise click.UsageError(str(err)) from None
-    result = simulate(scene)
+    if out is not None:
+        _check_writable(out)
+    with _progress_bar(enabled=not quiet and sys.stderr.isatty()) as progress:
+        try:
+            result = simulate(scene, progress=progress)
+        except ValueError as err:  # a component rejects its parameters
+            raise click.UsageError(str(err)) from None
+    if out is not None:
+        from granular_crack.io import save
+
+        save(result, out)
     summary = result.summary()
-    summary["seed"] = seed
-    summary["backend"] = backend
+    summary["seed"] = scene.seed
+    summary["backend"] = result.backend
+    if out is not None:
+        summary["out"] = out
     if as_json:
         click.echo(json.dumps(summary))
         return
     lo, hi = summary["mean_force_window"]  # type: ignore[misc]
-    click.echo(f"scene        : {width} x {height}, alpha={alpha}, beta={beta}, seed={seed}, backend={backend}")
+    click.echo(
+        f"scene        : {scene.width} x {scene.height}, alpha={scene.alpha}, beta={scene.beta}, "
+        f"seed={scene.seed}, backend={result.backend}"
+    )
     click.echo(f"avalanches   : {summary['avalanches']}")
     click.echo(f"cracked nu   : {summary['cracked_fraction']:.4f}")
     click.echo(f"mean force   : {summary['mean_force']:.4f} (avalanches {lo}..{hi})")
     click.echo(f"stop reason  : {summary['stop_reason']}")
     click.echo(f"wall time    : {summary['wall_time']:.2f} s")
+    if out is not None:
+        click.echo(f"written      : {out}")
+
+
+def _check_writable(out: str) -> None:
+    """Fail before the run, not after it, when the output folder is missing."""
+    import os
+
+    folder = os.path.dirname(out) or "."
+    if not os.path.isdir(folder):
+        raise click.UsageError(f"--out {out!r}: the folder {folder!r} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise click.UsageError(f"--out {out!r}: the folder {folder!r} is not writable")
+
+
+@contextlib.contextmanager
+def _progress_bar(enabled: bool) -> Iterator[Callable[[Any], None] | None]:
+    """A tqdm bar on stderr fed by the engine's progress reports, or None when disabled."""
+    if not enabled:
+        yield None
+        return
+    from tqdm import tqdm
+
+    bar: Any = None
+
+    def update(p: Any) -> None:
+        nonlocal bar
+        if bar is None:
+            # A terminal that reports no size (0 x 0, e.g. a bare pty) would hide the bar.
+            size = shutil.get_terminal_size((100, 20))
+            bar = tqdm(
+                total=p.max_avalanches, unit="aval", file=sys.stderr, leave=True,
+                ncols=size.columns or 100, nrows=max(size.lines, 20),
+            )  # fmt: skip
+        bar.n = p.avalanches
+        bar.set_postfix_str(f"nu={p.cracked_fraction:.3f}", refresh=False)
+        bar.refresh()
+
+    try:
+        yield update
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+@main.group()
+def scene() -> None:
+    """Scene files (TOML): check them, print them."""
+
+
+@scene.command("check")
+@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=str))
+@click.option("--print", "show", is_flag=True, help="Print each scene in full (every field).")
+def scene_check(files: tuple[str, ...], show: bool) -> None:
+    """Validate scene FILES without running them: keys, types, ranges and component names."""
+    from granular_crack.components import build
+    from granular_crack.scenefile import load_scene, scene_to_toml
+
+    failed = 0
+    for path in files:
+        try:
+            s = load_scene(path)
+            build(s)
+        except ValueError as err:
+            failed += 1
+            message = str(err)
+            click.echo(message if message.startswith(path) else f"{path}: {message}", err=True)
+            continue
+        click.echo(f"{path}: ok ({s.width} x {s.height}, alpha={s.alpha}, beta={s.beta}, seed={s.seed})")
+        if show:
+            click.echo(scene_to_toml(s))
+    if failed:
+        raise SystemExit(1)
 
 
 if __name__ == "__main__":  # pragma: no cover

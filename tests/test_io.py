@@ -52,7 +52,9 @@ def test_an_empty_run_round_trips(tmp_path: Path) -> None:
     assert np.array_equal(back.crack_time, r.crack_time)
 
 
-def test_failed_write_leaves_no_file(result: gc.Result, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_failed_write_leaves_no_file(
+    result: gc.Result, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     target = tmp_path / "run.h5"
     target.write_bytes(b"old")
 

@@ -44,7 +44,12 @@ def test_integers_are_accepted_for_floats() -> None:
     ("text", "key", "line", "words"),
     [
         (BASE + "colour = 3\n", "colour", 5, ["unknown key 'colour'", "width"]),
-        ("width = 20\n# comment\nheight = 10\nalpha = 0.9\nbeta = 1.5\n", "beta", 5, ["beta=1.5", "[0.0, 1.0]"]),
+        (
+            "width = 20\n# comment\nheight = 10\nalpha = 0.9\nbeta = 1.5\n",
+            "beta",
+            5,
+            ["beta=1.5", "[0.0, 1.0]"],
+        ),
         (BASE.replace("alpha = 0.9", 'alpha = "high"'), "alpha", 3, ["alpha", "number", "string"]),
         (BASE.replace("width = 20", "width = 2.5"), "width", 1, ["width", "integer", "float"]),
         (BASE.replace("width = 20", "width = true"), "width", 1, ["width", "integer", "boolean"]),

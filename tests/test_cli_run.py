@@ -1,0 +1,142 @@
+"""`granular-crack run FILE --out`, flag overrides, progress bar, `scene check`."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+from click.testing import CliRunner
+
+import granular_crack as gc
+from granular_crack.cli import main
+
+SCENE = """# a small scene
+width = 30
+height = 20
+alpha = 0.8
+beta = 0.3
+seed = 4
+max_avalanches = 70
+"""
+
+
+def write(tmp_path: Path, text: str = SCENE, name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_run_file_writes_the_run(tmp_path: Path) -> None:
+    scene_file = write(tmp_path)
+    out = tmp_path / "run.h5"
+    res = CliRunner().invoke(main, ["run", str(scene_file), "--out", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output.strip().splitlines()[-1])
+    assert summary["out"] == str(out)
+    back = gc.load(out)
+    direct = gc.simulate(gc.Scene(width=30, height=20, alpha=0.8, beta=0.3, seed=4, max_avalanches=70))
+    assert back.scene == direct.scene
+    assert np.array_equal(back.crack_time, direct.crack_time)
+    assert summary["avalanches"] == direct.n_avalanches
+
+
+def test_flags_given_override_the_file_and_only_those(tmp_path: Path) -> None:
+    scene_file = write(tmp_path)
+    out = tmp_path / "run.h5"
+    res = CliRunner().invoke(
+        main, ["run", str(scene_file), "--beta", "0.5", "--avalanches", "0", "--out", str(out), "--quiet"]
+    )
+    assert res.exit_code == 0, res.output
+    s = gc.load(out).scene
+    assert s.beta == 0.5 and s.max_avalanches is None
+    assert (s.width, s.height, s.alpha, s.seed) == (30, 20, 0.8, 4)  # from the file, not the flag defaults
+
+
+def test_bad_scene_file_is_an_error_and_writes_nothing(tmp_path: Path) -> None:
+    scene_file = write(tmp_path, SCENE + "colour = 1\n")
+    out = tmp_path / "run.h5"
+    res = CliRunner().invoke(main, ["run", str(scene_file), "--out", str(out)])
+    assert res.exit_code == 2
+    assert "colour" in res.output and ":8:" in res.output
+    assert not out.exists()
+
+
+def test_bad_override_is_an_error(tmp_path: Path) -> None:
+    res = CliRunner().invoke(main, ["run", str(write(tmp_path)), "--alpha", "2"])
+    assert res.exit_code == 2 and "alpha=2.0" in res.output
+
+
+def test_missing_output_folder_fails_before_the_run(tmp_path: Path) -> None:
+    res = CliRunner().invoke(main, ["run", str(write(tmp_path)), "--out", str(tmp_path / "no" / "r.h5")])
+    assert res.exit_code == 2 and "does not exist" in res.output
+
+
+def test_no_progress_bar_when_not_a_terminal(tmp_path: Path) -> None:
+    res = CliRunner().invoke(main, ["run", str(write(tmp_path))])
+    assert res.exit_code == 0
+    assert "aval/s" not in res.output and "nu=" not in res.output
+
+
+def test_progress_bar_on_a_terminal(tmp_path: Path) -> None:
+    """Run the command under a pseudo-terminal: the bar appears, and --quiet removes it."""
+    import pty
+
+    def under_pty(*extra: str) -> str:
+        scene = write(tmp_path, SCENE.replace("max_avalanches = 70", "max_avalanches = 300")
+                      .replace("width = 30", "width = 80").replace("height = 20", "height = 80"))  # fmt: skip
+        leader, follower = pty.openpty()
+        chunks: list[bytes] = []
+
+        def drain() -> None:  # read as it comes, so a full pty buffer never blocks the child
+            while True:
+                try:
+                    data = os.read(leader, 65536)
+                except OSError:
+                    return
+                if not data:
+                    return
+                chunks.append(data)
+
+        reader = threading.Thread(target=drain, daemon=True)
+        reader.start()
+        code = "from granular_crack.cli import main; main()"
+        proc = subprocess.run(
+            [sys.executable, "-c", code, "run", str(scene), *extra],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=follower, timeout=120,
+            env={**os.environ, "COLUMNS": "100"},
+        )  # fmt: skip
+        os.close(follower)
+        reader.join(timeout=10)
+        os.close(leader)
+        assert proc.returncode == 0
+        return b"".join(chunks).decode(errors="replace")
+
+    shown = under_pty()
+    assert "300/300" in shown and "nu=" in shown
+    assert "nu=" not in under_pty("--quiet")
+
+
+def test_scene_check_accepts_and_rejects(tmp_path: Path) -> None:
+    good = write(tmp_path)
+    bad = write(tmp_path, SCENE.replace("beta = 0.3", "beta = -1"), "bad.toml")
+    unknown = write(tmp_path, SCENE + 'lattice = "hexagonal"\n', "unknown.toml")
+    res = CliRunner().invoke(main, ["scene", "check", str(good)])
+    assert res.exit_code == 0 and "ok" in res.output
+    res = CliRunner().invoke(main, ["scene", "check", str(good), str(bad), str(unknown)])
+    assert res.exit_code == 1
+    assert f"{bad}:5: beta=-1.0 is not allowed" in res.output
+    assert "hexagonal" in res.output
+
+
+def test_scene_check_print_is_a_valid_scene_file(tmp_path: Path) -> None:
+    res = CliRunner().invoke(main, ["scene", "check", "--print", str(write(tmp_path))])
+    assert res.exit_code == 0
+    text = res.output.split("\n", 1)[1]
+    assert gc.Scene(width=30, height=20, alpha=0.8, beta=0.3, seed=4, max_avalanches=70) == (
+        __import__("granular_crack.scenefile").scenefile.scene_from_toml(text)
+    )
