@@ -11,10 +11,12 @@ from numpy.typing import NDArray
 from granular_crack._version import __version__
 from granular_crack.components import Components, build
 from granular_crack.engine import numba_backend, reference
+from granular_crack.engine.memory import check_memory
 from granular_crack.engine.progress import ProgressCallback, watch
 from granular_crack.engine.state import PileState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits
+from granular_crack.registry import Registry
 from granular_crack.result import Result
 from granular_crack.scene import BACKENDS, Scene
 
@@ -48,6 +50,7 @@ def initial_state(scene: Scene, components: Components) -> tuple[PileState, Vari
     Random numbers come from ``numpy.random.default_rng(scene.seed)`` in a
     fixed order: initial shares, then thresholds, then the variate stream.
     """
+    check_memory(scene)
     rng = np.random.default_rng(scene.seed)
     graph = components.lattice.graph()
     share = components.transfer.initial_shares(graph, rng)
@@ -71,7 +74,13 @@ def initial_state(scene: Scene, components: Components) -> tuple[PileState, Vari
     return state, VariateStream(components.transfer, rng)
 
 
-def simulate(scene: Scene, backend: str | None = None, progress: ProgressCallback | None = None) -> Result:
+def simulate(
+    scene: Scene,
+    backend: str | None = None,
+    progress: ProgressCallback | None = None,
+    *,
+    registry: Registry | None = None,
+) -> Result:
     """Run ``scene`` avalanche by avalanche until its stop rule fires.
 
     Args:
@@ -86,12 +95,14 @@ def simulate(scene: Scene, backend: str | None = None, progress: ProgressCallbac
             at the start, a few times a second from a watcher thread while the
             run goes on, and once at the end (``done=True``). It only reads
             the pile: the result is the same with or without it.
+        registry: where component names are looked up (default: the
+            process-wide :func:`granular_crack.registry.get_registry`).
     """
     backend = scene.backend if backend is None else backend
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r} is not allowed: backend must be one of {', '.join(BACKENDS)}")
     start = time.perf_counter()
-    components = build(scene)
+    components = build(scene, registry)
     if backend == "numba":
         why = compiled_support(components)
         if why:
@@ -130,11 +141,11 @@ def simulate(scene: Scene, backend: str | None = None, progress: ProgressCallbac
     )
 
 
-def stress_field(scene: Scene) -> NDArray[np.float64]:
+def stress_field(scene: Scene, *, registry: Registry | None = None) -> NDArray[np.float64]:
     """Stress under ``f_k = 1`` before any crack, ``ndarray(float64, lattice shape)``.
 
     The same initial shares as ``simulate(scene)`` uses.
     """
-    components = build(scene)
+    components = build(scene, registry)
     state, _ = initial_state(scene, components)
     return reference.stress_field(state.graph, state.f, state.share).reshape(state.graph.shape)
