@@ -61,13 +61,26 @@ class LevelPlan:
         return stress
 
 
-def run(state: PileState, stream: VariateStream, crack, loading, limits: Limits) -> Trace:  # type: ignore[no-untyped-def]
-    """Run avalanches until a stop rule fires; return the per-avalanche trace."""
+def run(  # type: ignore[no-untyped-def]
+    state: PileState,
+    stream: VariateStream,
+    crack,
+    loading,
+    limits: Limits,
+    *,
+    start: int = 0,
+    trace: Trace | None = None,
+) -> Trace:
+    """Run avalanches until a stop rule fires; return the per-avalanche trace.
+
+    ``start`` avalanches are already done (their rows in ``trace``, which a
+    resumed run passes in); numbering goes on from ``start + 1``.
+    """
     plan = LevelPlan(state.graph)
     n = state.graph.n_grains
-    trace = Trace.empty(limits.capacity(n))
+    trace = Trace.empty(limits.capacity(n)) if trace is None else trace
     state.stress = plan.propagate(state.f, state.share)
-    t = 0
+    t = start
     while True:
         reason = limits.reason(t, int(state.cracked.sum()), n)
         if reason:

@@ -1,0 +1,219 @@
+"""Checkpoints: a long run saved every so often and resumed, bit for bit.
+
+A checkpoint holds everything the rest of a run depends on: the scene (as
+scene-file text), the avalanches done so far, the pile (``f``, shares,
+thresholds, cracked grains, crack times), and the random state: the
+generator's state and the variates drawn but not yet consumed. The stress
+field is not stored: it is recomputed on resume, and every backend's field
+equals a full recomputation bit for bit, so a resumed run continues exactly
+where the killed one was.
+
+Checkpoints are HDF5 files of plain datasets and attributes (nothing
+pickled), written atomically, so a process killed at any moment leaves
+either the previous checkpoint or the new one, never half of one.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from granular_crack._version import __version__
+from granular_crack.components import Components, build
+from granular_crack.engine.trace import Limits, Trace
+from granular_crack.scene import Scene
+
+FORMAT = "granular-crack-checkpoint"
+FORMAT_VERSION = 1
+_STATE = ("f", "share", "thresholds", "cracked", "crack_time")
+_TRACE = ("force", "force_after", "sizes", "sweeps", "cracked_fraction", "trigger")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be resumed: names the file and why."""
+
+
+class Checkpointed:
+    """A run of ``scene`` that advances in chunks of avalanches and can be saved between them.
+
+    Args:
+        scene: what to run.
+        backend: ``"numba"`` or ``"reference"``; must be able to run the scene's components.
+    """
+
+    def __init__(self, scene: Scene, backend: str | None = None) -> None:
+        from granular_crack.engine import _BACKENDS, initial_state
+
+        self.scene = scene
+        self.backend = scene.backend if backend is None else backend
+        self._run = _BACKENDS[self.backend]
+        self.components: Components = build(scene)
+        self.state, self.stream = initial_state(scene, self.components)
+        self.limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
+        self.trace = Trace.empty(self.limits.capacity(self.state.graph.n_grains))
+        self.t = 0
+        self.stop_reason = ""
+        self.elapsed = 0.0
+
+    @property
+    def done(self) -> bool:
+        return bool(self.stop_reason)
+
+    def advance(self, avalanches: int) -> None:
+        """Run at most ``avalanches`` more avalanches (or to the stop rule)."""
+        start = time.perf_counter()
+        until = self.t + avalanches
+        if self.scene.max_avalanches is not None:
+            until = min(until, self.scene.max_avalanches)
+        chunk = Limits(until, self.scene.max_cracked_fraction)
+        out = self._run(
+            self.state, self.stream, self.components.crack, self.components.loading, chunk,
+            start=self.t, trace=self.trace,
+        )  # fmt: skip
+        self.t = out.force.shape[0]
+        reached_chunk_end = out.stop_reason == "max_avalanches" and (
+            self.scene.max_avalanches is None or self.t < self.scene.max_avalanches
+        )
+        self.stop_reason = "" if reached_chunk_end else out.stop_reason
+        self.elapsed += time.perf_counter() - start
+
+    def result(self):  # type: ignore[no-untyped-def]
+        """The finished run as a :class:`~granular_crack.result.Result`."""
+        from granular_crack.result import Result
+
+        trace = self.trace.finish(self.t, self.stop_reason)
+        return Result(
+            scene=self.scene,
+            backend=self.backend,
+            force=trace.force,
+            force_after=trace.force_after,
+            sizes=trace.sizes,
+            sweeps=trace.sweeps,
+            cracked_fraction=trace.cracked_fraction,
+            trigger=trace.trigger,
+            crack_time=self.state.crack_time.reshape(self.state.graph.shape),
+            stop_reason=trace.stop_reason,
+            wall_time=self.elapsed,
+            version=__version__,
+        )
+
+    # --- saving and restoring ---------------------------------------------------
+
+    def save(self, path: str | Path) -> Path:
+        """Write a checkpoint of the run so far, atomically."""
+        import h5py
+
+        from granular_crack.io import atomic_path
+        from granular_crack.scenefile import scene_to_toml
+
+        path = Path(path)
+        with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
+            h5.attrs["format"] = FORMAT
+            h5.attrs["format_version"] = FORMAT_VERSION
+            h5.attrs["version"] = __version__
+            h5.attrs["scene_toml"] = scene_to_toml(self.scene)
+            h5.attrs["backend"] = self.backend
+            h5.attrs["avalanches"] = self.t
+            h5.attrs["stop_reason"] = self.stop_reason
+            h5.attrs["elapsed"] = self.elapsed
+            h5.attrs["rng_state"] = json.dumps(self.stream.rng.bit_generator.state)
+            for name in _STATE:
+                h5.create_dataset(f"state/{name}", data=getattr(self.state, name))
+            h5.create_dataset("state/variates", data=self.stream.buffer[self.stream.pos :])
+            for name in _TRACE:
+                h5.create_dataset(f"trace/{name}", data=getattr(self.trace, name)[: self.t])
+        return path
+
+    @classmethod
+    def restore(cls, path: str | Path, scene: Scene, backend: str | None = None) -> Checkpointed:
+        """Resume ``scene`` from the checkpoint at ``path``; it must be a checkpoint of that scene."""
+        import h5py
+
+        from granular_crack.scenefile import scene_to_toml
+
+        path = Path(path)
+        run = cls(scene, backend)
+        try:
+            h5 = h5py.File(path, "r")
+        except OSError as exc:
+            raise CheckpointError(f"{path}: unreadable checkpoint (truncated or damaged?): {exc}") from None
+        with h5:
+            fmt = h5.attrs.get("format", "")
+            if fmt != FORMAT:
+                raise CheckpointError(f"{path}: not a granular-crack checkpoint (format={fmt!r})")
+            version = int(h5.attrs["format_version"])
+            if version > FORMAT_VERSION:
+                raise CheckpointError(
+                    f"{path}: checkpoint format_version={version} is newer than this package reads "
+                    f"(<= {FORMAT_VERSION}); written by granular-crack {h5.attrs['version']}, "
+                    f"this is {__version__}"
+                )
+            if h5.attrs["scene_toml"] != scene_to_toml(scene):
+                raise CheckpointError(
+                    f"{path}: the checkpoint belongs to another scene; remove it to start afresh"
+                )
+            try:
+                for name in _STATE:
+                    getattr(run.state, name)[...] = h5[f"state/{name}"][()]
+                t = int(h5.attrs["avalanches"])
+                for name in _TRACE:
+                    getattr(run.trace, name)[:t] = h5[f"trace/{name}"][()]
+                variates = np.asarray(h5["state/variates"][()], dtype=np.float64)
+                rng_state = json.loads(h5.attrs["rng_state"])
+                stop_reason = str(h5.attrs["stop_reason"])
+                elapsed = float(h5.attrs["elapsed"])
+            except (KeyError, ValueError, TypeError, OSError) as exc:
+                raise CheckpointError(f"{path}: damaged checkpoint: {exc}") from None
+        run.t = t
+        run.stop_reason = stop_reason
+        run.elapsed = elapsed
+        run.stream.rng.bit_generator.state = rng_state
+        run.stream.buffer = variates
+        run.stream.pos = 0
+        return run
+
+
+def run_with_checkpoints(
+    scene: Scene,
+    checkpoint: str | Path,
+    *,
+    every_avalanches: int | None = None,
+    every_seconds: float | None = None,
+    backend: str | None = None,
+    chunk: int = 100,
+    on_chunk: Callable[[Checkpointed], None] | None = None,
+):  # type: ignore[no-untyped-def]
+    """Run ``scene`` to its stop rule, saving ``checkpoint`` as it goes; resume if it exists.
+
+    Args:
+        every_avalanches: save after this many avalanches since the last save.
+        every_seconds: save once this many seconds have passed since the last save.
+        chunk: avalanches per kernel call when saving by time.
+        on_chunk: called after every chunk (for progress reports).
+
+    Returns the :class:`~granular_crack.result.Result`, identical, array for
+    array, to an uninterrupted ``simulate(scene)``. The checkpoint is left in
+    place; remove it once the result is safely written.
+    """
+    if every_avalanches is not None and every_avalanches < 1:
+        raise ValueError(f"every_avalanches={every_avalanches!r} is not allowed: it must be >= 1")
+    if every_seconds is not None and not every_seconds > 0:
+        raise ValueError(f"every_seconds={every_seconds!r} is not allowed: it must be > 0")
+    path = Path(checkpoint)
+    run = Checkpointed.restore(path, scene, backend) if path.exists() else Checkpointed(scene, backend)
+    step = every_avalanches if every_avalanches is not None else chunk
+    last_save_t, last_save_clock = run.t, time.monotonic()
+    while not run.done:
+        run.advance(step)
+        if on_chunk:
+            on_chunk(run)
+        due = every_avalanches is not None and run.t - last_save_t >= every_avalanches
+        due |= every_seconds is not None and time.monotonic() - last_save_clock >= every_seconds
+        if due and not run.done:
+            run.save(path)
+            last_save_t, last_save_clock = run.t, time.monotonic()
+    return run.result()
