@@ -1,15 +1,26 @@
-"""The compiled backend: the run loop in a numba kernel, refilled with variates from Python."""
+"""The compiled backend: the run loop in a numba kernel, refilled with variates from Python.
+
+Two kernels run the same avalanches bit for bit: ``incremental`` (the
+default) recomputes after each sweep only the grains whose inputs changed
+and keeps a max structure for the loading step; ``full`` recomputes and
+scans the whole field every sweep (the straightforward baseline, kept for
+benchmarks and as a second oracle).
+"""
 
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
-from granular_crack._kernels import full
+from granular_crack._kernels import full, incremental
 from granular_crack.crack.base import CrackRule
 from granular_crack.engine.state import PileState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import STOP_REASONS, Limits, Trace
+from granular_crack.lattice.base import LatticeGraph
 from granular_crack.loading.base import LoadingProtocol
+
+KERNELS = ("incremental", "full")
 
 
 def supports(crack: CrackRule, loading: LoadingProtocol) -> str:
@@ -21,17 +32,52 @@ def supports(crack: CrackRule, loading: LoadingProtocol) -> str:
     return ""
 
 
+def initial_field(graph: LatticeGraph, f: NDArray[np.float64], share: NDArray[np.float64],
+                  stress: NDArray[np.float64]) -> None:  # fmt: skip
+    """Fill ``stress`` with the field of ``f`` and ``share`` (the start of a run)."""
+    full.propagate(graph.parent_ptr, graph.parent_idx, graph.parent_edge, graph.column, f, share, stress)
+
+
+def top_grains(graph: LatticeGraph) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """``(top_ptr (L+1,), top_idx)``: the parentless grains of each column, CSR over columns."""
+    top = np.flatnonzero(np.diff(graph.parent_ptr) == 0)
+    cols = graph.column[top]
+    order = np.argsort(cols, kind="stable")
+    top_ptr = np.zeros(graph.n_columns + 1, dtype=np.int64)
+    np.add.at(top_ptr, cols + 1, 1)
+    return np.cumsum(top_ptr), np.ascontiguousarray(top[order], dtype=np.int64)
+
+
 def run(
     state: PileState,
     stream: VariateStream,
     crack: CrackRule,
     loading: LoadingProtocol,
     limits: Limits,
+    *,
+    check_every: int | None = None,
+    kernel: str = "incremental",
+    counters: dict[str, int] | None = None,
 ) -> Trace:
-    """Run avalanches in the compiled kernel until a stop rule fires."""
+    """Run avalanches in the compiled kernel until a stop rule fires.
+
+    Args:
+        check_every: with the incremental kernel, recompute the whole field
+            every this many sweeps and raise ``RuntimeError`` on any
+            difference from the incrementally kept one (a debug option).
+        kernel: ``"incremental"`` (default) or ``"full"``.
+        counters: if given, receives ``recomputed`` (grains recomputed,
+            initial field excluded) and ``sweeps``.
+    """
     why = supports(crack, loading)
     if why:
         raise ValueError(f"backend='numba' cannot run this scene: {why}; use backend='reference'")
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel={kernel!r} is not allowed: kernel must be one of {', '.join(KERNELS)}")
+    if check_every is not None and (not isinstance(check_every, int) or check_every < 1):
+        raise ValueError(f"check_every={check_every!r} is not allowed: check_every must be an integer >= 1")
+    if kernel == "full":
+        return _run_full(state, stream, crack, limits, counters)
     params = crack.kernel_parameters()
     assert params is not None
     alpha, tie_tol = params
@@ -39,7 +85,81 @@ def run(
     n = g.n_grains
     trace = Trace.empty(limits.capacity(n))
     max_av, max_frac = limits.kernel_args(n)
-    full.propagate(g.parent_ptr, g.parent_idx, g.parent_edge, g.column, state.f, state.share, state.stress)
+    initial_field(g, state.f, state.share, state.stress)
+    top_ptr, top_idx = top_grains(g)
+    nb, ns = incremental.n_blocks(n), incremental.n_supers(n)
+    bmax = np.zeros(nb, dtype=np.float64)
+    smax = np.zeros(ns, dtype=np.float64)
+    bstale = np.zeros(nb, dtype=np.uint8)
+    incremental.build_blocks(state.stress, state.thresholds, state.cracked, bmax, smax, bstale)
+    stale = np.empty(nb, dtype=np.int64)
+    sstale = np.zeros(ns, dtype=np.uint8)
+    n_seg = incremental.n_segments(n)
+    dirty = np.zeros(n, dtype=np.uint8)
+    seg_lo = np.full(n_seg, incremental.NO_GRAIN, dtype=np.int64)
+    seg_hi = np.full(n_seg, -1, dtype=np.int64)
+    bounds = np.array([incremental.NO_GRAIN, -1], dtype=np.int64)
+    candidates = np.empty(n, dtype=np.int64)
+    scratch = np.empty(n if check_every else 0, dtype=np.float64)
+    state_i = np.zeros(incremental.N_STATE_I, dtype=np.int64)
+    state_i[incremental.I_CRACKED] = int(state.cracked.sum())
+    state_f = np.zeros(incremental.N_STATE_F, dtype=np.float64)
+    stream.ensure(1)
+    while True:
+        state_i[incremental.I_POS] = stream.pos
+        code = incremental.run(
+            g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
+            top_ptr, top_idx,
+            state.f, state.share, state.stress, state.thresholds, state.cracked, state.crack_time,
+            alpha, tie_tol, max_av, max_frac, int(check_every or 0),
+            stream.buffer, state_i, state_f,
+            trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
+            trace.trigger,
+            candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
+        )  # fmt: skip
+        stream.pos = int(state_i[incremental.I_POS])
+        if code == incremental.NEED_VARIATES:
+            stream.ensure(int(state_i[incremental.I_NEED]))
+            continue
+        if code in (incremental.CHECK_STRESS, incremental.CHECK_BLOCK):
+            _check_failed(code, state_i, state_f)
+        break
+    state.scale = float(state_f[0])
+    if counters is not None:
+        counters["recomputed"] = int(state_i[incremental.I_RECOMPUTED])
+        counters["sweeps"] = int(state_i[incremental.I_ALL_SWEEPS])
+    return trace.finish(int(state_i[incremental.I_T]), STOP_REASONS[code])
+
+
+def _check_failed(code: int, state_i: NDArray[np.int64], state_f: NDArray[np.float64]) -> None:
+    t = int(state_i[incremental.I_T])
+    sweeps = int(state_i[incremental.I_ALL_SWEEPS])
+    bad = int(state_i[incremental.I_BAD])
+    kept, fresh = float(state_f[1]), float(state_f[2])
+    where = f"in avalanche {t}, after sweep {sweeps} of the run"
+    if code == incremental.CHECK_STRESS:
+        raise RuntimeError(
+            f"incremental stress field differs from a full recomputation {where}: grain {bad} "
+            f"has stress {kept!r} (kept) against {fresh!r} (recomputed)"
+        )
+    raise RuntimeError(
+        f"incremental max structure differs from the field {where}: block {bad} (grains "
+        f"{bad << incremental.BLOCK_SHIFT}..) keeps max ratio {kept!r} against {fresh!r} (rescanned)"
+    )
+
+
+def _run_full(
+    state: PileState, stream: VariateStream, crack: CrackRule, limits: Limits,
+    counters: dict[str, int] | None,
+) -> Trace:  # fmt: skip
+    params = crack.kernel_parameters()
+    assert params is not None
+    alpha, tie_tol = params
+    g = state.graph
+    n = g.n_grains
+    trace = Trace.empty(limits.capacity(n))
+    max_av, max_frac = limits.kernel_args(n)
+    initial_field(g, state.f, state.share, state.stress)
     state_i = np.zeros(full.N_STATE_I, dtype=np.int64)
     state_i[full.I_CRACKED] = int(state.cracked.sum())
     state_f = np.zeros(1, dtype=np.float64)
@@ -60,4 +180,9 @@ def run(
             break
         stream.ensure(int(state_i[full.I_NEED]))
     state.scale = float(state_f[0])
+    if counters is not None:
+        t = int(state_i[full.I_T])
+        sweeps = int(trace.sweeps[:t].sum())
+        counters["recomputed"] = sweeps * n
+        counters["sweeps"] = sweeps
     return trace.finish(int(state_i[full.I_T]), STOP_REASONS[code])

@@ -1,0 +1,393 @@
+"""Incremental kernels: after a sweep, recompute only the grains whose inputs changed.
+
+A sweep changes two kinds of input: ``f`` of each cracked grain's column
+(which loads that column's top grains) and the shares of each cracked
+grain's parents (which load those parents' children). Those grains are
+marked dirty and recomputed in grain (topological) order; a grain's children
+are marked only when its new value differs from its old one. Every grain is
+recomputed with exactly the expression of :func:`full.propagate`, from
+parents that are already up to date, so the field stays bit-identical to a
+full recomputation: the update stops where rounding has absorbed the change,
+a few random-walk widths around its source.
+
+Thresholds are checked only on recomputed intact grains whose stress went
+up (an unchanged or lower grain was below threshold in the previous sweep).
+The loading step reads the largest intact ``stress / threshold`` from a
+two-level max structure (blocks of ``2**BLOCK_SHIFT`` grains, superblocks of
+``2**SUPER_SHIFT`` blocks); blocks touched in an avalanche are marked stale
+and rescanned once, just before the next loading. Ties go to the lowest
+grain, as in the full kernel's ``r > peak`` scan.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from granular_crack._kernels.full import column_mean, propagate, reroute
+
+# Kernel return codes: 0..3 index trace.STOP_REASONS.
+NEED_VARIATES = -1  # refill the variate buffer (state_i[I_NEED] of them) and call again
+CHECK_STRESS = -2  # debug check: stress of grain state_i[I_BAD] differs (state_f[1] kept, [2] fresh)
+CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (state_f[1], [2])
+
+# Layout of the integer state vector, kept between kernel calls.
+(
+    I_T,
+    I_PHASE,
+    I_TRIGGER,
+    I_POS,
+    I_CRACKED,
+    I_SIZE,
+    I_SWEEPS,
+    I_NEED,
+    I_M,
+    I_NSTALE,
+    I_RECOMPUTED,
+    I_ALL_SWEEPS,
+    I_BAD,
+) = range(13)
+N_STATE_I = 13
+# Float state: scale, then the two values a failed check reports.
+N_STATE_F = 3
+# Phases: between avalanches; candidates of the next sweep collected, not yet cracked.
+PH_LOAD, PH_APPLY = 0, 1
+
+BLOCK_SHIFT = 5
+SUPER_SHIFT = 6
+SEG_SHIFT = 6
+NO_GRAIN = np.iinfo(np.int64).max
+
+RENORMALISE_BY = 2.0**256
+RENORMALISE_BELOW = 2.0**-256
+# First-sweep candidates are searched in blocks whose max ratio reaches
+# peak * (1 - tie_tol) * (1 - MARGIN): far wider than the few ulps by which
+# ``scale * stress >= threshold * (1 - tie_tol)`` can differ from it.
+MARGIN = 1e-9
+TINY = 1e-290
+
+
+def n_blocks(n: int) -> int:
+    """Number of blocks of ``n`` grains."""
+    return (n + (1 << BLOCK_SHIFT) - 1) >> BLOCK_SHIFT
+
+
+def n_segments(n: int) -> int:
+    """Number of dirty-tracking segments of ``n`` grains."""
+    return (n + (1 << SEG_SHIFT) - 1) >> SEG_SHIFT
+
+
+def n_supers(n: int) -> int:
+    """Number of superblocks of ``n`` grains."""
+    nb = n_blocks(n)
+    return (nb + (1 << SUPER_SHIFT) - 1) >> SUPER_SHIFT
+
+
+@njit(cache=True, nogil=True)
+def block_max(b, stress, thresholds, cracked):
+    """Largest ``stress / threshold`` over the intact grains of block ``b`` (0 if none)."""
+    lo = b << BLOCK_SHIFT
+    hi = min(lo + (1 << BLOCK_SHIFT), stress.shape[0])
+    m = 0.0
+    for g in range(lo, hi):
+        if not cracked[g]:
+            r = stress[g] / thresholds[g]
+            if r > m:
+                m = r
+    return m
+
+
+@njit(cache=True, nogil=True)
+def super_max(s, bmax):
+    lo = s << SUPER_SHIFT
+    hi = min(lo + (1 << SUPER_SHIFT), bmax.shape[0])
+    m = 0.0
+    for b in range(lo, hi):
+        if bmax[b] > m:
+            m = bmax[b]
+    return m
+
+
+@njit(cache=True, nogil=True)
+def build_blocks(stress, thresholds, cracked, bmax, smax, bstale):
+    """Rebuild the whole max structure from the field."""
+    for b in range(bmax.shape[0]):
+        bmax[b] = block_max(b, stress, thresholds, cracked)
+        bstale[b] = 0
+    for s in range(smax.shape[0]):
+        smax[s] = super_max(s, bmax)
+
+
+@njit(cache=True, nogil=True)
+def refresh_blocks(stress, thresholds, cracked, bmax, smax, bstale, stale, n_stale, sstale):
+    """Rescan the ``n_stale`` blocks listed in ``stale`` and their superblocks."""
+    for i in range(n_stale):
+        b = stale[i]
+        bmax[b] = block_max(b, stress, thresholds, cracked)
+        bstale[b] = 0
+        sstale[b >> SUPER_SHIFT] = 1
+    for i in range(n_stale):
+        s = stale[i] >> SUPER_SHIFT
+        if sstale[s]:
+            smax[s] = super_max(s, bmax)
+            sstale[s] = 0
+
+
+@njit(cache=True, nogil=True)
+def _mark(c, dirty, seg_lo, seg_hi, bounds):
+    """Mark grain ``c`` dirty; ``bounds`` is the range of segments holding dirty grains."""
+    if dirty[c]:
+        return
+    dirty[c] = 1
+    s = c >> SEG_SHIFT
+    if c < seg_lo[s]:
+        seg_lo[s] = c
+    if c > seg_hi[s]:
+        seg_hi[s] = c
+    if s < bounds[0]:
+        bounds[0] = s
+    if s > bounds[1]:
+        bounds[1] = s
+
+
+@njit(cache=True, nogil=True)
+def recompute(
+    child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column,
+    f, share, stress, thresholds, cracked,
+    scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates,
+):  # fmt: skip
+    """Recompute the dirty grains in grain order; return how many candidates were found.
+
+    Grain order is topological, so a grain is recomputed after all its
+    dirty parents; dirty grains are kept as flags plus, per segment of
+    ``2**SEG_SHIFT`` grains, the range that holds them, so the scan touches
+    little more than the dirty grains. Candidates (intact grains whose stress
+    rose to threshold) go to ``candidates`` in grain order; blocks of changed
+    grains are appended to ``stale``.
+    """
+    m = 0
+    n_stale = state_i[I_NSTALE]
+    count = 0
+    s = bounds[0]
+    s_last = bounds[1]
+    while s <= s_last:
+        i = seg_lo[s]
+        while i <= seg_hi[s]:
+            if dirty[i]:
+                dirty[i] = 0
+                a = parent_ptr[i]
+                b = parent_ptr[i + 1]
+                if a == b:
+                    new = f[column[i]]
+                else:
+                    total = 0.0
+                    for j in range(a, b):
+                        total = total + share[parent_edge[j]] * stress[parent_idx[j]]
+                    new = total
+                count += 1
+                old = stress[i]
+                stress[i] = new
+                if new != old:
+                    blk = i >> BLOCK_SHIFT
+                    if not bstale[blk]:
+                        bstale[blk] = 1
+                        stale[n_stale] = blk
+                        n_stale += 1
+                    if new > old and not cracked[i] and scale * new >= thresholds[i] * limit_factor:
+                        candidates[m] = i
+                        m += 1
+                    for e in range(child_ptr[i], child_ptr[i + 1]):
+                        c = child_idx[e]
+                        if not dirty[c]:
+                            dirty[c] = 1
+                            cs = c >> SEG_SHIFT
+                            if c < seg_lo[cs]:
+                                seg_lo[cs] = c
+                            if c > seg_hi[cs]:
+                                seg_hi[cs] = c
+                            if cs > s_last:
+                                s_last = cs
+            i += 1
+        seg_lo[s] = NO_GRAIN
+        seg_hi[s] = -1
+        s += 1
+    bounds[0] = NO_GRAIN
+    bounds[1] = -1
+    state_i[I_NSTALE] = n_stale
+    state_i[I_RECOMPUTED] += count
+    return m
+
+
+@njit(cache=True, nogil=True)
+def check_field(parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
+                bmax, bstale, scratch, state_i, state_f):  # fmt: skip
+    """Compare the kept field and block maxima with a fresh computation; 0 or a CHECK_ code."""
+    propagate(parent_ptr, parent_idx, parent_edge, column, f, share, scratch)
+    for g in range(stress.shape[0]):
+        if scratch[g] != stress[g]:
+            state_i[I_BAD] = g
+            state_f[1] = stress[g]
+            state_f[2] = scratch[g]
+            return CHECK_STRESS
+    for b in range(bmax.shape[0]):
+        if not bstale[b]:
+            m = block_max(b, stress, thresholds, cracked)
+            if m != bmax[b]:
+                state_i[I_BAD] = b
+                state_f[1] = bmax[b]
+                state_f[2] = m
+                return CHECK_BLOCK
+    return 0
+
+
+@njit(cache=True, nogil=True)
+def run(
+    child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column, top_ptr, top_idx,
+    f, share, stress, thresholds, cracked, crack_time,
+    alpha, tie_tol, max_avalanches, max_fraction, check_every,
+    variates, state_i, state_f,
+    out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
+    candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
+):  # fmt: skip
+    """Run avalanches (extremal loading, threshold crack rule) until a stop, a refill or a failed check.
+
+    The same avalanches, bit for bit, as :func:`full.run`. Resumable: all
+    progress lives in the arrays and in ``state_i`` / ``state_f``
+    (``state_f[0]`` is the scale). On entry the field and the max structure
+    must be current (see :func:`build_blocks`). ``top_ptr``/``top_idx`` list
+    the parentless grains of each column (CSR over columns).
+    ``check_every > 0`` compares the field with a full recomputation every
+    that many sweeps (``scratch`` is its buffer).
+    """
+    n = stress.shape[0]
+    n_sup = smax.shape[0]
+    limit_factor = 1.0 - tie_tol
+    while True:
+        if state_i[I_PHASE] == PH_LOAD:
+            t = state_i[I_T]
+            n_cracked = state_i[I_CRACKED]
+            if n_cracked == n:
+                return 0
+            if n_cracked / n >= max_fraction:
+                return 1
+            if t >= max_avalanches:
+                return 2
+            refresh_blocks(stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale)
+            state_i[I_NSTALE] = 0
+            peak = 0.0
+            sb = -1
+            for s in range(n_sup):
+                if smax[s] > peak:
+                    peak = smax[s]
+                    sb = s
+            if sb < 0:
+                return 3
+            scale = 1.0 / peak
+            if not np.isfinite(scale):
+                return 3
+            trigger = -1
+            b = sb << SUPER_SHIFT
+            while bmax[b] != peak:
+                b += 1
+            for g in range(b << BLOCK_SHIFT, min((b + 1) << BLOCK_SHIFT, n)):
+                if not cracked[g] and stress[g] / thresholds[g] == peak:
+                    trigger = g
+                    break
+            state_f[0] = scale
+            t += 1
+            state_i[I_T] = t
+            out_force[t - 1] = scale * column_mean(f)
+            out_trigger[t - 1] = trigger
+            state_i[I_TRIGGER] = trigger
+            state_i[I_SIZE] = 0
+            state_i[I_SWEEPS] = 0
+            # First sweep: every intact grain at threshold, found through the blocks.
+            m = 0
+            bound = peak * limit_factor * (1.0 - MARGIN)
+            if peak < TINY:
+                bound = 0.0
+            for s in range(n_sup):
+                if smax[s] < bound:
+                    continue
+                for b in range(s << SUPER_SHIFT, min((s + 1) << SUPER_SHIFT, bmax.shape[0])):
+                    if bmax[b] < bound:
+                        continue
+                    for g in range(b << BLOCK_SHIFT, min((b + 1) << BLOCK_SHIFT, n)):
+                        if not cracked[g] and (
+                            scale * stress[g] >= thresholds[g] * limit_factor or g == trigger
+                        ):
+                            candidates[m] = g
+                            m += 1
+            state_i[I_M] = m
+            state_i[I_PHASE] = PH_APPLY
+
+        scale = state_f[0]
+        t = state_i[I_T]
+        m = state_i[I_M]
+        if m == 0:
+            out_sizes[t - 1] = state_i[I_SIZE]
+            out_sweeps[t - 1] = state_i[I_SWEEPS]
+            out_nu[t - 1] = state_i[I_CRACKED] / n
+            out_force_after[t - 1] = scale * column_mean(f)
+            state_i[I_PHASE] = PH_LOAD
+            peak_f = 0.0
+            for k in range(f.shape[0]):
+                peak_f = max(peak_f, f[k])
+            if 0.0 < peak_f < RENORMALISE_BELOW:
+                for k in range(f.shape[0]):
+                    f[k] *= RENORMALISE_BY
+                propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)
+                build_blocks(stress, thresholds, cracked, bmax, smax, bstale)
+                state_i[I_NSTALE] = 0
+            continue
+        candidates[:m].sort()
+        need = 0
+        for c in range(m):
+            g = candidates[c]
+            for j in range(parent_ptr[g], parent_ptr[g + 1]):
+                p = parent_idx[j]
+                need += child_ptr[p + 1] - child_ptr[p] - 1
+        pos = state_i[I_POS]
+        if pos + need > variates.shape[0]:
+            state_i[I_NEED] = need
+            return NEED_VARIATES
+        n_stale = state_i[I_NSTALE]
+        for c in range(m):
+            g = candidates[c]
+            cracked[g] = True
+            crack_time[g] = t
+            blk = g >> BLOCK_SHIFT
+            if not bstale[blk]:
+                bstale[blk] = 1
+                stale[n_stale] = blk
+                n_stale += 1
+        state_i[I_NSTALE] = n_stale
+        for c in range(m):
+            g = candidates[c]
+            k = column[g]
+            f[k] *= alpha
+            for j in range(top_ptr[k], top_ptr[k + 1]):
+                _mark(top_idx[j], dirty, seg_lo, seg_hi, bounds)
+            for j in range(parent_ptr[g], parent_ptr[g + 1]):
+                p = parent_idx[j]
+                pos = reroute(p, parent_edge[j], g, child_ptr, child_idx, share, cracked, variates, pos)
+                for e in range(child_ptr[p], child_ptr[p + 1]):
+                    _mark(child_idx[e], dirty, seg_lo, seg_hi, bounds)
+        state_i[I_POS] = pos
+        state_i[I_CRACKED] += m
+        state_i[I_SIZE] += m
+        state_i[I_SWEEPS] += 1
+        state_i[I_ALL_SWEEPS] += 1
+        m = recompute(
+            child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column,
+            f, share, stress, thresholds, cracked,
+            scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates,
+        )  # fmt: skip
+        state_i[I_M] = m
+        if check_every > 0 and state_i[I_ALL_SWEEPS] % check_every == 0:
+            code = check_field(
+                parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
+                bmax, bstale, scratch, state_i, state_f,
+            )  # fmt: skip
+            if code != 0:
+                return code
