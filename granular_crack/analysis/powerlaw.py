@@ -1,0 +1,236 @@
+"""Avalanche size distributions and the exponent ``tau``.
+
+The paper fits ``P^>(s) ~ s^(1 - tau)`` and reports ``tau = 2.4 +- 0.1``
+(500 x 500, alpha 0.9, beta 0.25, the stationary windows). Here ``tau`` is
+the exponent of the size distribution ``P(s) ~ s^-tau``, fitted as Clauset,
+Shalizi and Newman (SIAM Review 51, 661 (2009)) recommend:
+
+- discrete maximum likelihood for ``s >= x_min``: the model is
+  ``P(s) = s^-tau / zeta(tau, x_min)`` with the Hurwitz zeta function
+  (:func:`scipy.special.zeta`); the log-likelihood is convex in ``tau``, so
+  a golden-section search finds its maximum (all ``x_min`` candidates at
+  once);
+- ``x_min`` minimises the Kolmogorov-Smirnov distance between the tail's
+  empirical distribution and the fitted model;
+- the interval is a nonparametric bootstrap: resample the sizes, repeat both
+  steps, take percentiles of ``tau``.
+
+No log-log slope is fitted anywhere.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+
+import attrs
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import zeta
+
+_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+
+#: The paper's time windows for P^>(s): (0, 100], (100, 300], (300, 1000], (1000, 5000].
+PAPER_WINDOWS = (0, 100, 300, 1000, 5000)
+
+
+def survival(sizes: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """The empirical ``P^>(s)``: distinct sizes ``s`` and the fraction of avalanches of size ``>= s``.
+
+    (The paper's ``P^>(s)`` is "larger than s"; on integers ``P(S >= s)`` is
+    ``P(S > s - 1)``, and unlike ``P(S > s)`` it is never 0 at the largest
+    size, so it can be drawn on log axes.)
+    """
+    x = np.asarray(sizes, dtype=np.int64)
+    if x.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    values, counts = np.unique(x, return_counts=True)
+    at_least = np.cumsum(counts[::-1])[::-1] / x.size
+    return values, at_least
+
+
+def size_distributions(
+    sizes: ArrayLike, edges: Sequence[int] = PAPER_WINDOWS
+) -> list[tuple[tuple[int, int], NDArray[np.int64], NDArray[np.float64]]]:
+    """``P^>(s)`` in the time windows ``(edges[l-1], edges[l]]`` of avalanche numbers.
+
+    Returns ``[((t_lo, t_hi), s, P), ...]``; a window past the end of the run
+    is cut to the run (and left out if empty).
+    """
+    x = np.asarray(sizes, dtype=np.int64)
+    out = []
+    for lo, hi in itertools.pairwise(edges):
+        part = x[lo:hi]
+        if part.size:
+            s, p = survival(part)
+            out.append(((int(lo), int(min(hi, x.size))), s, p))
+    return out
+
+
+@attrs.frozen
+class PowerLawFit:
+    """A discrete power-law fit ``P(s) = s^-tau / zeta(tau, x_min)``, ``s >= x_min``.
+
+    Attributes:
+        tau: the maximum-likelihood exponent.
+        x_min: where the power law starts.
+        n_tail: sizes ``>= x_min`` used in the fit.
+        n: all sizes given.
+        ks: Kolmogorov-Smirnov distance of the tail to the fitted model.
+        sigma: the asymptotic standard error ``(tau - 1) / sqrt(n_tail)``.
+        ci: ``(low, high)`` bootstrap interval of ``tau`` (NaN without bootstrap).
+        ci_level: its confidence level.
+        boot_std: standard deviation of the bootstrap ``tau`` values.
+        n_boot: bootstrap resamples.
+    """
+
+    tau: float
+    x_min: int
+    n_tail: int
+    n: int
+    ks: float
+    sigma: float
+    ci: tuple[float, float] = (float("nan"), float("nan"))
+    ci_level: float = 0.95
+    boot_std: float = float("nan")
+    n_boot: int = 0
+
+    def model_survival(self, s: ArrayLike) -> NDArray[np.float64]:
+        """Model ``P(S >= s | S >= x_min)`` for ``s >= x_min``."""
+        s = np.asarray(s, dtype=np.float64)
+        return zeta(self.tau, s) / zeta(self.tau, self.x_min)
+
+
+def _mle_tau(
+    n: NDArray[np.float64], sum_log: NDArray[np.float64], x_min: NDArray[np.float64], lo: float, hi: float
+) -> NDArray[np.float64]:
+    """Maximum-likelihood ``tau`` for each candidate ``x_min`` (vectorised golden section)."""
+
+    def nll(tau: NDArray[np.float64]) -> NDArray[np.float64]:
+        return n * np.log(zeta(tau, x_min)) + tau * sum_log
+
+    a = np.full(x_min.shape, lo)
+    b = np.full(x_min.shape, hi)
+    for _ in range(60):  # the bracket shrinks by 0.618 per step: 7 * 0.618^60 ~ 2e-12
+        c = b - _GOLDEN * (b - a)
+        d = a + _GOLDEN * (b - a)
+        left = nll(c) < nll(d)  # the minimum lies in [a, d], else in [c, b]
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+    return (a + b) / 2
+
+
+def _scan(
+    x: NDArray[np.int64],
+    x_min: int | None,
+    min_tail: int,
+    max_candidates: int,
+    tau_bounds: tuple[float, float],
+) -> tuple[float, int, int, float]:
+    """``(tau, x_min, n_tail, ks)`` of the best fit of sorted sizes ``x``."""
+    values, counts = np.unique(x, return_counts=True)
+    tail_n = np.cumsum(counts[::-1])[::-1]  # sizes >= values[i]
+    log_sum = np.cumsum((counts * np.log(values))[::-1])[::-1]
+    if x_min is not None:
+        idx = np.array([np.searchsorted(values, x_min)])
+        if idx[0] >= values.size:
+            raise ValueError(f"x_min={x_min} is larger than every size")
+    else:
+        idx = np.nonzero(tail_n >= min_tail)[0]
+        if idx.size == 0:
+            raise ValueError(f"fewer than min_tail={min_tail} sizes: cannot fit a power law")
+        if idx.size > max_candidates:
+            # Candidates evenly spaced in log(x_min) (small x_min are all kept).
+            grid = np.unique(np.geomspace(values[idx[0]], values[idx[-1]], max_candidates).round())
+            idx = np.unique(np.searchsorted(values, grid).clip(idx[0], idx[-1]))
+    cand = values[idx].astype(np.float64) if x_min is None else np.array([float(x_min)])
+    n = tail_n[idx].astype(np.float64)
+    taus = _mle_tau(n, log_sum[idx], cand, *tau_bounds)
+    ks = np.empty(idx.size)
+    for j, (i, tau, xm) in enumerate(zip(idx, taus, cand, strict=True)):
+        v = values[i:].astype(np.float64)
+        emp_cdf = np.cumsum(counts[i:]) / n[j]
+        model_cdf = 1.0 - zeta(tau, v + 1.0) / zeta(tau, xm)
+        # Both CDFs jump at the tail's values; compare just before each jump too.
+        before = np.concatenate([[0.0], emp_cdf[:-1]])
+        model_before = 1.0 - zeta(tau, v) / zeta(tau, xm)
+        ks[j] = max(np.abs(emp_cdf - model_cdf).max(), np.abs(before - model_before).max())
+    best = int(np.argmin(ks))
+    return float(taus[best]), int(cand[best]), int(n[best]), float(ks[best])
+
+
+def fit_power_law(
+    sizes: ArrayLike,
+    *,
+    x_min: int | None = None,
+    min_tail: int = 50,
+    max_candidates: int = 80,
+    n_boot: int = 200,
+    ci_level: float = 0.95,
+    tau_bounds: tuple[float, float] = (1.0001, 8.0),
+    seed: int = 0,
+) -> PowerLawFit:
+    """Fit ``tau`` (and ``x_min``) to avalanche sizes; see the module docstring.
+
+    Args:
+        sizes: positive integers.
+        x_min: fix ``x_min`` instead of choosing it by the KS distance.
+        min_tail: the fewest sizes a tail may have when choosing ``x_min``.
+        max_candidates: ``x_min`` candidates (log-spaced among the distinct sizes).
+        n_boot: bootstrap resamples (0: no interval).
+        ci_level: confidence level of the interval.
+        tau_bounds: where ``tau`` is looked for.
+        seed: seed of the bootstrap's ``numpy.random.Generator``.
+    """
+    x = np.asarray(sizes, dtype=np.int64)
+    if x.size == 0:
+        raise ValueError("sizes is empty: cannot fit a power law")
+    if (x < 1).any():
+        raise ValueError(f"sizes must be integers >= 1 (found {int(x.min())})")
+    x = np.sort(x)
+    tau, xm, n_tail, ks = _scan(x, x_min, min_tail, max_candidates, tau_bounds)
+    boots = np.full(n_boot, np.nan)
+    if n_boot:
+        rng = np.random.default_rng(seed)
+        for b in range(n_boot):
+            resample = np.sort(rng.choice(x, size=x.size, replace=True))
+            try:
+                boots[b] = _scan(resample, x_min, min_tail, max_candidates, tau_bounds)[0]
+            except ValueError:
+                boots[b] = np.nan
+    good = boots[np.isfinite(boots)]
+    if good.size:
+        q = (1 - ci_level) / 2
+        ci = (float(np.quantile(good, q)), float(np.quantile(good, 1 - q)))
+        boot_std = float(good.std(ddof=1)) if good.size > 1 else float("nan")
+    else:
+        ci, boot_std = (float("nan"), float("nan")), float("nan")
+    return PowerLawFit(
+        tau=tau,
+        x_min=xm,
+        n_tail=n_tail,
+        n=int(x.size),
+        ks=ks,
+        sigma=float((tau - 1) / np.sqrt(n_tail)),
+        ci=ci,
+        ci_level=ci_level,
+        boot_std=boot_std,
+        n_boot=n_boot,
+    )
+
+
+def sample_power_law(
+    tau: float, x_min: int, size: int, rng: np.random.Generator, *, x_max: int = 10**6
+) -> NDArray[np.int64]:
+    """Draw from the discrete power law ``P(s) = s^-tau / zeta(tau, x_min)`` by inversion.
+
+    Exact for ``s <= x_max``; the mass above ``x_max`` (``~ x_max^(1 - tau)``)
+    is put at ``x_max``. For testing the estimator.
+    """
+    if tau <= 1:
+        raise ValueError(f"tau={tau} is not allowed: tau must be > 1")
+    s = np.arange(x_min, x_max + 1, dtype=np.float64)
+    cdf = 1.0 - zeta(tau, s + 1.0) / zeta(tau, x_min)
+    u = rng.random(size)
+    idx = np.searchsorted(cdf, u, side="left").clip(0, s.size - 1)
+    return (x_min + idx).astype(np.int64)

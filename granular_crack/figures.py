@@ -1,0 +1,215 @@
+"""Figures of runs with matplotlib: morphology, force and nu, P^>(s), force changes.
+
+Each ``*_figure`` function draws into a given ``Axes`` (or a new figure) and
+returns the figure, so it can be composed (``plot_run``) or saved alone.
+matplotlib is imported here only, with the non-interactive ``Agg`` backend
+when none is chosen, so that figures can be made on a machine without a display.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from granular_crack import analysis as an
+from granular_crack.analysis.powerlaw import PAPER_WINDOWS
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from granular_crack.result import Result
+
+#: Line styles of the paper's Fig. (avalanches): P_1 dash-dotted, P_2 dotted, P_3 dashed, P_4 solid.
+WINDOW_STYLES = ("-.", ":", "--", "-")
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _axes(ax: Axes | None, size: tuple[float, float]) -> tuple[Figure, Axes]:
+    if ax is not None:
+        return ax.figure, ax  # type: ignore[return-value]
+    fig, new = _plt().subplots(figsize=size, layout="constrained")
+    return fig, new
+
+
+def _label(result: Result) -> str:
+    s = result.scene
+    return f"{s.width} x {s.height}, alpha = {s.alpha:g}, beta = {s.beta:g}, seed {s.seed}"
+
+
+def brick_image(crack_time: np.ndarray) -> np.ndarray:
+    """The crack map in the lattice's true geometry: ``(H, 2L)``, each grain two pixels wide.
+
+    Odd rows are shifted by half a grain (one pixel); on the rotated square
+    lattice rows are half a grain spacing apart, so square pixels give the
+    true aspect ratio.
+    """
+    c = np.asarray(crack_time) > 0
+    h, w = c.shape
+    img = np.zeros((h, 2 * w), dtype=bool)
+    img[:, 0::2] = c
+    img[:, 1::2] = c
+    img[1::2] = np.roll(img[1::2], 1, axis=1)
+    return img
+
+
+def morphology_figure(result: Result, ax: Axes | None = None, *, title: str | None = None) -> Figure:
+    """Every cracked grain a black dot, on the lattice's geometry (periodic sides: x wraps)."""
+    fig, ax = _axes(ax, (8, 4.6))
+    img = brick_image(result.crack_time)
+    ax.imshow(img, cmap="gray_r", interpolation="nearest", vmin=0, vmax=1, aspect="equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    nu = float(result.cracked_fraction[-1]) if result.n_avalanches else 0.0
+    ax.set_title(
+        title or f"{_label(result)}\nafter {result.n_avalanches} avalanches, nu = {nu:.3f}", fontsize=9
+    )
+    return fig
+
+
+def force_figure(
+    result: Result,
+    ax: Axes | None = None,
+    *,
+    window: an.StationaryWindow | None = None,
+    t_max: int | None = None,
+) -> Figure:
+    """``F(t)`` (full line) and ``nu(t)`` (dashed), the stationary window shaded."""
+    fig, ax = _axes(ax, (8, 4))
+    t = np.arange(1, result.n_avalanches + 1)
+    ax.plot(t, result.force, "-", lw=0.5, color="k", label="F")
+    ax.plot(t, result.cracked_fraction, "--", lw=1.2, color="tab:blue", label="nu")
+    if window is not None:
+        ax.axvspan(window.start, window.stop, color="tab:orange", alpha=0.12, lw=0)
+        ax.hlines(window.force_mean, window.start, window.stop, color="tab:red", lw=1,
+                  label=f"F_av = {window.force_mean:.3f} +- {window.force_err:.3f}")  # fmt: skip
+    ax.set_xlim(0, t_max or max(result.n_avalanches, 1))
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("t (avalanches)")
+    ax.set_ylabel("F, nu")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(_label(result), fontsize=9)
+    return fig
+
+
+def avalanche_figure(
+    result: Result,
+    ax: Axes | None = None,
+    *,
+    edges: Sequence[int] = PAPER_WINDOWS,
+    fit: an.PowerLawFit | None = None,
+) -> Figure:
+    """``P^>(s)`` in the time windows ``(edges[l-1], edges[l]]``, log-log, the paper's line styles."""
+    fig, ax = _axes(ax, (6, 4.5))
+    for j, ((lo, hi), s, p) in enumerate(an.size_distributions(result.sizes, edges)):
+        ax.loglog(s, p, WINDOW_STYLES[j % len(WINDOW_STYLES)], color="k", lw=1.1,
+                  label=f"P_{j + 1}: t in ({lo}, {hi}]")  # fmt: skip
+    if fit is not None:
+        s = np.geomspace(fit.x_min, max(fit.x_min * 100, 10), 50)
+        lo_hi = f" [{fit.ci[0]:.2f}, {fit.ci[1]:.2f}]" if np.isfinite(fit.ci[0]) else ""
+        # Anchor the model at the tail's share of the last window.
+        last = np.asarray(result.sizes[edges[-2] : edges[-1]])
+        share = (last >= fit.x_min).mean() if last.size else 1.0
+        ax.loglog(s, share * fit.model_survival(s), color="tab:red", lw=1,
+                  label=f"tau = {fit.tau:.2f}{lo_hi}, s >= {fit.x_min}")  # fmt: skip
+    ax.set_xlabel("avalanche size s")
+    ax.set_ylabel("P^>(s)")
+    ax.legend(fontsize=8)
+    ax.set_title(_label(result), fontsize=9)
+    return fig
+
+
+def force_changes_figure(result: Result, window: tuple[int, int] | None = None) -> Figure:
+    """Histograms of the upward (with the exponential fit) and downward force changes."""
+    plt = _plt()
+    fig, (up_ax, down_ax) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
+    ch = an.force_changes(result.force, window)
+    for ax, data, fit, name in (
+        (up_ax, ch.up, ch.up_fit, "upward"),
+        (down_ax, ch.down, ch.down_fit, "downward"),
+    ):
+        if data.size:
+            bins = np.linspace(0, np.quantile(data, 0.995), 40)
+            hist, edges = np.histogram(data, bins=bins, density=True)
+            mid = (edges[1:] + edges[:-1]) / 2
+            ax.semilogy(
+                mid[hist > 0], hist[hist > 0], "o", ms=3, color="k", label=f"{name} changes ({data.size})"
+            )
+            ax.semilogy(mid, np.exp(-mid / fit.scale) / fit.scale, color="tab:red", lw=1,
+                        label=f"exponential, mean {fit.scale:.2g}, KS {fit.ks:.3f}")  # fmt: skip
+        ax.set_xlabel(f"|dF| ({name})")
+        ax.set_ylabel("density")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"force changes between avalanches, {_label(result)}", fontsize=9)
+    return fig
+
+
+def depth_figure(results: Mapping[str, Result], ax: Axes | None = None) -> Figure:
+    """Fraction of cracked grains against depth (row / H) for several runs."""
+    fig, ax = _axes(ax, (6, 4))
+    for name, r in results.items():
+        prof = an.depth_profile(r.crack_time)
+        depth = np.arange(prof.size) / max(prof.size - 1, 1)
+        ax.plot(depth, prof, lw=1, label=name)
+    ax.set_xlabel("depth i / (H - 1) (0: top, at the piston)")
+    ax.set_ylabel("cracked fraction of the row")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def cluster_figure(results: Mapping[str, Result], ax: Axes | None = None) -> Figure:
+    """``P^>(cluster size)`` of the cracked clusters for several runs."""
+    fig, ax = _axes(ax, (6, 4))
+    for name, r in results.items():
+        sizes = an.cluster_sizes(an.cluster_labels(r.crack_time))
+        s, p = an.survival(sizes)
+        ax.loglog(s, p, lw=1, label=f"{name} ({sizes.size} clusters)")
+    ax.set_xlabel("cluster size (grains)")
+    ax.set_ylabel("P^>(size)")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def plot_run(result: Result, path: str | Path | None = None, *, dpi: int = 110) -> Figure:
+    """One page for any run: crack map, F and nu, P^>(s) per window, depth profile."""
+    plt = _plt()
+    fig = plt.figure(figsize=(12, 9), layout="constrained")
+    grid = fig.add_gridspec(2, 2)
+    morphology_figure(result, fig.add_subplot(grid[0, 0]))
+    try:
+        window = an.stationary_window(result.force, result.cracked_fraction)
+    except ValueError:
+        window = None
+    force_figure(result, fig.add_subplot(grid[0, 1]), window=window)
+    t = result.n_avalanches
+    edges = [e for e in PAPER_WINDOWS if e < t] + [t] if t else [0, 1]
+    avalanche_figure(result, fig.add_subplot(grid[1, 0]), edges=edges)
+    ax = fig.add_subplot(grid[1, 1])
+    depth_figure({"this run": result}, ax)
+    ax.set_title(f"mean crack depth {an.mean_crack_depth(result.crack_time):.3f}", fontsize=9)
+    if path is not None:
+        save_figure(fig, path, dpi=dpi)
+    return fig
+
+
+def save_figure(fig: Figure, path: str | Path, *, dpi: int = 110) -> Path:
+    """Save as PNG atomically (temporary file, then rename) and close the figure."""
+    from granular_crack.io import atomic_path
+
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    _plt().close(fig)
+    return path
