@@ -189,5 +189,9 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
         raise SystemExit(1)
 
 
+from granular_crack.cli_plugins import plugins_command  # noqa: E402
+
+main.add_command(plugins_command)
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

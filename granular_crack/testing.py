@@ -67,6 +67,7 @@ __all__ = [
     "lattice_graphs",
     "layered_children",
     "level_totals",
+    "make_distribution",
     "scenes",
     "seeds",
 ]
@@ -304,3 +305,42 @@ def lattice_graphs(max_levels: int = 5, max_width: int = 5) -> SearchStrategy[La
     return layered_children(max_levels, max_width).map(
         lambda t: LatticeGraph.from_children(t[0], column=t[1], n_columns=t[2])
     )
+
+
+# -- fake distributions -------------------------------------------------------------------------
+
+
+def make_distribution(
+    root: Any,
+    name: str,
+    version: str = "0.1.0",
+    entry_points: dict[str, str] | None = None,
+    files: dict[str, str] | None = None,
+) -> Any:
+    """Write an installed-looking distribution into folder ``root`` (no pip needed).
+
+    Creates ``root/<name>-<version>.dist-info`` with ``METADATA`` and an
+    ``entry_points.txt`` for the group ``granular_crack``, and the source
+    ``files`` (relative path -> text). Put ``root`` on ``sys.path`` and
+    ``importlib.metadata`` finds it, as it finds a pip-installed one; tests
+    of entry-point loading use it with pytest's ``monkeypatch.syspath_prepend``.
+
+    Returns:
+        The ``importlib.metadata.Distribution`` of it.
+    """
+    import importlib.metadata
+    from pathlib import Path
+
+    from granular_crack.hookspecs import ENTRY_POINT_GROUP
+
+    root = Path(root)
+    for rel, text in (files or {}).items():
+        target = root / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(text)
+    info = root / f"{name.replace('-', '_')}-{version}.dist-info"
+    info.mkdir(parents=True, exist_ok=True)
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n")
+    lines = [f"[{ENTRY_POINT_GROUP}]"] + [f"{k} = {v}" for k, v in (entry_points or {}).items()]
+    (info / "entry_points.txt").write_text("\n".join(lines) + "\n")
+    return importlib.metadata.PathDistribution(info)

@@ -1,0 +1,49 @@
+"""``granular-crack plugins``: every registered component, by interface, with where it comes from."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+
+@click.command("plugins")
+@click.option("--json", "as_json", is_flag=True, help="Print the components as JSON.")
+def plugins_command(as_json: bool) -> None:
+    """List every component by interface, with the distribution and version it comes from.
+
+    Set GRANULAR_CRACK_DISABLE_PLUGINS=1 to list the built-ins only.
+    """
+    from granular_crack.registry import INTERFACES, PluginError, Registry, autoload_disabled
+
+    try:
+        registry = Registry()
+        entries = registry.entries()
+    except PluginError as err:
+        raise click.ClickException(str(err)) from None
+    rows = [
+        {
+            "interface": e.interface,
+            "name": e.name,
+            "distribution": e.distribution,
+            "version": e.version,
+            "class": f"{e.cls.__module__}.{e.cls.__qualname__}",
+            "entry_point": e.source.entry_point,
+        }
+        for e in entries
+    ]
+    if as_json:
+        click.echo(json.dumps(rows, indent=2))
+        return
+    if autoload_disabled():
+        click.echo("entry-point plugins are switched off (GRANULAR_CRACK_DISABLE_PLUGINS); built-ins only\n")
+    name_w = max(len(r["name"]) for r in rows)
+    dist_w = max(len(f"{r['distribution']} {r['version']}") for r in rows)
+    for key, interface in INTERFACES.items():
+        field = f"Scene field {key!r}, " if key != "recorder" else ""
+        click.echo(f"{interface.label}s ({field}hook {interface.hook}):")
+        for r in rows:
+            if r["interface"] == key:
+                source = f"{r['distribution']} {r['version']}"
+                click.echo(f"  {r['name']:<{name_w}}  {source:<{dist_w}}  {r['class']}")
+        click.echo("")
