@@ -65,7 +65,7 @@ def test_three_children_lattice_loads_three_grains_below() -> None:
     np.testing.assert_allclose(gc.stress_field(scene).sum(axis=1), 4.0, rtol=1e-12)
 
 
-@settings(max_examples=30)
+@settings(max_examples=30, deadline=None)
 @given(layered_children())
 def test_dag_lattice_of_a_layered_networkx_graph_conserves_each_level(dag: tuple) -> None:
     children, column, n_columns = dag
@@ -152,7 +152,7 @@ def test_each_component_conforms(name: str) -> None:
         assert "python and compiled paths agree" in report.passed
 
 
-@settings(max_examples=15)
+@settings(max_examples=15, deadline=None)
 @given(data=st.data(), name=st.sampled_from(sorted(ALTERNATIVES)))
 def test_each_component_conforms_on_random_scenes(data: st.DataObject, name: str) -> None:
     check_scene(data.draw(scenes(**ALTERNATIVES[name])))

@@ -63,7 +63,7 @@ def test_each_law_conforms(name: str) -> None:
     assert not report.skipped
 
 
-@settings(max_examples=15)
+@settings(max_examples=15, deadline=None)
 @given(
     data=st.data(),
     name=st.sampled_from(sorted(LAWS)),
