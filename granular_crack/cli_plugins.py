@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from typing import Any
 
 import click
 
@@ -21,7 +22,7 @@ def plugins_command(as_json: bool) -> None:
         entries = registry.entries()
     except PluginError as err:
         raise click.ClickException(str(err)) from None
-    rows = [
+    rows: list[dict[str, Any]] = [
         {
             "interface": e.interface,
             "name": e.name,

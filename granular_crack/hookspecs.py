@@ -1,3 +1,4 @@
+# mypy: disable-error-code="empty-body"
 """The plugin hook specifications: how components are registered.
 
 Every component the engine can run, the paper's own included, is registered
