@@ -8,6 +8,8 @@ import pytest
 from hypothesis import given, settings
 
 import granular_crack as gc
+from granular_crack.crack import ThresholdCrackRule
+from granular_crack.crack.threshold import reroute
 from granular_crack.lattice import Lattice, LatticeGraph
 from granular_crack.registry import Registry
 from granular_crack.testing import (
@@ -113,3 +115,31 @@ def test_a_lattice_that_leaks_load_fails_conservation(broken: Registry) -> None:
         ConformanceError, match=r"'level totals conserved' failed for lattice='leaky'.*level 2"
     ):
         check_scene(scene, registry=broken)
+
+
+@attrs.frozen
+class MislabelledRule(ThresholdCrackRule):
+    """Claims the compiled kernel, but its Python path forgets ``f -> alpha f``."""
+
+    name = "mislabelled"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        g_ = state.graph
+        for g in grains.tolist():
+            for j in range(g_.parent_ptr[g], g_.parent_ptr[g + 1]):
+                reroute(state, int(g_.parent_idx[j]), int(g_.parent_edge[j]), g, stream)
+
+
+def test_a_python_path_disagreeing_with_its_compiled_path_fails() -> None:
+    class Plugin:
+        @gc.hookimpl
+        def register_crack_rules(self) -> list:
+            return [MislabelledRule]
+
+    registry = Registry(load_entry_points=False)
+    registry.register(Plugin(), name="mislabelled")
+    scene = gc.Scene(width=10, height=10, alpha=0.5, beta=0.25, max_avalanches=30, crack="mislabelled")
+    with pytest.raises(
+        ConformanceError, match=r"'python and compiled paths agree' failed for .*'mislabelled'"
+    ):
+        check_scene(scene, registry=registry)

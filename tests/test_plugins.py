@@ -511,6 +511,8 @@ def test_component_parameters_are_checked_by_the_component() -> None:
         gc.simulate(gc.Scene(**SMALL, lattice_params={"depth": 3}))
     with pytest.raises(ValueError, match=r"loading protocol 'extremal' has no parameter 'rate'"):
         gc.simulate(gc.Scene(**SMALL, loading_params={"rate": 1.0}))
+    with pytest.raises(ValueError, match=r"chosen by the scene field q_distribution"):
+        gc.simulate(gc.Scene(**SMALL, transfer_params={"distribution": "beta"}))
 
 
 def test_the_paper_api_is_unchanged() -> None:

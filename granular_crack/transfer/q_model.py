@@ -71,6 +71,11 @@ class QModel(TransferRule):
     @classmethod
     def from_scene(cls, scene: Scene, registry: Registry) -> Self:
         """The q-model with the q distribution ``scene.q_distribution`` (and ``scene.q_params``)."""
+        if "distribution" in scene.transfer_params:
+            raise ValueError(
+                f"transfer_params={dict(scene.transfer_params)!r} is not allowed: the q-model's "
+                "distribution is chosen by the scene field q_distribution (parameters in q_params)"
+            )
         law = registry.get("q_distribution", scene.q_distribution)
         return construct(
             cls, scene, {**scene.transfer_params, "distribution": law.from_scene(scene, registry)}
