@@ -12,7 +12,8 @@ avalanches) on the default engine with:
   Python loop (what a non-vectorised ``sample`` costs).
 
 Each variant runs once to warm up (numba compiles on first use), then
-``--repeat`` times; the table gives the best and the median wall time.
+``--repeat`` times; the table gives the best and the median wall time and F_av, the mean force
+over avalanches 1001 onwards.
 
     .venv/bin/python benchmarks/plugin_speed.py [--repeat 3] [--avalanches 5000] [--size 200]
 """
@@ -32,6 +33,9 @@ from granular_crack.registry import Registry
 from granular_crack.transfer import QDistribution
 from granular_crack.validation import in_interval
 
+#: Variates drawn by ``plain-uniform`` since the last reset (how much work a q law gets).
+DRAWN = {"variates": 0, "calls": 0}
+
 
 @attrs.frozen
 class PlainUniformQ(QDistribution):
@@ -42,6 +46,8 @@ class PlainUniformQ(QDistribution):
     beta: float = attrs.field(validator=in_interval("beta", 0.0, 1.0))
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        DRAWN["variates"] += n
+        DRAWN["calls"] += 1
         low = 0.5 * (1.0 - self.beta)
         return low + self.beta * rng.random(n)
 
@@ -85,9 +91,7 @@ def main() -> None:
         f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, "
         f"granular-crack {gc.__version__}"
     )
-    print(
-        f"{'q law':<14} {'backend':<9} {'best s':>8} {'median s':>9} {'vs uniform':>10} {'F_av(1001..)':>13}"
-    )
+    print(f"{'q law':<14} {'backend':<9} {'best s':>8} {'median s':>9} {'best/uniform':>12} {'F_av':>8}")
     results: dict[str, gc.Result] = {}
     baseline = None
     for law in laws:
@@ -100,11 +104,18 @@ def main() -> None:
             times.append(time.perf_counter() - start)
         results[law] = result
         best, median = min(times), statistics.median(times)
-        baseline = baseline or median
+        baseline = baseline or best
         f_av = float(result.force[1000:].mean()) if result.n_avalanches > 1000 else float("nan")
-        print(
-            f"{law:<14} {result.backend:<9} {best:8.3f} {median:9.3f} {median / baseline:9.2f}x {f_av:13.4f}"
-        )
+        print(f"{law:<14} {result.backend:<9} {best:8.3f} {median:9.3f} {best / baseline:11.2f}x {f_av:8.4f}")
+    DRAWN.update(variates=0, calls=0)
+    gc.simulate(attrs.evolve(base, q_distribution="plain-uniform"), registry=registry)
+    n = DRAWN["variates"]
+    print(f"q values drawn per run: {n} in {DRAWN['calls']} calls of sample()")
+    rng = np.random.default_rng(0)
+    for law in (PlainUniformQ(beta=0.25), PythonLoopQ(beta=0.25)):
+        start = time.perf_counter()
+        law.sample(rng, n)
+        print(f"  {law.name}: drawing them takes {1e3 * (time.perf_counter() - start):.1f} ms")
     same = all(
         np.array_equal(results["uniform"].crack_time, results[k].crack_time)
         for k in ("plain-uniform", "python-loop")
