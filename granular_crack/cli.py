@@ -193,5 +193,10 @@ from granular_crack.cli_plugins import plugins_command  # noqa: E402
 
 main.add_command(plugins_command)
 
+from granular_crack.cli_figures import plot_command, reproduce_command  # noqa: E402
+
+main.add_command(plot_command)
+main.add_command(reproduce_command)
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

@@ -93,8 +93,14 @@ def force_figure(
     ax.plot(t, result.cracked_fraction, "--", lw=1.2, color="tab:blue", label="nu")
     if window is not None:
         ax.axvspan(window.start, window.stop, color="tab:orange", alpha=0.12, lw=0)
-        ax.hlines(window.force_mean, window.start, window.stop, color="tab:red", lw=1,
-                  label=f"F_av = {window.force_mean:.3f} +- {window.force_err:.3f}")  # fmt: skip
+        ax.hlines(
+            window.force_mean,
+            window.start,
+            window.stop,
+            color="tab:red",
+            lw=1,
+            label=f"F_av = {window.force_mean:.3f} +- {window.force_err:.3f}",
+        )
     ax.set_xlim(0, t_max or max(result.n_avalanches, 1))
     ax.set_ylim(0, 1.02)
     ax.set_xlabel("t (avalanches)")
@@ -114,16 +120,27 @@ def avalanche_figure(
     """``P^>(s)`` in the time windows ``(edges[l-1], edges[l]]``, log-log, the paper's line styles."""
     fig, ax = _axes(ax, (6, 4.5))
     for j, ((lo, hi), s, p) in enumerate(an.size_distributions(result.sizes, edges)):
-        ax.loglog(s, p, WINDOW_STYLES[j % len(WINDOW_STYLES)], color="k", lw=1.1,
-                  label=f"P_{j + 1}: t in ({lo}, {hi}]")  # fmt: skip
+        ax.loglog(
+            s,
+            p,
+            WINDOW_STYLES[j % len(WINDOW_STYLES)],
+            color="k",
+            lw=1.1,
+            label=f"P_{j + 1}: t in ({lo}, {hi}]",
+        )
     if fit is not None:
         s = np.geomspace(fit.x_min, max(fit.x_min * 100, 10), 50)
         lo_hi = f" [{fit.ci[0]:.2f}, {fit.ci[1]:.2f}]" if np.isfinite(fit.ci[0]) else ""
         # Anchor the model at the tail's share of the last window.
         last = np.asarray(result.sizes[edges[-2] : edges[-1]])
         share = (last >= fit.x_min).mean() if last.size else 1.0
-        ax.loglog(s, share * fit.model_survival(s), color="tab:red", lw=1,
-                  label=f"tau = {fit.tau:.2f}{lo_hi}, s >= {fit.x_min}")  # fmt: skip
+        ax.loglog(
+            s,
+            share * fit.model_survival(s),
+            color="tab:red",
+            lw=1,
+            label=f"tau = {fit.tau:.2f}{lo_hi}, s >= {fit.x_min}",
+        )
     ax.set_xlabel("avalanche size s")
     ax.set_ylabel("P^>(s)")
     ax.legend(fontsize=8)
@@ -147,8 +164,13 @@ def force_changes_figure(result: Result, window: tuple[int, int] | None = None) 
             ax.semilogy(
                 mid[hist > 0], hist[hist > 0], "o", ms=3, color="k", label=f"{name} changes ({data.size})"
             )
-            ax.semilogy(mid, np.exp(-mid / fit.scale) / fit.scale, color="tab:red", lw=1,
-                        label=f"exponential, mean {fit.scale:.2g}, KS {fit.ks:.3f}")  # fmt: skip
+            ax.semilogy(
+                mid,
+                np.exp(-mid / fit.scale) / fit.scale,
+                color="tab:red",
+                lw=1,
+                label=f"exponential, mean {fit.scale:.2g}, KS {fit.ks:.3f}",
+            )
         ax.set_xlabel(f"|dF| ({name})")
         ax.set_ylabel("density")
         ax.legend(fontsize=8)

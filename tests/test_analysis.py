@@ -194,8 +194,9 @@ class _Chain(Lattice):
         self.n = n
 
     def graph(self) -> LatticeGraph:
-        return LatticeGraph.from_children([[g + 1] if g + 1 < self.n else [] for g in range(self.n)],
-                                          [0] * self.n, 1)  # fmt: skip
+        return LatticeGraph.from_children(
+            [[g + 1] if g + 1 < self.n else [] for g in range(self.n)], [0] * self.n, 1
+        )
 
 
 def test_any_lattice_goes_through_networkx() -> None:
@@ -212,3 +213,11 @@ def test_depth_profile_and_mean_depth() -> None:
     assert an.mean_crack_depth(c) == 0.0
     c[:] = 1
     assert an.mean_crack_depth(c) == 0.5
+
+
+def test_tail_comparison_tells_power_law_from_exponential() -> None:
+    rng = np.random.default_rng(8)
+    power = an.compare_tail(an.sample_power_law(2.4, 1, 5000, rng), 1)
+    assert power.ratio > 0 and power.favours == "power law"
+    geometric = an.compare_tail(rng.geometric(0.2, 5000), 1)
+    assert geometric.ratio < 0 and geometric.favours == "exponential"

@@ -87,8 +87,12 @@ def test_progress_bar_on_a_terminal(tmp_path: Path) -> None:
     import pty
 
     def under_pty(*extra: str) -> str:
-        scene = write(tmp_path, SCENE.replace("max_avalanches = 70", "max_avalanches = 300")
-                      .replace("width = 30", "width = 80").replace("height = 20", "height = 80"))  # fmt: skip
+        scene = write(
+            tmp_path,
+            SCENE.replace("max_avalanches = 70", "max_avalanches = 300")
+            .replace("width = 30", "width = 80")
+            .replace("height = 20", "height = 80"),
+        )
         leader, follower = pty.openpty()
         chunks: list[bytes] = []
 
@@ -107,9 +111,12 @@ def test_progress_bar_on_a_terminal(tmp_path: Path) -> None:
         code = "from granular_crack.cli import main; main()"
         proc = subprocess.run(
             [sys.executable, "-c", code, "run", str(scene), *extra],
-            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=follower, timeout=120,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=follower,
+            timeout=120,
             env={**os.environ, "COLUMNS": "100"},
-        )  # fmt: skip
+        )
         os.close(follower)
         reader.join(timeout=10)
         os.close(leader)

@@ -31,6 +31,8 @@ from granular_crack.analysis.morphology import (
 )
 from granular_crack.analysis.powerlaw import (
     PowerLawFit,
+    TailComparison,
+    compare_tail,
     fit_power_law,
     sample_power_law,
     size_distributions,
@@ -44,8 +46,10 @@ __all__ = [
     "Oscillation",
     "PowerLawFit",
     "StationaryWindow",
+    "TailComparison",
     "cluster_labels",
     "cluster_sizes",
+    "compare_tail",
     "depth_profile",
     "fit_power_law",
     "force_changes",

@@ -234,3 +234,59 @@ def sample_power_law(
     u = rng.random(size)
     idx = np.searchsorted(cdf, u, side="left").clip(0, s.size - 1)
     return (x_min + idx).astype(np.int64)
+
+
+@attrs.frozen
+class TailComparison:
+    """Power law against exponential on the same tail ``s >= x_min`` (Vuong's likelihood-ratio test).
+
+    Attributes:
+        ratio: log-likelihood ratio ``sum(log P_power - log P_exp)``: > 0
+            favours the power law, < 0 the exponential (discrete: geometric).
+        p_value: two-sided p-value of the sign of ``ratio`` (small: the sign is meaningful).
+        x_min: start of the tail compared.
+        n_tail: sizes compared.
+    """
+
+    ratio: float
+    p_value: float
+    x_min: int
+    n_tail: int
+
+    @property
+    def favours(self) -> str:
+        """``"power law"``, ``"exponential"`` or ``"neither"`` (p >= 0.1)."""
+        if not self.p_value < 0.1:
+            return "neither"
+        return "power law" if self.ratio > 0 else "exponential"
+
+
+def compare_tail(sizes: ArrayLike, x_min: int, tau: float | None = None) -> TailComparison:
+    """Compare a power law and an exponential on ``s >= x_min`` (Clauset et al. 2009, section 5).
+
+    Both are fitted by maximum likelihood to the tail: the power law
+    ``s^-tau / zeta(tau, x_min)`` (``tau`` fitted unless given) and the
+    discrete exponential ``(1 - r) r^(s - x_min)``.
+    """
+    from scipy.special import erfc
+
+    x = np.asarray(sizes, dtype=np.int64)
+    tail = x[x >= x_min].astype(np.float64)
+    n = tail.size
+    if n < 2:
+        return TailComparison(float("nan"), float("nan"), int(x_min), int(n))
+    if tau is None:
+        tau = fit_power_law(tail.astype(np.int64), x_min=x_min, n_boot=0).tau
+    log_power = -tau * np.log(tail) - np.log(zeta(tau, x_min))
+    excess = tail - x_min
+    m = excess.mean()
+    if m == 0:
+        log_exp = np.zeros(n)
+    else:
+        r = m / (1 + m)
+        log_exp = np.log1p(-r) + excess * np.log(r)
+    diff = log_power - log_exp
+    ratio = float(diff.sum())
+    sd = float(diff.std(ddof=1)) * np.sqrt(n)
+    p = float(erfc(abs(ratio) / (sd * np.sqrt(2)))) if sd > 0 else 0.0
+    return TailComparison(ratio, p, int(x_min), int(n))
