@@ -38,6 +38,8 @@ SEED = 1
 BETAS = (0.1, 0.25, 0.5, 0.75, 1.0)
 #: Runs that measure nu_max go on until this cracked fraction.
 NU_END = 0.99
+#: Ranges of nu in which the oscillation measure is compared (the paper: pronounced at small nu).
+OSC_NU_RANGES = ((0.0, 0.3), (0.3, 0.6), (0.6, 0.9))
 
 
 @attrs.frozen
@@ -373,6 +375,17 @@ def measure(runs: Runs, *, time_scale: float = 1.0, n_boot: int = 200) -> dict[s
         alpha: an.oscillation(runs[name].force, runs[name].cracked_fraction)
         for alpha, name in ((0.1, "f-1-25"), (0.3, "f-3-25"), (0.9, "f-9-25"))
     }
+    by_nu: dict[tuple[float, float], dict[float, an.Oscillation | None]] = {}
+    for nu_range in OSC_NU_RANGES:
+        by_nu[nu_range] = {}
+        for alpha, name in ((0.1, "f-1-25"), (0.3, "f-3-25")):
+            try:
+                by_nu[nu_range][alpha] = an.oscillation(
+                    runs[name].force, runs[name].cracked_fraction, nu_range=nu_range
+                )
+            except ValueError:
+                by_nu[nu_range][alpha] = None
+    out["oscillation_by_nu"] = by_nu
     r = runs["f-9-25"]
     w = out["nu_max"][0.9]
     out["changes"] = an.force_changes(r.force, (w.start, w.stop))
@@ -476,6 +489,11 @@ def render(
             f"| nu_max at alpha = {alpha:g} | ~{paper} | {_f(w.nu_max, 2)}{bound} | "
             f"{_verdict(abs(w.nu_max - paper) <= 0.1)} |"
         )
+    add(
+        f"| nu_max larger at alpha = 0.1 than at 0.9 | yes | {_f(nm[0.1].nu_max, 2)} vs "
+        f"{_f(nm[0.9].nu_max, 2)} | "
+        f"{_verdict(nm[0.1].nu_max > nm[0.9].nu_max)} |"
+    )
     tau = numbers["tau"]["m-9-25"]["fits"]
     last = list(tau)[-1] if tau else None
     if last is not None:
@@ -492,8 +510,19 @@ def render(
     add(
         f"| oscillations at alpha = 0.1, gone at 0.3 | yes | measure {_f(o1.measure, 4)} at 0.1 vs "
         f"{_f(o3.measure, 4)} at 0.3 (ratio {_f(ratio, 1)}) "
-        f"| {_verdict(o1.measure > 3 * o3.measure and o1.significant)} |"
+        f"| {_verdict(o1.measure > 3 * o3.measure and o1.significant)} in amplitude; alpha = 0.3 still "
+        f"oscillates regularly (ACF peak {_f(o3.strength, 2)} vs {_f(o1.strength, 2)}) |"
     )
+    early = numbers["early_sizes"]
+    first = next(iter(early.items()), None)
+    if first is not None:
+        (lo, hi), v = first
+        add(
+            f"| early windows: most avalanches about 400 grains | yes | window ({lo}, {hi}]: median "
+            f"{_f(v['median'], 0)}, mean {_f(v['mean'], 0)}, {_f(100 * v['share_100_1000'], 0)} % of "
+            "them of 100..1000 grains | "
+            f"{_verdict(200 <= v['median'] <= 800)} |"
+        )
     ch = numbers["changes"]
     add(
         f"| upward force changes exponential | yes | KS distance {_f(ch.up_fit.ks)} (p = "
@@ -517,7 +546,8 @@ def render(
     add(
         "A verdict is mechanical: F_av within 0.05 of the paper's value, nu_max within 0.1, the tau "
         "interval overlapping 2.3..2.5, the oscillation measure at alpha 0.1 above three times that at "
-        "0.3, the KS distance of the upward changes below 0.05, and the stated orderings."
+        "0.3, the KS distance of the upward changes below 0.05, the median size in the first window "
+        "within 200..800, and the stated orderings."
     )
     add("")
     small, big = exps["f-9-25"].scene.width, exps["m-9-25"].scene.width
@@ -607,6 +637,17 @@ def render(
         "The measure is the autocorrelation peak of the detrended force after its first zero (how regular) "
         "times its relative standard deviation (how large) (`granular_crack.analysis.force`)."
     )
+    add("")
+    add("The same measure in later stages (the paper: the oscillations gradually disappear as nu grows):")
+    add("")
+    add("| nu range | alpha = 0.1: measure (ACF peak, period) | alpha = 0.3: measure (ACF peak, period) |")
+    add("| --- | --- | --- |")
+    for (lo, hi), row in numbers["oscillation_by_nu"].items():
+        cells = [
+            f"{_f(o.measure, 4)} ({_f(o.strength, 2)}, {o.period})" if o is not None else "n/a"
+            for o in (row.get(0.1), row.get(0.3))
+        ]
+        add(f"| {lo:g}..{hi:g} | {cells[0]} | {cells[1]} |")
     add("")
     add(f"## Morphology ({big} x {big})")
     add("")
