@@ -178,13 +178,15 @@ def force_changes_figure(result: Result, window: tuple[int, int] | None = None) 
     return fig
 
 
-def depth_figure(results: Mapping[str, Result], ax: Axes | None = None) -> Figure:
-    """Fraction of cracked grains against depth (row / H) for several runs."""
+def depth_figure(results: Mapping[str, Result], ax: Axes | None = None, *, bins: int = 50) -> Figure:
+    """Fraction of cracked grains against depth (row / H) for several runs, averaged over ``bins`` bands."""
     fig, ax = _axes(ax, (6, 4))
     for name, r in results.items():
         prof = an.depth_profile(r.crack_time)
-        depth = np.arange(prof.size) / max(prof.size - 1, 1)
-        ax.plot(depth, prof, lw=1, label=name)
+        n = max(1, min(bins, prof.size))
+        bands = np.array_split(np.arange(prof.size), n)
+        depth = np.array([b.mean() for b in bands]) / max(prof.size - 1, 1)
+        ax.plot(depth, [prof[b].mean() for b in bands], lw=1.2, label=name)
     ax.set_xlabel("depth i / (H - 1) (0: top, at the piston)")
     ax.set_ylabel("cracked fraction of the row")
     ax.legend(fontsize=8)

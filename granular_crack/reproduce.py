@@ -158,11 +158,18 @@ def _draw_morph(name: str) -> Callable[[Runs, dict[str, Any]], Any]:
 
 
 def _draw_force(name: str) -> Callable[[Runs, dict[str, Any]], Any]:
-    def draw(runs: Runs, _ctx: dict[str, Any]) -> Any:
-        from granular_crack.figures import force_figure
+    def draw(runs: Runs, ctx: dict[str, Any]) -> Any:
+        from granular_crack.figures import _plt, force_figure
 
         r = runs[name]
-        return force_figure(r, window=_window(r))
+        zoom = round(5000 * ctx["time_scale"])
+        if r.n_avalanches <= zoom:
+            return force_figure(r, window=_window(r))
+        # The whole run (to nu = 0.99), and its first 5000 avalanches as the paper shows them.
+        fig, (whole, first) = _plt().subplots(2, 1, figsize=(8, 7), layout="constrained")
+        force_figure(r, whole, window=_window(r))
+        force_figure(r, first, window=_window(r), t_max=zoom)
+        return fig
 
     return draw
 

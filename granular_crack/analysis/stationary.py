@@ -10,8 +10,10 @@ Detection, in avalanche time ``t``:
 1. cut the force series ``F(t)`` into blocks of ``block`` avalanches and take
    each block's mean;
 2. smooth the block means with a centred running mean over ``smooth`` blocks
-   (the force rises slowly after every drop; the smoothing keeps one deep
-   drop from cutting the window);
+   (default 9: the force rises slowly after every drop, and at alpha = 0.1
+   it oscillates with a period of about 170 avalanches; smoothing over ~900
+   avalanches keeps one deep drop, or the phase of an oscillation, from
+   cutting the window);
 3. the stationary window is the longest run of consecutive blocks whose
    smoothed means all lie within ``rel_tol`` (relative) of the mean force
    over the run (ties: the earliest).
@@ -84,7 +86,7 @@ def stationary_window(
     cracked_fraction: ArrayLike | None = None,
     *,
     block: int | None = None,
-    smooth: int = 5,
+    smooth: int = 9,
     rel_tol: float = 0.05,
     min_blocks: int = 3,
 ) -> StationaryWindow:
