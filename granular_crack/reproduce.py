@@ -87,8 +87,13 @@ def experiments(size_scale: float = 1.0, time_scale: float = 1.0) -> dict[str, E
     return {e.name: e for e in out}
 
 
-def run_experiment(exp: Experiment, runs_dir: Path, *, fresh: bool = False, quiet: bool = True) -> Result:
-    """The experiment's result: from the cache if its scene and version match, else run and cache it."""
+def run_experiment(
+    exp: Experiment, runs_dir: Path, *, fresh: bool = False, quiet: bool = True, ran: list[str] | None = None
+) -> Result:
+    """The experiment's result: from the cache if its scene and version match, else run and cache it.
+
+    ``ran``, if given, gets the experiment's name appended when it was run (not reused).
+    """
     from granular_crack.engine import simulate
     from granular_crack.io import load, save
 
@@ -104,6 +109,8 @@ def run_experiment(exp: Experiment, runs_dir: Path, *, fresh: bool = False, quie
         s = exp.scene
         print(f"running {exp.name}: {s.width} x {s.height}, alpha={s.alpha}, beta={s.beta} ...", flush=True)
     result = simulate(exp.scene)
+    if ran is not None:
+        ran.append(exp.name)
     runs_dir.mkdir(parents=True, exist_ok=True)
     save(result, path)
     return result
@@ -118,11 +125,12 @@ class Runs:
         self.fresh = fresh
         self.quiet = quiet
         self._done: dict[str, Result] = {}
+        self.ran: list[str] = []
 
     def __getitem__(self, name: str) -> Result:
         if name not in self._done:
             self._done[name] = run_experiment(
-                self.exps[name], self.runs_dir, fresh=self.fresh, quiet=self.quiet
+                self.exps[name], self.runs_dir, fresh=self.fresh, quiet=self.quiet, ran=self.ran
             )
         return self._done[name]
 
@@ -450,7 +458,11 @@ def render(
     add(command)
     add("```")
     add("")
-    add(f"which ran or reused the runs below (seed {SEED} throughout) and took {seconds:.0f} s in all.")
+    made = numbers.get("ran", [])
+    add(
+        f"It ran {len(made)} of the {len(exps)} runs below and reused the others from its cache of run "
+        f"files (seed {SEED} throughout); this took {seconds:.0f} s."
+    )
     if size_scale != 1.0 or time_scale != 1.0:
         add(
             f"**Reduced sizes:** lattices scaled by {size_scale:g} and avalanche counts and time windows by "
@@ -530,6 +542,16 @@ def render(
             "them of 100..1000 grains | "
             f"{_verdict(200 <= v['median'] <= 800)} |"
         )
+    b1 = numbers["tau"]["a-9-100"]
+    b1_fit = list(b1["fits"].values())[-1] if b1["fits"] else None
+    v1 = b1["vs_exponential"]
+    if b1_fit is not None:
+        add(
+            f"| beta = 1: near-exponential, not a power law | yes | tau {_f(b1_fit.tau, 2)} "
+            f"[{_f(b1_fit.ci[0], 2)}, {_f(b1_fit.ci[1], 2)}] from x_min = {b1_fit.x_min}; largest "
+            f"{b1['max_size']} vs {numbers['tau']['m-9-25']['max_size']} at beta 0.25; likelihood ratio "
+            f"favours the {v1.favours} (p = {v1.p_value:.2g}) | {_verdict(v1.favours == 'exponential')} |"
+        )
     ch = numbers["changes"]
     add(
         f"| upward force changes exponential | yes | KS distance {_f(ch.up_fit.ks)} (p = "
@@ -555,6 +577,13 @@ def render(
         "interval overlapping 2.3..2.5, the oscillation measure at alpha 0.1 above three times that at "
         "0.3, the KS distance of the upward changes below 0.05, the median size in the first window "
         "within 200..800, and the stated orderings."
+    )
+    add("")
+    add(
+        "Where a verdict says *differs*, the reading matters: nu_max here is nu at the end of the detected "
+        "window (the last point where the smoothed force stays within the tolerance), while the paper "
+        "gives a qualitative bound, 'nu < nu_max is sufficient'; the early-window sizes are the medians "
+        "of the sizes, while the paper describes the shape of P^>(s). The figures below show both."
     )
     add("")
     small, big = exps["f-9-25"].scene.width, exps["m-9-25"].scene.width
@@ -684,16 +713,17 @@ def render(
         add("")
     add("## Runs")
     add("")
-    add("| name | scene | purpose |")
-    add("| --- | --- | --- |")
+    add("| name | scene | purpose | avalanches | wall time of the run (s) |")
+    add("| --- | --- | --- | --- | --- |")
     for e in exps.values():
         s = e.scene
         stop = (
             f"{s.max_avalanches} avalanches" if s.max_avalanches else f"until nu = {s.max_cracked_fraction}"
         )
+        wall, count, backend = numbers.get("runs", {}).get(e.name, (float("nan"), 0, ""))
         add(
             f"| `{e.name}` | {s.width} x {s.height}, alpha {s.alpha:g}, beta {s.beta:g}, {stop} | "
-            f"{e.purpose} |"
+            f"{e.purpose} | {count} | {_f(wall, 1)} ({backend}) |"
         )
     add("")
     return "\n".join(lines)
@@ -740,6 +770,10 @@ def reproduce(
         from granular_crack.io import atomic_path
 
         numbers = measure(runs, time_scale=time_scale, n_boot=n_boot)
+        numbers["ran"] = list(runs.ran)
+        numbers["runs"] = {
+            name: (runs[name].wall_time, runs[name].n_avalanches, runs[name].backend) for name in exps
+        }
         doc = Path(doc)
         try:
             rel = str(out.resolve().relative_to(doc.resolve().parent))
