@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import shutil
 import sys
 from collections.abc import Callable, Iterator
@@ -27,17 +28,35 @@ def main() -> None:
 @click.option("--alpha", default=0.9, show_default=True, help="Ductility, in [0, 1].")
 @click.option("--beta", default=0.25, show_default=True, help="Disorder of q, in [0, 1].")
 @click.option("--seed", default=1, show_default=True, help="Seed of the run (>= 0).")
-@click.option("--avalanches", "max_avalanches", default=5000, show_default=True, type=int,
-              help="Stop after this many avalanches (0: no limit).")
-@click.option("--max-cracked-fraction", default=None, type=float,
-              help="Stop once this fraction of grains is cracked.")
+@click.option(
+    "--avalanches",
+    "max_avalanches",
+    default=5000,
+    show_default=True,
+    type=int,
+    help="Stop after this many avalanches (0: no limit).",
+)
+@click.option(
+    "--max-cracked-fraction", default=None, type=float, help="Stop once this fraction of grains is cracked."
+)
 @click.option("--threshold", default=1.0, show_default=True, help="Crack threshold w_thr.")
-@click.option("--backend", default="numba", show_default=True,
-              type=click.Choice(["numba", "reference"]))
-@click.option("--out", "out", default=None, type=click.Path(dir_okay=False, path_type=str),
-              help="Write the run to this HDF5 file (written atomically).")
+@click.option("--backend", default="numba", show_default=True, type=click.Choice(["numba", "reference"]))
+@click.option(
+    "--out",
+    "out",
+    default=None,
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Write the run to this HDF5 file (written atomically).",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@click.option(
+    "--checkpoint-every",
+    default=None,
+    metavar="N|Ns",
+    help="Save a checkpoint (OUT.ckpt) every N avalanches, or every N seconds with "
+    "a trailing s; a run started again with the same OUT resumes from it.",
+)
 @click.pass_context
 def run(
     ctx: click.Context,
@@ -54,6 +73,7 @@ def run(
     out: str | None,
     quiet: bool,
     as_json: bool,
+    checkpoint_every: str | None,
 ) -> None:
     """Run one scene and summarise it.
 
@@ -87,15 +107,22 @@ def run(
         raise click.UsageError(str(err)) from None
     if out is not None:
         _check_writable(out)
+    every = _checkpoint_every(checkpoint_every, out)
     with _progress_bar(enabled=not quiet and sys.stderr.isatty()) as progress:
         try:
-            result = simulate(scene, progress=progress)
-        except ValueError as err:  # a component rejects its parameters
+            if every is None:
+                result = simulate(scene, progress=progress)
+            else:
+                result = _run_checkpointed(scene, f"{out}.ckpt", every, progress)
+        except (ValueError, MemoryError) as err:  # a component rejects its parameters, or too big
             raise click.UsageError(str(err)) from None
     if out is not None:
         from granular_crack.io import save
 
         save(result, out)
+        if every is not None:
+            # Only once the output is safely written: a kill before this resumes again.
+            os.remove(f"{out}.ckpt")
     summary = result.summary()
     summary["seed"] = scene.seed
     summary["backend"] = result.backend
@@ -116,6 +143,47 @@ def run(
     click.echo(f"wall time    : {summary['wall_time']:.2f} s")
     if out is not None:
         click.echo(f"written      : {out}")
+
+
+def _checkpoint_every(value: str | None, out: str | None) -> tuple[int | None, float | None] | None:
+    """``(avalanches, seconds)`` from ``--checkpoint-every``, or None without it."""
+    if value is None:
+        return None
+    if out is None:
+        raise click.UsageError("--checkpoint-every needs --out (the checkpoint is OUT.ckpt)")
+    text = value.strip()
+    try:
+        number = float(text[:-1]) if text.endswith("s") else int(text)
+    except ValueError:
+        number = -1
+    if not number > 0:
+        raise click.UsageError(
+            f"--checkpoint-every {value!r} is not allowed: give avalanches (an integer >= 1) "
+            "or seconds with a trailing s (a number > 0, e.g. 30s)"
+        )
+    return (None, float(number)) if text.endswith("s") else (int(number), None)
+
+
+def _run_checkpointed(scene: Any, path: str, every: tuple[int | None, float | None], progress: Any) -> Any:
+    from granular_crack.engine.checkpoint import run_with_checkpoints
+    from granular_crack.engine.progress import Progress
+
+    def on_chunk(run: Any) -> None:
+        if progress is not None:
+            progress(
+                Progress(
+                    avalanches=run.t,
+                    cracked_fraction=float(run.state.cracked.mean()),
+                    elapsed=run.elapsed,
+                    max_avalanches=scene.max_avalanches,
+                    max_cracked_fraction=scene.max_cracked_fraction,
+                    done=run.done,
+                )
+            )
+
+    return run_with_checkpoints(
+        scene, path, every_avalanches=every[0], every_seconds=every[1], on_chunk=on_chunk
+    )
 
 
 def _check_writable(out: str) -> None:
@@ -197,6 +265,10 @@ from granular_crack.cli_figures import plot_command, reproduce_command  # noqa: 
 
 main.add_command(plot_command)
 main.add_command(reproduce_command)
+
+from granular_crack.cli_sweep import sweep_command  # noqa: E402
+
+main.add_command(sweep_command)
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

@@ -10,11 +10,14 @@
   exponential fit of the upward ones) and the oscillation measure.
 - :mod:`~granular_crack.analysis.morphology`: clusters of cracked grains,
   their sizes, the depth profile of cracks.
+- :mod:`~granular_crack.analysis.ensemble`: one summary row per run, and
+  seeds pooled per grid point (``tau`` from all runs, ``F_av`` against beta).
 
 Every function takes plain arrays (or a :class:`~granular_crack.Result`
 where it says so), so it works on any run, loaded or fresh.
 """
 
+from granular_crack.analysis.ensemble import pool, run_statistics
 from granular_crack.analysis.force import (
     ExponentialFit,
     ForceChanges,
@@ -56,6 +59,8 @@ __all__ = [
     "mean_crack_depth",
     "morphology",
     "oscillation",
+    "pool",
+    "run_statistics",
     "sample_power_law",
     "size_distributions",
     "stationary_window",

@@ -1,0 +1,351 @@
+"""Ensembles: a grid of scene values times seeds, run locally or on a Dask cluster.
+
+A sweep file (TOML) names a base scene, the grid and the seeds::
+
+    [scene]                  # any scene-file key (docs/scenes.md)
+    width = 64
+    height = 64
+    max_avalanches = 1000
+
+    [grid]                   # every combination of these lists is a grid point
+    alpha = [0.5, 0.9]
+    beta = [0.25, 1.0]
+
+    [seeds]                  # either count (and start), or list
+    count = 4
+    start = 1
+
+    [output]
+    directory = "sweep-out"  # relative to the sweep file
+
+Each run writes ``<directory>/runs/<id>.h5``, where ``<id>`` is a hash of its
+scene-file text, so a run is found again whatever order the grid is walked
+in. A sweep started again skips every run whose file exists (files are
+written atomically, so an existing file is a complete one) and loses only
+the runs in flight. The per-run statistics go to ``<directory>/summary.csv``,
+the seeds pooled per grid point to ``<directory>/pooled.csv``.
+
+By default runs go to a pool of processes on this machine; with a scheduler
+address they go to an existing Dask distributed cluster (whose workers must
+see the same output directory). Nothing here schedules work itself.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import itertools
+import math
+import os
+import tomllib
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import attrs
+
+from granular_crack.scene import Scene
+from granular_crack.scenefile import SceneFileError, fields, scene_from_dict, scene_to_toml
+
+SWEEP_TABLES = ("scene", "grid", "seeds", "output")
+
+
+class SweepError(ValueError):
+    """A sweep that cannot run: names the file, the key and what is allowed."""
+
+
+@attrs.frozen
+class Run:
+    """One run of a sweep: its scene, its id, and where its output goes."""
+
+    scene: Scene
+    point: tuple[tuple[str, Any], ...]
+    path: Path
+
+    @property
+    def id(self) -> str:
+        return self.path.stem
+
+
+def scene_id(scene: Scene) -> str:
+    """A stable 16-hex-digit id of a scene: the hash of its scene-file text."""
+    return hashlib.sha256(scene_to_toml(scene).encode("utf-8")).hexdigest()[:16]
+
+
+@attrs.frozen
+class Sweep:
+    """A parsed sweep file.
+
+    Attributes:
+        base: the ``[scene]`` table.
+        grid: ``{key: values}``, each a non-empty list, in file order.
+        seeds: the seeds, each grid point is run once per seed.
+        directory: where run files and the summary go.
+        source: the sweep file's name, for messages.
+    """
+
+    base: Mapping[str, Any]
+    grid: Mapping[str, tuple[Any, ...]]
+    seeds: tuple[int, ...]
+    directory: Path
+    source: str = "<string>"
+
+    @classmethod
+    def from_toml(cls, text: str, *, source: str = "<string>", directory: Path | None = None) -> Sweep:
+        """Parse sweep-file text; every error names ``source`` and the key."""
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SweepError(f"{source}: not valid TOML: {exc}") from None
+        for key in data:
+            if key not in SWEEP_TABLES:
+                raise SweepError(
+                    f"{source}: unknown key {key!r}: a sweep file has the tables {', '.join(SWEEP_TABLES)}"
+                )
+        for key in SWEEP_TABLES:
+            if key in data and not isinstance(data[key], dict):
+                raise SweepError(f"{source}: {key} must be a table ([{key}])")
+        base = dict(data.get("scene", {}))
+        if "seed" in base:
+            raise SweepError(f"{source}: scene.seed is not allowed in a sweep: give the seeds in [seeds]")
+        grid_table = data.get("grid", {})
+        known = fields()
+        grid: dict[str, tuple[Any, ...]] = {}
+        for key, values in grid_table.items():
+            if key == "seed":
+                raise SweepError(f"{source}: grid.seed is not allowed: give the seeds in [seeds]")
+            if key not in known:
+                raise SweepError(
+                    f"{source}: grid.{key} is not a scene key: allowed are "
+                    f"{', '.join(k for k in known if k != 'seed')}"
+                )
+            if not isinstance(values, list) or not values:
+                raise SweepError(f"{source}: grid.{key}={values!r} must be a non-empty list of values")
+            grid[key] = tuple(values)
+        seeds = _seeds(data.get("seeds", {"count": 1, "start": 0}), source)
+        out = data.get("output", {})
+        for key in out:
+            if key != "directory":
+                raise SweepError(f"{source}: unknown key output.{key!r}: allowed is directory")
+        if directory is None:
+            name = out.get("directory", "sweep-out")
+            if not isinstance(name, str) or not name:
+                raise SweepError(f"{source}: output.directory={name!r} must be a non-empty string")
+            folder = Path(source).parent if source != "<string>" else Path(".")
+            directory = folder / name
+        sweep = cls(base=base, grid=grid, seeds=seeds, directory=Path(directory), source=source)
+        sweep.runs()  # validate every scene now, before anything runs or is written
+        return sweep
+
+    @classmethod
+    def load(cls, path: str | Path, *, directory: Path | None = None) -> Sweep:
+        """Read a sweep file."""
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise SweepError(f"{path}: cannot read the sweep file: {exc.strerror}") from None
+        return cls.from_toml(text, source=str(path), directory=directory)
+
+    def points(self) -> list[tuple[tuple[str, Any], ...]]:
+        """The grid points, each a tuple of ``(key, value)``, in grid order."""
+        keys = list(self.grid)
+        return [tuple(zip(keys, combo, strict=True)) for combo in itertools.product(*self.grid.values())]
+
+    def runs(self) -> list[Run]:
+        """Every run of the sweep: grid points times seeds."""
+        runs = []
+        for point in self.points():
+            for seed in self.seeds:
+                data = {**self.base, **dict(point), "seed": seed}
+                try:
+                    scene = scene_from_dict(data, source=self.source)
+                except SceneFileError as exc:
+                    where = ", ".join(f"{k}={v!r}" for k, v in point) or "the base scene"
+                    raise SweepError(f"{exc} (grid point {where}, seed {seed})") from None
+                runs.append(Run(scene, point, self.directory / "runs" / f"{scene_id(scene)}.h5"))
+        if not runs:
+            raise SweepError(f"{self.source}: the sweep has no runs (empty grid or no seeds)")
+        return runs
+
+
+def _seeds(table: Any, source: str) -> tuple[int, ...]:
+    def is_int(v: Any) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    if "list" in table:
+        extra = set(table) - {"list"}
+        values = table["list"]
+        if extra or not isinstance(values, list) or not values:
+            raise SweepError(f"{source}: seeds.list must be a non-empty list of integers >= 0, alone")
+        if not all(is_int(v) and v >= 0 for v in values):
+            raise SweepError(f"{source}: seeds.list={values!r} must hold integers >= 0")
+        if len(set(values)) != len(values):
+            raise SweepError(f"{source}: seeds.list={values!r} repeats a seed")
+        return tuple(values)
+    extra = set(table) - {"count", "start"}
+    if extra:
+        raise SweepError(f"{source}: unknown key seeds.{sorted(extra)[0]}: allowed are count, start, list")
+    count, start = table.get("count", 1), table.get("start", 0)
+    if not is_int(count) or count < 1:
+        raise SweepError(f"{source}: seeds.count={count!r} must be an integer >= 1")
+    if not is_int(start) or start < 0:
+        raise SweepError(f"{source}: seeds.start={start!r} must be an integer >= 0")
+    return tuple(range(start, start + count))
+
+
+# --- running ----------------------------------------------------------------------
+
+
+def run_one(scene_toml: str, path: str) -> dict[str, Any]:
+    """Run one scene (given as scene-file text) into ``path`` unless it is there; its statistics.
+
+    A module-level function of plain arguments, so that a process pool or a
+    Dask worker can call it.
+    """
+    from granular_crack.engine import simulate
+    from granular_crack.io import load, save
+    from granular_crack.scenefile import scene_from_toml
+
+    target = Path(path)
+    if target.exists():
+        result = load(target)
+        skipped = True
+    else:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        result = simulate(scene_from_toml(scene_toml))
+        save(result, target)
+        skipped = False
+    return {**run_statistics(result), "file": str(target), "skipped": skipped}
+
+
+def run_statistics(result: Any) -> dict[str, Any]:
+    """Per-run statistics for the summary table (:func:`granular_crack.analysis.run_statistics`)."""
+    from granular_crack.analysis.ensemble import run_statistics as stats
+
+    return stats(result)
+
+
+def _clean_stale_temporaries(folder: Path) -> None:
+    """Remove temporary files left by a process killed while writing (never a complete output)."""
+    if folder.is_dir():
+        for tmp in folder.glob(".*.tmp"):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+
+def execute(
+    sweep: Sweep,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    timeout: float = 10.0,
+    on_done: Callable[[int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run every run of ``sweep`` not already done; write and return the summary rows.
+
+    Args:
+        workers: processes on this machine (default: its cores); 1 runs in this process.
+        scheduler: address of an existing Dask distributed scheduler
+            (``tcp://host:8786``); runs go there instead of to local processes.
+        timeout: seconds to wait for the scheduler before giving up.
+        on_done: called with ``(done, total)`` after each run, for progress bars.
+    """
+    runs = sweep.runs()
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise SweepError(f"workers={workers!r} is not allowed: workers must be an integer >= 1")
+    # Connect first: an unreachable scheduler must leave nothing behind.
+    client = _connect(scheduler, timeout) if scheduler is not None else None
+    try:
+        runs_dir = sweep.directory / "runs"
+        runs_dir.mkdir(parents=True, exist_ok=True)
+        _clean_stale_temporaries(runs_dir)
+        jobs = [(scene_to_toml(r.scene), str(r.path)) for r in runs]
+        rows_by_file: dict[str, dict[str, Any]] = {}
+        for row in _map(jobs, workers=workers, client=client):
+            rows_by_file[row["file"]] = row
+            if on_done:
+                on_done(len(rows_by_file), len(runs))
+    finally:
+        if client is not None:
+            client.close()
+    rows = []
+    for run in runs:
+        row = rows_by_file[str(run.path)]
+        rows.append({"id": run.id, "seed": run.scene.seed, **dict(run.point), **row})
+    write_summary(rows, sweep.directory / "summary.csv")
+    write_summary(pool_sweep(sweep), sweep.directory / "pooled.csv")
+    return rows
+
+
+def pool_sweep(sweep: Sweep, *, n_boot: int = 200) -> list[dict[str, Any]]:
+    """Seeds pooled per grid point (:func:`granular_crack.analysis.pool`), from the run files."""
+    from granular_crack.analysis.ensemble import pool
+    from granular_crack.io import load
+
+    by = tuple(sweep.grid) or ("width",)
+    return pool((load(r.path) for r in sweep.runs()), by=by, n_boot=n_boot)
+
+
+def _map(jobs: list[tuple[str, str]], *, workers: int | None, client: Any) -> Iterator[dict[str, Any]]:
+    if client is not None:
+        scenes, paths = zip(*jobs, strict=True)
+        # All runs are submitted at once and run concurrently; results are
+        # collected in submission order.
+        for future in client.map(run_one, scenes, paths, pure=False):
+            yield future.result()
+        return
+    workers = workers or os.cpu_count() or 1
+    if workers == 1:
+        for job in jobs:
+            yield run_one(*job)
+        return
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        futures = [pool.submit(run_one, *job) for job in jobs]
+        for future in as_completed(futures):
+            yield future.result()
+
+
+def _connect(scheduler: str, timeout: float) -> Any:
+    """A Dask client of the scheduler at ``scheduler``, or a SweepError saying why not."""
+    try:
+        from dask.distributed import Client
+    except ImportError:  # pragma: no cover - depends on the install
+        raise SweepError(
+            "--scheduler needs dask.distributed: pip install 'granular-crack[cluster]'"
+        ) from None
+    try:
+        return Client(scheduler, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SweepError(f"scheduler={scheduler!r} cannot be reached within {timeout:g} s: {exc}") from None
+
+
+def write_summary(rows: Iterable[Mapping[str, Any]], path: Path) -> Path:
+    """Write the summary table as CSV, atomically; columns in first-seen order."""
+    from granular_crack.io import atomic_path
+
+    rows = list(rows)
+    columns: list[str] = []
+    for row in rows:
+        columns += [k for k in row if k not in columns]
+    with atomic_path(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: _cell(row.get(k)) for k in columns})
+    return path
+
+
+def _cell(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    return "" if value is None else value
+
+
+def read_summary(path: str | Path) -> list[dict[str, str]]:
+    """Read a summary table back (values as strings)."""
+    with Path(path).open(newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))

@@ -1,0 +1,166 @@
+"""Killed with SIGKILL at any moment and started again, a run or a sweep loses nothing.
+
+The resumed output must equal an uninterrupted run's, array for array.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import granular_crack as gc
+from granular_crack.engine.checkpoint import Checkpointed, CheckpointError, run_with_checkpoints
+from granular_crack.io import load
+from granular_crack.scenefile import load_scene
+
+ARRAYS = ("force", "force_after", "sizes", "sweeps", "cracked_fraction", "trigger", "crack_time")
+CLI = [sys.executable, "-m", "granular_crack.cli"]
+
+
+def assert_same_run(a: gc.Result, b: gc.Result) -> None:
+    assert a.stop_reason == b.stop_reason
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def wait_for(predicate, timeout: float = 60.0) -> bool:  # type: ignore[no-untyped-def]
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+@pytest.mark.parametrize("backend", ["numba", "reference"])
+def test_checkpoint_and_restore_in_process(tmp_path: Path, backend: str) -> None:
+    scene = gc.Scene(width=40, height=30, alpha=0.8, beta=0.4, seed=9, backend=backend)
+    ref = gc.simulate(scene)
+    run = Checkpointed(scene)
+    while not run.done:
+        run.advance(23)
+        run.save(tmp_path / "c.ckpt")
+        run = Checkpointed.restore(tmp_path / "c.ckpt", scene)
+    assert_same_run(run.result(), ref)
+
+
+def test_resume_refuses_another_scene_and_damaged_files(tmp_path: Path) -> None:
+    scene = gc.Scene(width=20, height=20, alpha=0.9, beta=0.25, seed=1, max_avalanches=50)
+    path = tmp_path / "c.ckpt"
+    run = Checkpointed(scene)
+    run.advance(10)
+    run.save(path)
+    with pytest.raises(CheckpointError, match="another scene"):
+        Checkpointed.restore(path, gc.Scene(width=20, height=20, alpha=0.9, beta=0.25, seed=2))
+    path.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(CheckpointError, match=f"{path}: unreadable checkpoint"):
+        Checkpointed.restore(path, scene)
+
+
+def test_a_newer_checkpoint_format_names_both_versions(tmp_path: Path) -> None:
+    import h5py
+
+    scene = gc.Scene(width=10, height=10, alpha=0.9, beta=0.25, max_avalanches=5)
+    path = tmp_path / "c.ckpt"
+    Checkpointed(scene).save(path)
+    with h5py.File(path, "a") as h5:
+        h5.attrs["format_version"] = 99
+    with pytest.raises(CheckpointError, match=r"format_version=99 is newer .*\(<= 1\)"):
+        Checkpointed.restore(path, scene)
+
+
+def test_saving_by_time_gives_the_same_run(tmp_path: Path) -> None:
+    scene = gc.Scene(width=30, height=30, alpha=0.9, beta=0.25, seed=5)
+    got = run_with_checkpoints(scene, tmp_path / "c.ckpt", every_seconds=1e-6, chunk=17)
+    assert_same_run(got, gc.simulate(scene))
+    assert (tmp_path / "c.ckpt").exists()
+
+
+def kill_repeatedly(cmd: list[str], cwd: Path, marker: Path, kills: int) -> int:
+    """Start ``cmd``, SIGKILL it soon after ``marker`` appears, ``kills`` times; then let it finish."""
+    rng = np.random.default_rng(0)
+    killed_with_marker = 0
+    for _ in range(kills):
+        proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        if not wait_for(lambda: marker.exists() or proc.poll() is not None):
+            proc.kill()
+            pytest.fail("the run never wrote its marker")
+        time.sleep(float(rng.uniform(0.0, 0.3)))
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
+            killed_with_marker += 1
+        proc.wait()
+    done = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return killed_with_marker
+
+
+SCENE = """\
+width = 48
+height = 48
+alpha = 0.9
+beta = 0.25
+seed = 7
+backend = "reference"
+"""
+
+
+def test_sigkill_and_resume_a_single_run(tmp_path: Path) -> None:
+    (tmp_path / "scene.toml").write_text(SCENE)
+    cmd = [*CLI, "run", "scene.toml", "--out", "run.h5", "--checkpoint-every", "10", "--quiet"]
+    kills = kill_repeatedly(cmd, tmp_path, tmp_path / "run.h5.ckpt", kills=3)
+    assert kills >= 1, "no kill landed during the run: the test proved nothing"
+    assert not (tmp_path / "run.h5.ckpt").exists()
+    assert_same_run(load(tmp_path / "run.h5"), gc.simulate(load_scene(tmp_path / "scene.toml")))
+
+
+SWEEP = """\
+[scene]
+width = 32
+height = 32
+alpha = 0.9
+max_avalanches = 400
+backend = "reference"
+
+[grid]
+beta = [0.25, 0.5, 1.0]
+
+[seeds]
+count = 2
+"""
+
+
+def test_sigkill_and_resume_a_sweep(tmp_path: Path) -> None:
+    from granular_crack.sweep import Sweep, execute, read_summary
+
+    (tmp_path / "sweep.toml").write_text(SWEEP)
+    cmd = [*CLI, "sweep", "sweep.toml", "--workers", "1", "--quiet", "--out", "killed"]
+    runs = tmp_path / "killed" / "runs"
+
+    def some_run_done() -> bool:
+        return runs.is_dir() and any(runs.glob("*.h5"))
+
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    assert wait_for(lambda: some_run_done() or proc.poll() is not None)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done_before = {p.name: p.stat().st_mtime_ns for p in runs.glob("*.h5")}
+    assert 1 <= len(done_before) < 6
+    out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert f"skipped {len(done_before)}" in out.stdout
+    for name, mtime in done_before.items():
+        assert (runs / name).stat().st_mtime_ns == mtime, "a finished run was run again"
+    assert not list(runs.glob(".*.tmp"))
+    clean = Sweep.load(tmp_path / "sweep.toml", directory=tmp_path / "clean")
+    execute(clean, workers=1)
+    for run in clean.runs():
+        assert_same_run(load(runs / run.path.name), load(run.path))
+    assert len(read_summary(tmp_path / "killed" / "summary.csv")) == 6
