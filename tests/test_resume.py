@@ -89,7 +89,7 @@ def kill_repeatedly(cmd: list[str], cwd: Path, marker: Path, kills: int) -> int:
     killed_with_marker = 0
     for _ in range(kills):
         proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        if not wait_for(lambda: marker.exists() or proc.poll() is not None):
+        if not wait_for(lambda p=proc: marker.exists() or p.poll() is not None):
             proc.kill()
             pytest.fail("the run never wrote its marker")
         time.sleep(float(rng.uniform(0.0, 0.3)))
