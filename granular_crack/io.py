@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from granular_crack._version import __version__
 from granular_crack.result import Result
 from granular_crack.scenefile import scene_from_toml, scene_to_toml
 
@@ -99,7 +100,13 @@ def load(path: str | Path) -> Result:
     import h5py
 
     path = Path(path)
-    with h5py.File(path, "r") as h5:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such run file")
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError as exc:
+        raise ValueError(f"{path}: unreadable run file (truncated or damaged?): {exc}") from None
+    with h5:
         fmt = _text(h5.attrs.get("format", ""))
         if fmt != FORMAT:
             raise ValueError(f"{path}: not a granular-crack run file (format={fmt!r}, expected {FORMAT!r})")
@@ -107,13 +114,17 @@ def load(path: str | Path) -> Result:
         if version > FORMAT_VERSION:
             raise ValueError(
                 f"{path}: run-file format_version={version} is newer than this package reads "
-                f"(<= {FORMAT_VERSION}); upgrade granular-crack"
+                f"(<= {FORMAT_VERSION}); it was written by granular-crack "
+                f"{_text(h5.attrs.get('version', '?'))}, this is {__version__}: upgrade granular-crack"
             )
-        scene = scene_from_toml(_text(h5.attrs["scene_toml"]), source=f"{path}:scene_toml")
-        columns = {
-            name: np.asarray(h5["avalanches"][name][()], dtype=dtype) for name, dtype in COLUMNS.items()
-        }
-        crack_time = np.asarray(h5["crack_time"][()], dtype=np.int64)
+        try:
+            scene = scene_from_toml(_text(h5.attrs["scene_toml"]), source=f"{path}:scene_toml")
+            columns = {
+                name: np.asarray(h5["avalanches"][name][()], dtype=dtype) for name, dtype in COLUMNS.items()
+            }
+            crack_time = np.asarray(h5["crack_time"][()], dtype=np.int64)
+        except (KeyError, OSError) as exc:
+            raise ValueError(f"{path}: damaged run file: {exc}") from None
         return Result(
             scene=scene,
             backend=_text(h5.attrs["backend"]),

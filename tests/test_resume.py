@@ -164,3 +164,24 @@ def test_sigkill_and_resume_a_sweep(tmp_path: Path) -> None:
     for run in clean.runs():
         assert_same_run(load(runs / run.path.name), load(run.path))
     assert len(read_summary(tmp_path / "killed" / "summary.csv")) == 6
+
+
+def test_damaged_and_newer_run_files_name_the_file(tmp_path: Path) -> None:
+    import h5py
+
+    from granular_crack.io import save
+
+    good = save(gc.simulate(gc.Scene(width=10, height=10, alpha=0.9, beta=0.25, max_avalanches=20)),
+                tmp_path / "run.h5")  # fmt: skip
+    cut = tmp_path / "cut.h5"
+    cut.write_bytes(good.read_bytes()[:300])
+    with pytest.raises(ValueError, match=f"{cut}: unreadable run file"):
+        load(cut)
+    with h5py.File(good, "a") as h5:
+        del h5["crack_time"]
+    with pytest.raises(ValueError, match=f"{good}: damaged run file"):
+        load(good)
+    with h5py.File(good, "a") as h5:
+        h5.attrs["format_version"] = 7
+    with pytest.raises(ValueError, match=r"format_version=7 is newer .*\(<= 1\).*this is "):
+        load(good)
