@@ -459,10 +459,12 @@ def render(
     add("```")
     add("")
     made = numbers.get("ran", [])
-    add(
-        f"It ran {len(made)} of the {len(exps)} runs below and reused the others from its cache of run "
-        f"files (seed {SEED} throughout); this took {seconds:.0f} s."
+    how = (
+        f"It ran all {len(exps)} runs below"
+        if len(made) == len(exps)
+        else f"It ran {len(made)} of the {len(exps)} runs below and reused the others from its cache"
     )
+    add(f"{how} (seed {SEED} throughout); this took {seconds:.0f} s.")
     if size_scale != 1.0 or time_scale != 1.0:
         add(
             f"**Reduced sizes:** lattices scaled by {size_scale:g} and avalanche counts and time windows by "
