@@ -38,6 +38,13 @@ class Scene:
             this, in (0, 1], or None. With neither limit a run goes on until
             every grain is cracked or no intact grain carries load.
         backend: ``"numba"`` (default, compiled) or ``"reference"`` (NumPy oracle).
+        check_every: debug option of the ``numba`` backend, an integer >= 1 or
+            None (default). Every that many sweeps the incrementally updated
+            stress field is compared with a full recomputation, and the run
+            raises ``RuntimeError`` naming the grain and both values on any
+            difference. Costs one full recomputation per check; the run is
+            otherwise the same. The ``reference`` backend ignores it (it
+            always recomputes the whole field).
         lattice, transfer, q_distribution, crack, loading: component names,
             resolved through the plugin registry (``granular-crack plugins``
             lists them).
@@ -62,6 +69,7 @@ class Scene:
         validator=in_interval("max_cracked_fraction", 0.0, 1.0, low_open=True, optional=True),
     )
     backend: str = attrs.field(default="numba", validator=one_of("backend", BACKENDS))
+    check_every: int | None = attrs.field(default=None, validator=optional_at_least("check_every", 1))
     lattice: str = "rotated-square"
     transfer: str = "q-model"
     q_distribution: str = "uniform"

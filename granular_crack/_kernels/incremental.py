@@ -46,8 +46,10 @@ CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (sta
     I_RECOMPUTED,
     I_ALL_SWEEPS,
     I_BAD,
-) = range(13)
-N_STATE_I = 13
+    I_RESCANNED,
+    I_SCANNED,
+) = range(15)
+N_STATE_I = 15
 # Float state: scale, then the two values a failed check reports.
 N_STATE_F = 3
 # Phases: between avalanches; candidates of the next sweep collected, not yet cracked.
@@ -67,6 +69,17 @@ MARGIN = 1e-9
 TINY = 1e-290
 
 
+def uniform_inverse(thresholds: np.ndarray) -> float:
+    """``1 / t`` if every threshold is the same power of two ``t`` (then exact), else 0."""
+    if thresholds.shape[0] == 0:
+        return 0.0
+    t = float(thresholds[0])
+    mantissa, exponent = np.frexp(t)
+    if mantissa != 0.5 or abs(int(exponent)) > 1000 or not (thresholds == t).all():
+        return 0.0
+    return 1.0 / t
+
+
 def n_blocks(n: int) -> int:
     """Number of blocks of ``n`` grains."""
     return (n + (1 << BLOCK_SHIFT) - 1) >> BLOCK_SHIFT
@@ -83,21 +96,32 @@ def n_supers(n: int) -> int:
     return (nb + (1 << SUPER_SHIFT) - 1) >> SUPER_SHIFT
 
 
-@njit(cache=True, nogil=True)
-def block_max(b, stress, thresholds, cracked):
-    """Largest ``stress / threshold`` over the intact grains of block ``b`` (0 if none)."""
+@njit(cache=True, nogil=True, inline="always")
+def block_max(b, stress, thresholds, cracked, inv):
+    """Largest ``stress / threshold`` over the intact grains of block ``b`` (0 if none).
+
+    ``inv > 0`` says every threshold is the same power of two ``1 / inv``, so
+    that ``stress * inv`` is exactly ``stress / threshold`` and no division is needed.
+    """
     lo = b << BLOCK_SHIFT
     hi = min(lo + (1 << BLOCK_SHIFT), stress.shape[0])
     m = 0.0
-    for g in range(lo, hi):
-        if not cracked[g]:
-            r = stress[g] / thresholds[g]
+    if lo < 0:
+        return m
+    if inv > 0.0:
+        for k in range(hi - lo):
+            r = 0.0 if cracked[lo + k] else stress[lo + k] * inv
+            m = r if r > m else m
+        return m
+    for k in range(hi - lo):
+        if not cracked[lo + k]:
+            r = stress[lo + k] / thresholds[lo + k]
             if r > m:
                 m = r
     return m
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def super_max(s, bmax):
     lo = s << SUPER_SHIFT
     hi = min(lo + (1 << SUPER_SHIFT), bmax.shape[0])
@@ -109,21 +133,21 @@ def super_max(s, bmax):
 
 
 @njit(cache=True, nogil=True)
-def build_blocks(stress, thresholds, cracked, bmax, smax, bstale):
+def build_blocks(stress, thresholds, cracked, bmax, smax, bstale, inv):
     """Rebuild the whole max structure from the field."""
     for b in range(bmax.shape[0]):
-        bmax[b] = block_max(b, stress, thresholds, cracked)
+        bmax[b] = block_max(b, stress, thresholds, cracked, inv)
         bstale[b] = 0
     for s in range(smax.shape[0]):
         smax[s] = super_max(s, bmax)
 
 
 @njit(cache=True, nogil=True)
-def refresh_blocks(stress, thresholds, cracked, bmax, smax, bstale, stale, n_stale, sstale):
+def refresh_blocks(stress, thresholds, cracked, bmax, smax, bstale, stale, n_stale, sstale, inv):
     """Rescan the ``n_stale`` blocks listed in ``stale`` and their superblocks."""
     for i in range(n_stale):
         b = stale[i]
-        bmax[b] = block_max(b, stress, thresholds, cracked)
+        bmax[b] = block_max(b, stress, thresholds, cracked, inv)
         bstale[b] = 0
         sstale[b >> SUPER_SHIFT] = 1
     for i in range(n_stale):
@@ -133,7 +157,7 @@ def refresh_blocks(stress, thresholds, cracked, bmax, smax, bstale, stale, n_sta
             sstale[s] = 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _mark(c, dirty, seg_lo, seg_hi, bounds):
     """Mark grain ``c`` dirty; ``bounds`` is the range of segments holding dirty grains."""
     if dirty[c]:
@@ -218,9 +242,169 @@ def recompute(
     return m
 
 
+@njit(cache=True, nogil=True, inline="always")
+def arc_union(lo1, n1, lo2, n2, width):
+    """The shortest arc of a ring of ``width`` cells covering arcs ``(lo1, n1)`` and ``(lo2, n2)``.
+
+    An arc ``(lo, n)`` is the cells ``lo, lo+1, ..., lo+n-1`` modulo ``width``.
+    """
+    if n1 == 0:
+        return lo2, n2
+    if n2 == 0:
+        return lo1, n1
+    d = lo2 - lo1
+    if d < 0:
+        d += width
+    len_a = max(n1, d + n2)
+    d = lo1 - lo2
+    if d < 0:
+        d += width
+    len_b = max(n2, d + n1)
+    if len_a <= len_b:
+        lo, n = lo1, len_a
+    else:
+        lo, n = lo2, len_b
+    if n >= width:
+        return 0, width
+    return lo, n
+
+
+@njit(cache=True, nogil=True, inline="always")
+def mark_row(g, width, row_lo, row_n, bounds):
+    """Mark grain ``g`` of a row lattice dirty: widen its row's dirty arc to cover it."""
+    i = g // width
+    row_lo[i], row_n[i] = arc_union(row_lo[i], row_n[i], g - i * width, 1, width)
+    if i < bounds[0]:
+        bounds[0] = i
+    if i > bounds[1]:
+        bounds[1] = i
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _row_segment(i, a, b, width, f, left, right, stress, tmp):
+    """New stress of cells ``a .. b-1`` of row ``i`` into ``tmp``, as :func:`full.propagate` computes it."""
+    base = i * width
+    if i == 0:
+        for k in range(a, b):
+            tmp[k] = f[k]
+        return
+    prev = base - width
+    o = i & 1
+    lo = max(a, 1 - o)
+    hi = min(b, width - o)
+    # Left-top parent (i-1, k-1+o), right-top (i-1, k+o); the wrap cells apart.
+    # Offsets checked >= 0 and loops from 0 let LLVM drop numba's negative-index
+    # checks and vectorise (slices would cost two atomic refcount updates each).
+    m = hi - lo
+    at = base + lo
+    up = prev + lo - 1 + o
+    if m > 0 and lo >= 0 and at >= 0 and up >= 0:
+        for k in range(m):
+            tmp[lo + k] = (0.0 + left[at + k] * stress[up + k]) + right[at + k] * stress[up + 1 + k]
+    if a < lo:  # k = 0 with o = 0: left-top is (i-1, L-1)
+        total = 0.0 + left[base] * stress[prev + width - 1]
+        tmp[0] = total + right[base] * stress[prev]
+    if hi < b:  # k = L-1 with o = 1: right-top is (i-1, 0)
+        k = width - 1
+        total = 0.0 + left[base + k] * stress[prev + k]
+        tmp[k] = total + right[base + k] * stress[prev]
+
+
+@njit(cache=True, nogil=True)
+def recompute_rows(
+    width, f, left, right, stress, thresholds, cracked,
+    scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
+):  # fmt: skip
+    """:func:`recompute` for the rotated square lattice, a row's dirty cells as one arc.
+
+    Row by row: the row's dirty arc is computed in a tight loop (the same
+    arithmetic as :func:`full.propagate`), then compared with the kept
+    values; the arc of changed cells widens the next row's dirty arc by its
+    children. ``left[g]``/``right[g]`` are the shares ``g`` gets from its
+    left-top/right-top parent.
+    """
+    m = 0
+    n_stale = state_i[I_NSTALE]
+    count = 0
+    i = bounds[0]
+    last_row = bounds[1]
+    n_rows = row_n.shape[0]
+    while i <= last_row:
+        n_arc = row_n[i]
+        if n_arc == 0:
+            i += 1
+            continue
+        lo = row_lo[i]
+        row_n[i] = 0
+        base = i * width
+        o = i & 1
+        count += n_arc
+        end = lo + n_arc
+        for part in range(2):
+            if part == 0:
+                a, b = lo, min(end, width)
+            else:
+                if end <= width:
+                    break
+                a, b = 0, end - width
+            _row_segment(i, a, b, width, f, left, right, stress, tmp)
+            # The changed cells of a cone are contiguous: find the ends, copy between.
+            at = base + a
+            if a < 0 or at < 0:
+                continue
+            first = -1
+            for k in range(b - a):
+                if tmp[a + k] != stress[at + k]:
+                    first = a + k
+                    break
+            if first < 0:
+                continue
+            last = first
+            for k in range(b - 1 - first):
+                if tmp[b - 1 - k] != stress[base + b - 1 - k]:
+                    last = b - 1 - k
+                    break
+            at = base + first
+            n_hit = 0
+            for k in range(last + 1 - first):
+                new = tmp[first + k]
+                stress[at + k] = new
+                n_hit += scale * new >= thresholds[at + k] * limit_factor
+            if n_hit:
+                # Unchanged intact grains are below threshold, so no test of "changed" is needed.
+                for k in range(first, last + 1):
+                    g = base + k
+                    if scale * tmp[k] >= thresholds[g] * limit_factor and not cracked[g]:
+                        candidates[m] = g
+                        m += 1
+            for blk in range((base + first) >> BLOCK_SHIFT, ((base + last) >> BLOCK_SHIFT) + 1):
+                if not bstale[blk]:
+                    bstale[blk] = 1
+                    stale[n_stale] = blk
+                    n_stale += 1
+            if i + 1 < n_rows:
+                c_lo = first - 1 + o
+                if c_lo < 0:
+                    c_lo += width
+                row_lo[i + 1], row_n[i + 1] = arc_union(
+                    row_lo[i + 1], row_n[i + 1], c_lo, min(last - first + 2, width), width
+                )
+                if i + 1 > last_row:
+                    last_row = i + 1
+        i += 1
+    bounds[0] = NO_GRAIN
+    bounds[1] = -1
+    state_i[I_NSTALE] = n_stale
+    state_i[I_RECOMPUTED] += count
+    # Rows are visited in order, but the two parts of a wrapped arc are not.
+    if m > 1:
+        candidates[:m].sort()
+    return m
+
+
 @njit(cache=True, nogil=True)
 def check_field(parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
-                bmax, bstale, scratch, state_i, state_f):  # fmt: skip
+                bmax, bstale, scratch, state_i, state_f, inv):  # fmt: skip
     """Compare the kept field and block maxima with a fresh computation; 0 or a CHECK_ code."""
     propagate(parent_ptr, parent_idx, parent_edge, column, f, share, scratch)
     for g in range(stress.shape[0]):
@@ -231,7 +415,7 @@ def check_field(parent_ptr, parent_idx, parent_edge, column, f, share, stress, t
             return CHECK_STRESS
     for b in range(bmax.shape[0]):
         if not bstale[b]:
-            m = block_max(b, stress, thresholds, cracked)
+            m = block_max(b, stress, thresholds, cracked, inv)
             if m != bmax[b]:
                 state_i[I_BAD] = b
                 state_f[1] = bmax[b]
@@ -248,6 +432,7 @@ def run(
     variates, state_i, state_f,
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
     candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
+    width, left, right, row_lo, row_n, tmp, inv,
 ):  # fmt: skip
     """Run avalanches (extremal loading, threshold crack rule) until a stop, a refill or a failed check.
 
@@ -256,6 +441,11 @@ def run(
     (``state_f[0]`` is the scale). On entry the field and the max structure
     must be current (see :func:`build_blocks`). ``top_ptr``/``top_idx`` list
     the parentless grains of each column (CSR over columns).
+    ``width > 0`` says the lattice is the rotated square one of that width
+    (grain ``i * width + k``): the row kernel :func:`recompute_rows` runs,
+    with ``left``/``right`` kept equal to the shares of each grain's parents;
+    otherwise the generic :func:`recompute` with ``dirty``/``seg_lo``/``seg_hi``.
+    ``inv`` is as in :func:`block_max`.
     ``check_every > 0`` compares the field with a full recomputation every
     that many sweeps (``scratch`` is its buffer).
     """
@@ -272,7 +462,10 @@ def run(
                 return 1
             if t >= max_avalanches:
                 return 2
-            refresh_blocks(stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale)
+            refresh_blocks(
+                stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv
+            )
+            state_i[I_RESCANNED] += state_i[I_NSTALE]
             state_i[I_NSTALE] = 0
             peak = 0.0
             sb = -1
@@ -312,6 +505,7 @@ def run(
                 for b in range(s << SUPER_SHIFT, min((s + 1) << SUPER_SHIFT, bmax.shape[0])):
                     if bmax[b] < bound:
                         continue
+                    state_i[I_SCANNED] += 1
                     for g in range(b << BLOCK_SHIFT, min((b + 1) << BLOCK_SHIFT, n)):
                         if not cracked[g] and (
                             scale * stress[g] >= thresholds[g] * limit_factor or g == trigger
@@ -337,7 +531,7 @@ def run(
                 for k in range(f.shape[0]):
                     f[k] *= RENORMALISE_BY
                 propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)
-                build_blocks(stress, thresholds, cracked, bmax, smax, bstale)
+                build_blocks(stress, thresholds, cracked, bmax, smax, bstale, inv)
                 state_i[I_NSTALE] = 0
             continue
         candidates[:m].sort()
@@ -367,27 +561,44 @@ def run(
             k = column[g]
             f[k] *= alpha
             for j in range(top_ptr[k], top_ptr[k + 1]):
-                _mark(top_idx[j], dirty, seg_lo, seg_hi, bounds)
+                if width > 0:
+                    mark_row(top_idx[j], width, row_lo, row_n, bounds)
+                else:
+                    _mark(top_idx[j], dirty, seg_lo, seg_hi, bounds)
             for j in range(parent_ptr[g], parent_ptr[g + 1]):
                 p = parent_idx[j]
                 pos = reroute(p, parent_edge[j], g, child_ptr, child_idx, share, cracked, variates, pos)
                 for e in range(child_ptr[p], child_ptr[p + 1]):
-                    _mark(child_idx[e], dirty, seg_lo, seg_hi, bounds)
+                    c = child_idx[e]
+                    if width > 0:
+                        if parent_idx[parent_ptr[c]] == p:
+                            left[c] = share[e]
+                        else:
+                            right[c] = share[e]
+                        mark_row(c, width, row_lo, row_n, bounds)
+                    else:
+                        _mark(c, dirty, seg_lo, seg_hi, bounds)
         state_i[I_POS] = pos
         state_i[I_CRACKED] += m
         state_i[I_SIZE] += m
         state_i[I_SWEEPS] += 1
         state_i[I_ALL_SWEEPS] += 1
-        m = recompute(
-            child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column,
-            f, share, stress, thresholds, cracked,
-            scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates,
-        )  # fmt: skip
+        if width > 0:
+            m = recompute_rows(
+                width, f, left, right, stress, thresholds, cracked,
+                scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
+            )  # fmt: skip
+        else:
+            m = recompute(
+                child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column,
+                f, share, stress, thresholds, cracked,
+                scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates,
+            )  # fmt: skip
         state_i[I_M] = m
         if check_every > 0 and state_i[I_ALL_SWEEPS] % check_every == 0:
             code = check_field(
                 parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
-                bmax, bstale, scratch, state_i, state_f,
+                bmax, bstale, scratch, state_i, state_f, inv,
             )  # fmt: skip
             if code != 0:
                 return code

@@ -48,6 +48,22 @@ def top_grains(graph: LatticeGraph) -> tuple[NDArray[np.int64], NDArray[np.int64
     return np.cumsum(top_ptr), np.ascontiguousarray(top[order], dtype=np.int64)
 
 
+def rotated_square_width(graph: LatticeGraph) -> int:
+    """``L`` if ``graph`` is the rotated square lattice of :mod:`granular_crack.lattice.rotated_square`
+    (grain ``i * L + k``, the same arrays), else 0; such a graph gets the row kernel."""
+    from granular_crack.lattice.rotated_square import RotatedSquareLattice
+
+    if len(graph.shape) != 2 or graph.shape[1] < 3:
+        return 0
+    h, w = graph.shape
+    ref = RotatedSquareLattice(width=w, height=h).graph()
+    same = graph.n_columns == ref.n_columns and all(
+        np.array_equal(getattr(graph, name), getattr(ref, name))
+        for name in ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", "column")
+    )
+    return int(w) if same else 0
+
+
 def run(
     state: PileState,
     stream: VariateStream,
@@ -55,17 +71,25 @@ def run(
     loading: LoadingProtocol,
     limits: Limits,
     *,
+    start: int = 0,
+    trace: Trace | None = None,
     check_every: int | None = None,
     kernel: str = "incremental",
     counters: dict[str, int] | None = None,
+    rows: bool = True,
 ) -> Trace:
     """Run avalanches in the compiled kernel until a stop rule fires.
 
     Args:
+        start: avalanches already done (a resumed run); numbering goes on
+            from ``start + 1`` and their rows are in ``trace``.
+        trace: the trace to continue (default: a fresh one).
         check_every: with the incremental kernel, recompute the whole field
             every this many sweeps and raise ``RuntimeError`` on any
             difference from the incrementally kept one (a debug option).
         kernel: ``"incremental"`` (default) or ``"full"``.
+        rows: use the row kernel when the lattice is the rotated square one
+            (False forces the generic graph kernel; both give the same run).
         counters: if given, receives ``recomputed`` (grains recomputed,
             initial field excluded) and ``sweeps``.
     """
@@ -77,13 +101,13 @@ def run(
     if check_every is not None and (not isinstance(check_every, int) or check_every < 1):
         raise ValueError(f"check_every={check_every!r} is not allowed: check_every must be an integer >= 1")
     if kernel == "full":
-        return _run_full(state, stream, crack, limits, counters)
+        return _run_full(state, stream, crack, limits, counters, start, trace)
     params = crack.kernel_parameters()
     assert params is not None
     alpha, tie_tol = params
     g = state.graph
     n = g.n_grains
-    trace = Trace.empty(limits.capacity(n))
+    trace = Trace.empty(limits.capacity(n)) if trace is None else trace
     max_av, max_frac = limits.kernel_args(n)
     initial_field(g, state.f, state.share, state.stress)
     top_ptr, top_idx = top_grains(g)
@@ -91,7 +115,8 @@ def run(
     bmax = np.zeros(nb, dtype=np.float64)
     smax = np.zeros(ns, dtype=np.float64)
     bstale = np.zeros(nb, dtype=np.uint8)
-    incremental.build_blocks(state.stress, state.thresholds, state.cracked, bmax, smax, bstale)
+    inv = incremental.uniform_inverse(state.thresholds)
+    incremental.build_blocks(state.stress, state.thresholds, state.cracked, bmax, smax, bstale, inv)
     stale = np.empty(nb, dtype=np.int64)
     sstale = np.zeros(ns, dtype=np.uint8)
     n_seg = incremental.n_segments(n)
@@ -101,7 +126,20 @@ def run(
     bounds = np.array([incremental.NO_GRAIN, -1], dtype=np.int64)
     candidates = np.empty(n, dtype=np.int64)
     scratch = np.empty(n if check_every else 0, dtype=np.float64)
+    width = rotated_square_width(g) if rows else 0
+    # Row kernel: the share each grain receives from its left-top / right-top parent.
+    left = np.zeros(n if width else 0, dtype=np.float64)
+    right = np.zeros(n if width else 0, dtype=np.float64)
+    if width:
+        has = np.diff(g.parent_ptr) > 0
+        left[has] = state.share[g.parent_edge[g.parent_ptr[:-1][has]]]
+        right[has] = state.share[g.parent_edge[g.parent_ptr[:-1][has] + 1]]
+    n_rows = n // width if width else 0
+    row_lo = np.zeros(n_rows, dtype=np.int64)
+    row_n = np.zeros(n_rows, dtype=np.int64)
+    tmp = np.empty(width, dtype=np.float64)
     state_i = np.zeros(incremental.N_STATE_I, dtype=np.int64)
+    state_i[incremental.I_T] = start
     state_i[incremental.I_CRACKED] = int(state.cracked.sum())
     state_f = np.zeros(incremental.N_STATE_F, dtype=np.float64)
     stream.ensure(1)
@@ -116,6 +154,7 @@ def run(
             trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
             trace.trigger,
             candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
+            width, left, right, row_lo, row_n, tmp, inv,
         )  # fmt: skip
         stream.pos = int(state_i[incremental.I_POS])
         if code == incremental.NEED_VARIATES:
@@ -128,6 +167,8 @@ def run(
     if counters is not None:
         counters["recomputed"] = int(state_i[incremental.I_RECOMPUTED])
         counters["sweeps"] = int(state_i[incremental.I_ALL_SWEEPS])
+        counters["blocks_rescanned"] = int(state_i[incremental.I_RESCANNED])
+        counters["blocks_searched"] = int(state_i[incremental.I_SCANNED])
     return trace.finish(int(state_i[incremental.I_T]), STOP_REASONS[code])
 
 
@@ -150,17 +191,18 @@ def _check_failed(code: int, state_i: NDArray[np.int64], state_f: NDArray[np.flo
 
 def _run_full(
     state: PileState, stream: VariateStream, crack: CrackRule, limits: Limits,
-    counters: dict[str, int] | None,
+    counters: dict[str, int] | None, start: int, trace: Trace | None,
 ) -> Trace:  # fmt: skip
     params = crack.kernel_parameters()
     assert params is not None
     alpha, tie_tol = params
     g = state.graph
     n = g.n_grains
-    trace = Trace.empty(limits.capacity(n))
+    trace = Trace.empty(limits.capacity(n)) if trace is None else trace
     max_av, max_frac = limits.kernel_args(n)
     initial_field(g, state.f, state.share, state.stress)
     state_i = np.zeros(full.N_STATE_I, dtype=np.int64)
+    state_i[full.I_T] = start
     state_i[full.I_CRACKED] = int(state.cracked.sum())
     state_f = np.zeros(1, dtype=np.float64)
     candidates = np.empty(n, dtype=np.int64)
@@ -182,7 +224,7 @@ def _run_full(
     state.scale = float(state_f[0])
     if counters is not None:
         t = int(state_i[full.I_T])
-        sweeps = int(trace.sweeps[:t].sum())
+        sweeps = int(trace.sweeps[start:t].sum())
         counters["recomputed"] = sweeps * n
         counters["sweeps"] = sweeps
     return trace.finish(int(state_i[full.I_T]), STOP_REASONS[code])

@@ -1,0 +1,135 @@
+"""The incremental numba kernel against the reference backend, and its debug check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granular_crack.components import build
+from granular_crack.engine import initial_state, numba_backend, reference, simulate
+from granular_crack.engine.trace import Limits
+from granular_crack.scene import Scene
+
+
+def _run(scene: Scene, backend: str, **options: object) -> tuple[object, np.ndarray, np.ndarray]:
+    """Run ``scene`` on one engine; return the trace, the crack times and the final field."""
+    components = build(scene)
+    state, stream = initial_state(scene, components)
+    limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
+    if backend == "reference":
+        trace = reference.run(state, stream, components.crack, components.loading, limits)
+    else:
+        trace = numba_backend.run(state, stream, components.crack, components.loading, limits, **options)
+    return trace, state.crack_time.copy(), state.stress.copy()
+
+
+def _assert_same(scene: Scene, a: tuple, b: tuple) -> None:
+    (ta, ca, sa), (tb, cb, sb) = a, b
+    where = f"scene {scene!r}"
+    assert ta.stop_reason == tb.stop_reason, where
+    np.testing.assert_array_equal(ta.sizes, tb.sizes, err_msg=where)
+    np.testing.assert_array_equal(ta.sweeps, tb.sweeps, err_msg=where)
+    np.testing.assert_array_equal(ta.trigger, tb.trigger, err_msg=where)
+    np.testing.assert_array_equal(ca, cb, err_msg=where)
+    np.testing.assert_allclose(ta.force, tb.force, rtol=1e-12, atol=0, err_msg=where)
+    np.testing.assert_allclose(ta.force_after, tb.force_after, rtol=1e-12, atol=0, err_msg=where)
+    # Stronger than required: the kept field is the full recomputation, bit for bit.
+    np.testing.assert_array_equal(sa, sb, err_msg=where)
+
+
+def _random_scenes(count: int, seed: int = 20261212) -> list[Scene]:
+    rng = np.random.default_rng(seed)
+    scenes = []
+    for j in range(count):
+        width = int(rng.integers(3, 41))
+        height = int(rng.integers(1, 41))
+        alpha = float(rng.choice([0.0, 1.0, rng.random(), rng.random(), 0.9]))
+        beta = float(rng.choice([0.0, 1.0, rng.random(), rng.random(), 0.25]))
+        limit = None if width * height <= 400 else int(rng.integers(50, 300))
+        scenes.append(Scene(width=width, height=height, alpha=alpha, beta=beta, seed=j, max_avalanches=limit))
+    return scenes
+
+
+EDGE_SCENES = [
+    Scene(width=3, height=1, alpha=0.5, beta=0.5, seed=1),
+    Scene(width=3, height=2, alpha=0.0, beta=1.0, seed=2),
+    Scene(width=3, height=40, alpha=1e-3, beta=0.25, seed=3),  # f renormalised many times
+    Scene(width=40, height=40, alpha=0.9, beta=0.0, seed=4, max_avalanches=200),  # ties
+    # Stresses within ~1e-12 of each other: grains just inside tie_tol of the trigger.
+    Scene(width=40, height=40, alpha=0.9, beta=1e-12, seed=1, max_avalanches=300),
+    Scene(width=40, height=40, alpha=1.0, beta=0.25, seed=5, max_avalanches=100),
+    Scene(width=40, height=40, alpha=0.0, beta=0.25, seed=6, max_avalanches=300),
+    Scene(width=40, height=3, alpha=0.9, beta=1.0, seed=7),
+    Scene(width=5, height=40, alpha=0.5, beta=0.0, seed=8),
+    Scene(width=40, height=40, alpha=0.9, beta=0.25, seed=9, max_cracked_fraction=0.05),
+]
+
+
+@pytest.mark.parametrize("scene", EDGE_SCENES + _random_scenes(30), ids=repr)
+def test_incremental_kernels_equal_reference(scene: Scene) -> None:
+    expected = _run(scene, "reference")
+    _assert_same(scene, _run(scene, "numba"), expected)
+    # The generic graph kernel (used for lattices other than the rotated square one).
+    _assert_same(scene, _run(scene, "numba", rows=False), expected)
+
+
+@pytest.mark.parametrize("rows", [True, False])
+def test_full_kernel_equals_incremental(rows: bool) -> None:
+    scene = Scene(width=60, height=50, alpha=0.8, beta=0.4, seed=11, max_avalanches=400)
+    _assert_same(scene, _run(scene, "numba", kernel="full"), _run(scene, "numba", rows=rows))
+
+
+@pytest.mark.parametrize("rows", [True, False])
+def test_incremental_recomputes_less_than_the_whole_field(rows: bool) -> None:
+    scene = Scene(width=100, height=100, alpha=0.9, beta=0.25, seed=1, max_avalanches=300)
+    counters: dict[str, int] = {}
+    trace, _, _ = _run(scene, "numba", rows=rows, counters=counters)
+    assert counters["sweeps"] == trace.sweeps.sum()
+    assert 0 < counters["recomputed"] < 0.6 * counters["sweeps"] * scene.n_grains
+
+
+def test_check_every_passes_on_a_correct_run() -> None:
+    scene = Scene(width=30, height=30, alpha=0.7, beta=0.5, seed=3, check_every=1)
+    result = simulate(scene)
+    plain = simulate(Scene(width=30, height=30, alpha=0.7, beta=0.5, seed=3))
+    np.testing.assert_array_equal(result.crack_time, plain.crack_time)
+    assert result.stop_reason == "all_cracked"
+
+
+@pytest.mark.parametrize("rows", [True, False])
+def test_check_every_catches_a_corrupted_field(monkeypatch: pytest.MonkeyPatch, rows: bool) -> None:
+    """A field that is off by one ulp in one grain, far from any crack, must be reported."""
+    exact_field = numba_backend.initial_field
+
+    def corrupted(graph, f, share, stress) -> None:  # type: ignore[no-untyped-def]
+        exact_field(graph, f, share, stress)
+        stress[-1] = np.nextafter(stress[-1], np.inf)
+
+    monkeypatch.setattr(numba_backend, "initial_field", corrupted)
+    scene = Scene(width=40, height=40, alpha=1.0, beta=0.25, seed=2, max_avalanches=5, check_every=1)
+    components = build(scene)
+    state, stream = initial_state(scene, components)
+    limits = Limits(scene.max_avalanches, None)
+    with pytest.raises(RuntimeError, match=f"grain {scene.n_grains - 1} has stress"):
+        numba_backend.run(
+            state, stream, components.crack, components.loading, limits, check_every=1, rows=rows
+        )
+    # Without the check the corruption goes unnoticed.
+    state, stream = initial_state(scene, components)
+    numba_backend.run(state, stream, components.crack, components.loading, limits, rows=rows)
+
+
+def test_check_every_is_validated() -> None:
+    with pytest.raises(ValueError, match="check_every"):
+        Scene(width=10, height=10, alpha=0.5, beta=0.5, check_every=0)
+    with pytest.raises(ValueError, match="check_every"):
+        Scene(width=10, height=10, alpha=0.5, beta=0.5, check_every=2.5)  # type: ignore[arg-type]
+
+
+def test_row_kernel_is_used_for_the_rotated_square_lattice_only() -> None:
+    graph = build(Scene(width=7, height=5, alpha=0.5, beta=0.5)).lattice.graph()
+    assert numba_backend.rotated_square_width(graph) == 7
+    from granular_crack.lattice.base import LatticeGraph
+
+    chain = LatticeGraph.from_children([[1], [2], []], column=[0, 0, 0], n_columns=1)
+    assert numba_backend.rotated_square_width(chain) == 0
