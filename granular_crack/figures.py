@@ -132,11 +132,11 @@ def avalanche_figure(
         lo_hi = f" [{fit.ci[0]:.2f}, {fit.ci[1]:.2f}]" if np.isfinite(fit.ci[0]) else ""
         # Anchor the model at the tail's share of the last window; draw it over the sizes seen.
         last = np.asarray(result.sizes[edges[-2] : edges[-1]])
-        s = np.geomspace(fit.x_min, max(int(last.max()) if last.size else 0, fit.x_min + 1), 50)
+        grid = np.geomspace(fit.x_min, max(int(last.max()) if last.size else 0, fit.x_min + 1), 50)
         share = (last >= fit.x_min).mean() if last.size else 1.0
         ax.loglog(
-            s,
-            share * fit.model_survival(s),
+            grid,
+            share * fit.model_survival(grid),
             color="tab:red",
             lw=1,
             label=f"tau = {fit.tau:.2f}{lo_hi}, s >= {fit.x_min}",

@@ -83,7 +83,7 @@ def save(result: Result, path: str | Path, *, compression: str | None = "gzip") 
         h5.attrs["scene_toml"] = scene_to_toml(result.scene)
         group = h5.create_group("avalanches")
         for name, dtype in COLUMNS.items():
-            data = np.asarray(getattr(result, name), dtype=dtype)
+            data: np.ndarray = np.asarray(getattr(result, name), dtype=dtype)
             group.create_dataset(name, data=data, compression=compression if data.size else None)
         h5.create_dataset(
             "crack_time", data=np.asarray(result.crack_time, dtype=np.int64), compression=compression
@@ -119,7 +119,7 @@ def load(path: str | Path) -> Result:
             )
         try:
             scene = scene_from_toml(_text(h5.attrs["scene_toml"]), source=f"{path}:scene_toml")
-            columns = {
+            columns: dict[str, np.ndarray] = {
                 name: np.asarray(h5["avalanches"][name][()], dtype=dtype) for name, dtype in COLUMNS.items()
             }
             crack_time = np.asarray(h5["crack_time"][()], dtype=np.int64)

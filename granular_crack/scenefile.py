@@ -73,9 +73,9 @@ def _kind(field: attrs.Attribute) -> _Kind:  # type: ignore[type-arg]
     elif name in {"int", "float", "str", "bool"}:
         base = name
     else:
-        default = field.default
+        default: Any = field.default
         if isinstance(default, attrs.Factory):  # type: ignore[arg-type]
-            default = default.factory() if not default.takes_self else None
+            default = None if default.takes_self else default.factory()
         if isinstance(default, bool):
             base = "bool"
         elif isinstance(default, int):
@@ -208,16 +208,18 @@ def scene_from_dict(data: Mapping[str, Any], *, text: str = "", source: str = ""
     except (ValueError, TypeError) as exc:
         message = str(exc)
         named = [k for k in kwargs if re.search(rf"\b{re.escape(k)}\b", message)]
-        key = named[0] if named else None
-        if key is None:
+        culprit = named[0] if named else None
+        if culprit is None:
             message = f"scene: {message}"
-        elif not message.startswith(key):
-            message = f"{key}: {message}"
-        sub = re.search(rf"\b{re.escape(key)}(?:\.|\[[\"']?)([A-Za-z0-9_-]+)", message) if key else None
-        line_key, table = (sub.group(1), key) if sub else (key, None)
+        elif not message.startswith(culprit):
+            message = f"{culprit}: {message}"
+        sub = (
+            re.search(rf"\b{re.escape(culprit)}(?:\.|\[[\"']?)([A-Za-z0-9_-]+)", message) if culprit else None
+        )
+        line_key, table = (sub.group(1), culprit) if sub else (culprit, None)
         raise SceneFileError(
             message,
-            key=key,
+            key=culprit,
             line=_line_of(text, line_key, table) if line_key else None,
             source=source,
         ) from None
