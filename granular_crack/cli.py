@@ -51,6 +51,14 @@ def main() -> None:
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @click.option(
+    "--record",
+    "records",
+    multiple=True,
+    metavar="NAME",
+    help="Also keep what this recorder computes in the --out file (repeatable; "
+    "`granular-crack plugins` lists the recorders).",
+)
+@click.option(
     "--checkpoint-every",
     default=None,
     metavar="N|Ns",
@@ -73,6 +81,7 @@ def run(
     out: str | None,
     quiet: bool,
     as_json: bool,
+    records: tuple[str, ...],
     checkpoint_every: str | None,
 ) -> None:
     """Run one scene and summarise it.
@@ -107,6 +116,7 @@ def run(
         raise click.UsageError(str(err)) from None
     if out is not None:
         _check_writable(out)
+    recorders = _recorders(records, scene, out)
     every = _checkpoint_every(checkpoint_every, out)
     with _progress_bar(enabled=not quiet and sys.stderr.isatty()) as progress:
         try:
@@ -119,7 +129,7 @@ def run(
     if out is not None:
         from granular_crack.io import save
 
-        save(result, out)
+        save(result, out, records={name: rec.record(result) for name, rec in recorders.items()})
         if every is not None:
             # Only once the output is safely written: a kill before this resumes again.
             os.remove(f"{out}.ckpt")
@@ -143,6 +153,21 @@ def run(
     click.echo(f"wall time    : {summary['wall_time']:.2f} s")
     if out is not None:
         click.echo(f"written      : {out}")
+
+
+def _recorders(names: tuple[str, ...], scene: Any, out: str | None) -> dict[str, Any]:
+    """The recorders ``--record`` names, built for ``scene`` (checked before the run)."""
+    if not names:
+        return {}
+    if out is None:
+        raise click.UsageError("--record needs --out (the records are kept in the run file)")
+    from granular_crack.registry import get_registry
+
+    registry = get_registry()
+    try:
+        return {name: registry.get("recorder", name).from_scene(scene, registry) for name in names}
+    except ValueError as err:
+        raise click.UsageError(f"--record: {err}") from None
 
 
 def _checkpoint_every(value: str | None, out: str | None) -> tuple[int | None, float | None] | None:

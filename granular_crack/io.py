@@ -12,6 +12,8 @@ attributes only, nothing pickled):
   ``trigger`` (int64); avalanche ``t`` is row ``t - 1``;
 - dataset ``crack_time``: int64, the lattice shape (``(H, W)``), the
   avalanche that cracked each grain, 0 if intact.
+- group ``records`` (only when recorders were asked for): ``records/<name>``
+  per recorder, arrays as datasets, numbers and strings as attributes.
 
 The file is written under a temporary name in the same folder and renamed
 onto the final name (``os.replace``) only once complete, so an interrupted
@@ -23,8 +25,9 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -66,8 +69,20 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         raise
 
 
-def save(result: Result, path: str | Path, *, compression: str | None = "gzip") -> Path:
-    """Write ``result`` to an HDF5 run file at ``path`` (atomically); return the path."""
+def save(
+    result: Result,
+    path: str | Path,
+    *,
+    compression: str | None = "gzip",
+    records: Mapping[str, Mapping[str, Any]] | None = None,
+) -> Path:
+    """Write ``result`` to an HDF5 run file at ``path`` (atomically); return the path.
+
+    ``records`` maps recorder names to what they recorded (names to arrays
+    or scalars, see :mod:`granular_crack.recorder`); each goes into the group
+    ``records/<name>``, arrays as datasets, numbers and strings as attributes.
+    Read them back with :func:`load_records`.
+    """
     import h5py
 
     path = Path(path)
@@ -88,7 +103,44 @@ def save(result: Result, path: str | Path, *, compression: str | None = "gzip") 
         h5.create_dataset(
             "crack_time", data=np.asarray(result.crack_time, dtype=np.int64), compression=compression
         )
+        if records:
+            _write_records(h5.create_group("records"), records, compression)
     return path
+
+
+def _write_records(group: Any, records: Mapping[str, Mapping[str, Any]], compression: str | None) -> None:
+    for name, values in records.items():
+        sub = group.create_group(name)
+        for key, value in values.items():
+            if isinstance(value, str | bool | int | float | np.integer | np.floating | np.bool_):
+                sub.attrs[key] = value
+            elif value is None:
+                sub.attrs[key] = "None"
+            else:
+                array = np.asarray(value)
+                if array.dtype == object:
+                    raise TypeError(
+                        f"recorder {name!r}: {key}={value!r} cannot be stored in a run file "
+                        "(numbers, strings and numeric arrays can)"
+                    )
+                sub.create_dataset(key, data=array, compression=compression if array.ndim else None)
+
+
+def load_records(path: str | Path) -> dict[str, dict[str, Any]]:
+    """The recorders' outputs kept in a run file (empty if none were recorded)."""
+    import h5py
+
+    with h5py.File(path, "r") as h5:
+        if "records" not in h5:
+            return {}
+        out: dict[str, dict[str, Any]] = {}
+        for name, sub in h5["records"].items():
+            values: dict[str, Any] = {
+                k: _text(v) if isinstance(v, bytes | str) else v for k, v in sub.attrs.items()
+            }
+            values.update({k: sub[k][()] for k in sub})
+            out[name] = values
+        return out
 
 
 def _text(value: object) -> str:

@@ -147,3 +147,25 @@ def test_scene_check_print_is_a_valid_scene_file(tmp_path: Path) -> None:
     assert gc.Scene(width=30, height=20, alpha=0.8, beta=0.3, seed=4, max_avalanches=70) == (
         __import__("granular_crack.scenefile").scenefile.scene_from_toml(text)
     )
+
+
+def test_record_keeps_the_named_recorders_only(tmp_path: Path) -> None:
+    from granular_crack.io import load_records
+
+    out = tmp_path / "run.h5"
+    res = CliRunner().invoke(main, ["run", str(write(tmp_path)), "--out", str(out), "--record", "summary"])
+    assert res.exit_code == 0, res.output
+    records = load_records(out)
+    assert list(records) == ["summary"]
+    assert records["summary"]["avalanches"] == gc.load(out).n_avalanches
+    res = CliRunner().invoke(main, ["run", str(write(tmp_path)), "--out", str(out)])
+    assert load_records(out) == {}
+
+
+def test_record_errors(tmp_path: Path) -> None:
+    out = tmp_path / "run.h5"
+    res = CliRunner().invoke(main, ["run", str(write(tmp_path)), "--out", str(out), "--record", "nope"])
+    assert res.exit_code == 2 and "nope" in res.output and "summary" in res.output
+    assert not out.exists()
+    res = CliRunner().invoke(main, ["run", str(write(tmp_path)), "--record", "summary"])
+    assert res.exit_code == 2 and "--record needs --out" in res.output

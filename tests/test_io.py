@@ -96,3 +96,20 @@ def test_progress_does_not_change_the_run() -> None:
     assert last.done and last.avalanches == without.n_avalanches  # type: ignore[attr-defined]
     assert last.cracked_fraction == without.cracked_fraction[-1]  # type: ignore[attr-defined]
     assert all(not r.done for r in reports[:-1])  # type: ignore[attr-defined]
+
+
+def test_records_round_trip(result: gc.Result, tmp_path: Path) -> None:
+    records = {"summary": result.summary(), "extra": {"profile": np.arange(5.0), "label": "x", "n": 3}}
+    path = io.save(result, tmp_path / "run.h5", records=records)
+    back = io.load_records(path)
+    assert back["summary"]["stop_reason"] == result.stop_reason
+    assert back["summary"]["mean_force"] == result.summary()["mean_force"]
+    assert np.array_equal(back["extra"]["profile"], np.arange(5.0))
+    assert back["extra"]["label"] == "x" and back["extra"]["n"] == 3
+    assert io.load_records(io.save(result, tmp_path / "plain.h5")) == {}
+
+
+def test_a_record_that_cannot_be_stored_leaves_no_file(result: gc.Result, tmp_path: Path) -> None:
+    with pytest.raises(TypeError, match="cannot be stored"):
+        io.save(result, tmp_path / "run.h5", records={"bad": {"x": [object()]}})
+    assert list(tmp_path.iterdir()) == []
