@@ -62,6 +62,10 @@ EDGE_SCENES = [
     Scene(width=40, height=3, alpha=0.9, beta=1.0, seed=7),
     Scene(width=5, height=40, alpha=0.5, beta=0.0, seed=8),
     Scene(width=40, height=40, alpha=0.9, beta=0.25, seed=9, max_cracked_fraction=0.05),
+    # Thresholds that are not a power of two (the division path) and one that is.
+    Scene(width=30, height=30, alpha=0.8, beta=0.5, seed=10, threshold=0.7),
+    Scene(width=30, height=30, alpha=0.8, beta=0.5, seed=10, threshold=4.0, tie_tol=1e-3),
+    Scene(width=30, height=30, alpha=0.8, beta=0.5, seed=10, tie_tol=0.0),
 ]
 
 

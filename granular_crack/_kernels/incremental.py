@@ -313,7 +313,7 @@ def _row_segment(i, a, b, width, f, left, right, stress, tmp):
 @njit(cache=True, nogil=True)
 def recompute_rows(
     width, f, left, right, stress, thresholds, cracked,
-    scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
+    scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, lim_u,
 ):  # fmt: skip
     """:func:`recompute` for the rotated square lattice, a row's dirty cells as one arc.
 
@@ -321,7 +321,8 @@ def recompute_rows(
     arithmetic as :func:`full.propagate`), then compared with the kept
     values; the arc of changed cells widens the next row's dirty arc by its
     children. ``left[g]``/``right[g]`` are the shares ``g`` gets from its
-    left-top/right-top parent.
+    left-top/right-top parent. ``lim_u > 0`` says every
+    ``thresholds[g] * limit_factor`` equals ``lim_u``.
     """
     m = 0
     n_stale = state_i[I_NSTALE]
@@ -366,10 +367,16 @@ def recompute_rows(
                     break
             at = base + first
             n_hit = 0
-            for k in range(last + 1 - first):
-                new = tmp[first + k]
-                stress[at + k] = new
-                n_hit += scale * new >= thresholds[at + k] * limit_factor
+            if lim_u > 0.0:  # every threshold * limit_factor is lim_u: one stream less
+                for k in range(last + 1 - first):
+                    new = tmp[first + k]
+                    stress[at + k] = new
+                    n_hit += scale * new >= lim_u
+            else:
+                for k in range(last + 1 - first):
+                    new = tmp[first + k]
+                    stress[at + k] = new
+                    n_hit += scale * new >= thresholds[at + k] * limit_factor
             if n_hit:
                 # Unchanged intact grains are below threshold, so no test of "changed" is needed.
                 for k in range(first, last + 1):
@@ -452,6 +459,8 @@ def run(
     n = stress.shape[0]
     n_sup = smax.shape[0]
     limit_factor = 1.0 - tie_tol
+    # Uniform power-of-two thresholds (inv > 0): the same limit for every grain, bit for bit.
+    lim_u = (1.0 / inv) * limit_factor if inv > 0.0 else 0.0
     while True:
         if state_i[I_PHASE] == PH_LOAD:
             t = state_i[I_T]
@@ -587,6 +596,7 @@ def run(
             m = recompute_rows(
                 width, f, left, right, stress, thresholds, cracked,
                 scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
+                lim_u,
             )  # fmt: skip
         else:
             m = recompute(
