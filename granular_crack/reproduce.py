@@ -38,6 +38,8 @@ SEED = 1
 BETAS = (0.1, 0.25, 0.5, 0.75, 1.0)
 #: Runs that measure nu_max go on until this cracked fraction.
 NU_END = 0.99
+#: Further seeds of the headline runs, for the spread of tau, F_av and nu_max over samples.
+EXTRA_SEEDS = (2, 3, 4, 5)
 #: Ranges of nu in which the oscillation measure is compared (the paper: pronounced at small nu).
 OSC_NU_RANGES = ((0.0, 0.3), (0.3, 0.6), (0.6, 0.9))
 
@@ -60,13 +62,13 @@ def experiments(size_scale: float = 1.0, time_scale: float = 1.0) -> dict[str, E
     def steps(n: int) -> int:
         return max(20, round(n * time_scale))
 
-    def scene(l_h: int, alpha: float, beta: float, avalanches: int | None) -> Scene:
+    def scene(l_h: int, alpha: float, beta: float, avalanches: int | None, seed: int = SEED) -> Scene:
         return Scene(
             width=size(l_h),
             height=size(l_h),
             alpha=alpha,
             beta=beta,
-            seed=SEED,
+            seed=seed,
             max_avalanches=steps(avalanches) if avalanches else None,
             max_cracked_fraction=None if avalanches else NU_END,
         )
@@ -84,6 +86,11 @@ def experiments(size_scale: float = 1.0, time_scale: float = 1.0) -> dict[str, E
         tag = f"f-9-{round(beta * 100)}"
         purpose = "F_av(beta), nu_max" + (", F and nu (Fig. 5), force changes" if beta == 0.25 else "")
         out.append(Experiment(tag, scene(200, 0.9, beta, None), purpose))
+    for seed in EXTRA_SEEDS:
+        out.append(Experiment(f"m-9-25-s{seed}", scene(500, 0.9, 0.25, 5000, seed), "tau over seeds"))
+        out.append(
+            Experiment(f"f-9-25-s{seed}", scene(200, 0.9, 0.25, None, seed), "F_av, nu_max over seeds")
+        )
     return {e.name: e for e in out}
 
 
@@ -415,6 +422,17 @@ def measure(runs: Runs, *, time_scale: float = 1.0, n_boot: int = 200) -> dict[s
             "mean": float(part.mean()) if part.size else float("nan"),
             "share_100_1000": float(((part >= 100) & (part <= 1000)).mean()) if part.size else float("nan"),
         }
+    lo, hi = edges[-2], edges[-1]
+    spread: dict[str, list[float]] = {"tau": [], "fav": [], "fav_paper_window": [], "nu_max": []}
+    for seed in (SEED, *EXTRA_SEEDS):
+        m = runs["m-9-25" if seed == SEED else f"m-9-25-s{seed}"]
+        spread["tau"].append(an.fit_power_law(m.sizes[lo:hi], n_boot=0).tau)
+        f = runs["f-9-25" if seed == SEED else f"f-9-25-s{seed}"]
+        w = _window(f)
+        spread["fav"].append(w.force_mean)
+        spread["fav_paper_window"].append(float(f.force[lo1000:hi5000].mean()))
+        spread["nu_max"].append(w.nu_max)
+    out["seeds"] = spread
     return out
 
 
@@ -464,15 +482,16 @@ def render(
         if len(made) == len(exps)
         else f"It ran {len(made)} of the {len(exps)} runs below and reused the others from its cache"
     )
-    add(f"{how} (seed {SEED} throughout); this took {seconds:.0f} s.")
+    add(f"{how}; this took {seconds:.0f} s.")
     if size_scale != 1.0 or time_scale != 1.0:
         add(
             f"**Reduced sizes:** lattices scaled by {size_scale:g} and avalanche counts and time windows by "
             f"{time_scale:g} relative to the paper."
         )
     add(
-        "Every number is one run (one seed); the uncertainties are those of that run (batch means for F_av, "
-        "bootstrap for tau), not a spread over samples."
+        f"Each number in the summary is one run (seed {SEED}); its uncertainty is that of the run (batch "
+        "means for F_av, bootstrap for tau). The spread over samples, from the same runs with seeds "
+        f"{', '.join(str(x) for x in (SEED, *EXTRA_SEEDS))}, is in the section *Over seeds*."
     )
     add("")
     add("## Summary")
@@ -589,6 +608,29 @@ def render(
     )
     add("")
     small, big = exps["f-9-25"].scene.width, exps["m-9-25"].scene.width
+    seeds = numbers["seeds"]
+    add("## Over seeds")
+    add("")
+    add(
+        f"The headline numbers for seeds {', '.join(str(x) for x in (SEED, *EXTRA_SEEDS))} "
+        f"(tau: {big} x {big}, alpha 0.9, beta 0.25, t in ({edges[-2]}, {edges[-1]}]; F_av and nu_max: "
+        f"{small} x {small}, alpha 0.9, beta 0.25):"
+    )
+    add("")
+    add("| number | per seed | mean | standard deviation |")
+    add("| --- | --- | --- | --- |")
+    for key, label in (
+        ("tau", "tau"),
+        ("fav", "F_av (detected window)"),
+        ("fav_paper_window", "F over t = 1000..5000"),
+        ("nu_max", "nu_max"),
+    ):
+        v = np.asarray(seeds[key])
+        add(
+            f"| {label} | {', '.join(_f(x) for x in v)} | {_f(float(v.mean()))} | "
+            f"{_f(float(v.std(ddof=1)) if v.size > 1 else float('nan'))} |"
+        )
+    add("")
     add(f"## Stationary force F_av against beta ({small} x {small}, alpha = 0.9)")
     add("")
     add("| beta | F_av (detected window) | window | nu at its ends | F over t = 1000..5000 (mean, std) |")
@@ -724,8 +766,8 @@ def render(
         )
         wall, count, backend = numbers.get("runs", {}).get(e.name, (float("nan"), 0, ""))
         add(
-            f"| `{e.name}` | {s.width} x {s.height}, alpha {s.alpha:g}, beta {s.beta:g}, {stop} | "
-            f"{e.purpose} | {count} | {_f(wall, 1)} ({backend}) |"
+            f"| `{e.name}` | {s.width} x {s.height}, alpha {s.alpha:g}, beta {s.beta:g}, seed {s.seed}, "
+            f"{stop} | {e.purpose} | {count} | {_f(wall, 1)} ({backend}) |"
         )
     add("")
     return "\n".join(lines)
