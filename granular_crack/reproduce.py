@@ -62,7 +62,9 @@ def experiments(size_scale: float = 1.0, time_scale: float = 1.0) -> dict[str, E
     def steps(n: int) -> int:
         return max(20, round(n * time_scale))
 
-    def scene(l_h: int, alpha: float, beta: float, avalanches: int | None, seed: int = SEED) -> Scene:
+    def scene(
+        l_h: int, alpha: float, beta: float, avalanches: int | None, seed: int = SEED, nu_end: float = NU_END
+    ) -> Scene:
         return Scene(
             width=size(l_h),
             height=size(l_h),
@@ -70,7 +72,7 @@ def experiments(size_scale: float = 1.0, time_scale: float = 1.0) -> dict[str, E
             beta=beta,
             seed=seed,
             max_avalanches=steps(avalanches) if avalanches else None,
-            max_cracked_fraction=None if avalanches else NU_END,
+            max_cracked_fraction=None if avalanches else nu_end,
         )
 
     out = [
@@ -91,6 +93,14 @@ def experiments(size_scale: float = 1.0, time_scale: float = 1.0) -> dict[str, E
         out.append(
             Experiment(f"f-9-25-s{seed}", scene(200, 0.9, 0.25, None, seed), "F_av, nu_max over seeds")
         )
+        for alpha in (0.1, 0.3):
+            out.append(
+                Experiment(
+                    f"o-{round(alpha * 10)}-25-s{seed}",
+                    scene(200, alpha, 0.25, None, seed, nu_end=0.3),
+                    "oscillation measure over seeds",
+                )
+            )
     return {e.name: e for e in out}
 
 
@@ -423,7 +433,15 @@ def measure(runs: Runs, *, time_scale: float = 1.0, n_boot: int = 200) -> dict[s
             "share_100_1000": float(((part >= 100) & (part <= 1000)).mean()) if part.size else float("nan"),
         }
     lo, hi = edges[-2], edges[-1]
-    spread: dict[str, list[float]] = {"tau": [], "fav": [], "fav_paper_window": [], "nu_max": []}
+    spread: dict[str, list[float]] = {
+        "tau": [],
+        "fav": [],
+        "fav_paper_window": [],
+        "nu_max": [],
+        "osc_1": [],
+        "osc_3": [],
+        "osc_ratio": [],
+    }
     for seed in (SEED, *EXTRA_SEEDS):
         m = runs["m-9-25" if seed == SEED else f"m-9-25-s{seed}"]
         spread["tau"].append(an.fit_power_law(m.sizes[lo:hi], n_boot=0).tau)
@@ -432,6 +450,19 @@ def measure(runs: Runs, *, time_scale: float = 1.0, n_boot: int = 200) -> dict[s
         spread["fav"].append(w.force_mean)
         spread["fav_paper_window"].append(float(f.force[lo1000:hi5000].mean()))
         spread["nu_max"].append(w.nu_max)
+        o1 = (
+            out["oscillation"][0.1]
+            if seed == SEED
+            else an.oscillation(runs[f"o-1-25-s{seed}"].force, runs[f"o-1-25-s{seed}"].cracked_fraction)
+        )
+        o3 = (
+            out["oscillation"][0.3]
+            if seed == SEED
+            else an.oscillation(runs[f"o-3-25-s{seed}"].force, runs[f"o-3-25-s{seed}"].cracked_fraction)
+        )
+        spread["osc_1"].append(o1.measure)
+        spread["osc_3"].append(o3.measure)
+        spread["osc_ratio"].append(o1.measure / o3.measure if o3.measure else float("nan"))
     out["seeds"] = spread
     return out
 
@@ -624,6 +655,9 @@ def render(
         ("fav", "F_av (detected window)"),
         ("fav_paper_window", "F over t = 1000..5000"),
         ("nu_max", "nu_max"),
+        ("osc_1", "oscillation measure, alpha 0.1 (nu <= 0.3)"),
+        ("osc_3", "oscillation measure, alpha 0.3 (nu <= 0.3)"),
+        ("osc_ratio", "ratio of the two"),
     ):
         v = np.asarray(seeds[key])
         add(
