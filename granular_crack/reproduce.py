@@ -169,7 +169,7 @@ def _window(r: Result) -> an.StationaryWindow:
     return an.stationary_window(r.force, r.cracked_fraction)
 
 
-def _paper_edges(r: Result, time_scale: float) -> list[int]:
+def _paper_edges(time_scale: float) -> list[int]:
     return [round(e * time_scale) for e in PAPER_WINDOWS]
 
 
@@ -204,7 +204,7 @@ def _draw_aval(name: str) -> Callable[[Runs, dict[str, Any]], Any]:
         from granular_crack.figures import avalanche_figure
 
         r = runs[name]
-        edges = _paper_edges(r, ctx["time_scale"])
+        edges = _paper_edges(ctx["time_scale"])
         fit = an.fit_power_law(r.sizes[edges[-2] : edges[-1]], n_boot=ctx["n_boot"], seed=SEED)
         return avalanche_figure(r, edges=edges, fit=fit)
 
@@ -382,7 +382,7 @@ def measure(runs: Runs, *, time_scale: float = 1.0, n_boot: int = 200) -> dict[s
     taus = {}
     for name in ("m-9-25", "a-9-100"):
         r = runs[name]
-        edges = [round(e * time_scale) for e in PAPER_WINDOWS]
+        edges = _paper_edges(time_scale)
         per_window = {}
         for lo, hi in itertools.pairwise(edges):
             part = r.sizes[lo:hi]
@@ -424,7 +424,7 @@ def measure(runs: Runs, *, time_scale: float = 1.0, n_boot: int = 200) -> dict[s
     out["morphology"] = {name: an.morphology(runs[name]) for name in ("m-9-1", "m-9-25", "m-9-5", "m-5-5")}
     out["early_sizes"] = {}
     r = runs["m-9-25"]
-    edges = [round(e * time_scale) for e in PAPER_WINDOWS]
+    edges = _paper_edges(time_scale)
     for lo, hi in itertools.pairwise(edges[:3]):
         part = r.sizes[lo:hi]
         out["early_sizes"][(lo, hi)] = {
@@ -491,7 +491,7 @@ def render(
 ) -> str:
     """``docs/reproduction.md``: the paper's claims beside the measured numbers."""
     drawn = list(drawn)
-    edges = [round(e * time_scale) for e in PAPER_WINDOWS]
+    edges = _paper_edges(time_scale)
     lines: list[str] = []
     add = lines.append
     add("# Reproduction of the paper's figures and numbers")
@@ -781,14 +781,18 @@ def render(
         "the weighted mean size is that of the cluster a random cracked grain belongs to."
     )
     add("")
-    add("## Figures")
-    add("")
-    for name in drawn:
-        f = FIGURES[name]
-        add(f"### {f.caption}")
+    for title, paper in (("Figures of the paper", True), ("Further figures (claims of the text)", False)):
+        names = [n for n in drawn if FIGURES[n].paper == paper]
+        if not names:
+            continue
+        add(f"## {title}")
         add("")
-        add(f"![{name}]({figures_rel}/{name}.png)")
-        add("")
+        for name in names:
+            f = FIGURES[name]
+            add(f"### {f.caption}")
+            add("")
+            add(f"![{name}]({figures_rel}/{name}.png)")
+            add("")
     add("## Runs")
     add("")
     add("| name | scene | purpose | avalanches | wall time of the run (s) |")
