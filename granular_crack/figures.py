@@ -206,12 +206,21 @@ def cluster_figure(results: Mapping[str, Result], ax: Axes | None = None) -> Fig
     return fig
 
 
+def _note(ax: Axes, text: str) -> None:
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize=9)
+    ax.set_axis_off()
+
+
 def plot_run(result: Result, path: str | Path | None = None, *, dpi: int = 110) -> Figure:
     """One page for any run: crack map, F and nu, P^>(s) per window, depth profile."""
     plt = _plt()
     fig = plt.figure(figsize=(12, 9), layout="constrained")
     grid = fig.add_gridspec(2, 2)
-    morphology_figure(result, fig.add_subplot(grid[0, 0]))
+    is_grid = np.ndim(result.crack_time) == 2
+    if is_grid:
+        morphology_figure(result, fig.add_subplot(grid[0, 0]))
+    else:
+        _note(fig.add_subplot(grid[0, 0]), f"crack map of shape {np.shape(result.crack_time)}: not a grid")
     try:
         window = an.stationary_window(result.force, result.cracked_fraction)
     except ValueError:
@@ -221,8 +230,11 @@ def plot_run(result: Result, path: str | Path | None = None, *, dpi: int = 110) 
     edges = [e for e in PAPER_WINDOWS if e < t] + [t] if t else [0, 1]
     avalanche_figure(result, fig.add_subplot(grid[1, 0]), edges=edges)
     ax = fig.add_subplot(grid[1, 1])
-    depth_figure({"this run": result}, ax)
-    ax.set_title(f"mean crack depth {an.mean_crack_depth(result.crack_time):.3f}", fontsize=9)
+    if is_grid:
+        depth_figure({"this run": result}, ax)
+        ax.set_title(f"mean crack depth {an.mean_crack_depth(result.crack_time):.3f}", fontsize=9)
+    else:
+        _note(ax, "no depth profile: the crack map is not a grid of rows")
     if path is not None:
         save_figure(fig, path, dpi=dpi)
     return fig

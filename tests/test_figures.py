@@ -91,3 +91,14 @@ def test_reproduce_everything_small(tmp_path: Path) -> None:
     res = CliRunner().invoke(main, [*args[:1], "fav-beta", *args[1:]])
     assert res.exit_code == 0, res.output
     assert {p.name: p.stat().st_mtime_ns for p in (tmp_path / "runs").iterdir()} == mtimes
+
+
+def test_plot_run_of_a_crack_map_that_is_not_a_grid(tmp_path: Path) -> None:
+    import attrs
+
+    from granular_crack.figures import plot_run
+
+    r = gc.simulate(gc.Scene(width=20, height=10, alpha=0.9, beta=0.25, seed=1, max_avalanches=40))
+    flat = attrs.evolve(r, crack_time=r.crack_time.ravel())
+    plot_run(flat, tmp_path / "flat.png")
+    assert (tmp_path / "flat.png").read_bytes().startswith(PNG)
