@@ -221,3 +221,14 @@ def test_tail_comparison_tells_power_law_from_exponential() -> None:
     assert power.ratio > 0 and power.favours == "power law"
     geometric = an.compare_tail(rng.geometric(0.2, 5000), 1)
     assert geometric.ratio < 0 and geometric.favours == "exponential"
+
+
+def test_morphology_of_a_run() -> None:
+    import granular_crack as gc
+
+    r = gc.simulate(gc.Scene(width=40, height=30, alpha=0.9, beta=0.25, seed=3, max_avalanches=60))
+    m = an.morphology(r)
+    sizes = an.cluster_sizes(an.cluster_labels(r.crack_time))
+    assert m["cracked"] == int((r.crack_time > 0).sum()) == int(sizes.sum())
+    assert m["clusters"] == sizes.size and m["largest"] == sizes[0]
+    assert m["weighted_mean_size"] == pytest.approx((sizes.astype(float) ** 2).sum() / sizes.sum())

@@ -135,7 +135,15 @@ def mean_crack_depth(crack_time: ArrayLike) -> float:
 
 
 def morphology(result: Result, lattice: Lattice | None = None) -> dict[str, Any]:
-    """Headline morphology numbers of a run: clusters, their sizes, where cracks sit."""
+    """Headline morphology numbers of a run: clusters, their sizes, where cracks sit.
+
+    ``lattice`` defaults to the one the run's scene names (so a plugin
+    lattice's own contacts are used), built through the registry.
+    """
+    if lattice is None:
+        from granular_crack.components import build
+
+        lattice = build(result.scene).lattice
     labels = cluster_labels(result.crack_time, lattice)
     sizes = cluster_sizes(labels)
     cracked = int(sizes.sum())
