@@ -508,11 +508,12 @@ def render(
     add("```")
     add("")
     made = numbers.get("ran", [])
-    how = (
-        f"It ran all {len(exps)} runs below"
-        if len(made) == len(exps)
-        else f"It ran {len(made)} of the {len(exps)} runs below and reused the others from its cache"
-    )
+    if len(made) == len(exps):
+        how = f"It ran all {len(exps)} runs below"
+    elif not made:
+        how = f"It reused all {len(exps)} runs below from its cache (their own wall times are listed)"
+    else:
+        how = f"It ran {len(made)} of the {len(exps)} runs below and reused the others from its cache"
     add(f"{how}; this took {seconds:.0f} s.")
     if size_scale != 1.0 or time_scale != 1.0:
         add(
@@ -645,7 +646,7 @@ def render(
     add(
         f"The headline numbers for seeds {', '.join(str(x) for x in (SEED, *EXTRA_SEEDS))} "
         f"(tau: {big} x {big}, alpha 0.9, beta 0.25, t in ({edges[-2]}, {edges[-1]}]; F_av and nu_max: "
-        f"{small} x {small}, alpha 0.9, beta 0.25):"
+        f"{small} x {small}, alpha 0.9, beta 0.25; oscillations: {small} x {small}, beta 0.25, nu <= 0.3):"
     )
     add("")
     add("| number | per seed | mean | standard deviation |")
