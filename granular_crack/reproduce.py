@@ -18,6 +18,7 @@ from __future__ import annotations
 import datetime as _dt
 import itertools
 import math
+import os
 import platform
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -500,7 +501,8 @@ def render(
     add("")
     add(
         f"Generated with granular-crack {__version__} on {_dt.date.today().isoformat()} "
-        f"(Python {platform.python_version()}, {platform.machine()}), by"
+        f"(Python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} CPU cores; the runs "
+        "use one core each, on the CPU), by"
     )
     add("")
     add("```bash")
