@@ -10,13 +10,6 @@ from granular_crack import analysis as an
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(autouse=True)
-def _only_with_mark_slow(request: pytest.FixtureRequest) -> None:
-    """The default run skips these (about 10 s); ``pytest -m slow`` runs them."""
-    if "slow" not in (request.config.getoption("markexpr") or ""):
-        pytest.skip("slow: run with -m slow")
-
-
 def test_tau_on_500_by_500_agrees_with_the_paper() -> None:
     r = gc.simulate(gc.Scene(width=500, height=500, alpha=0.9, beta=0.25, seed=1, max_avalanches=5000))
     fit = an.fit_power_law(r.sizes[1000:5000], n_boot=100, seed=1)
