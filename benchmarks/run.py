@@ -11,10 +11,10 @@ Prints Markdown tables:
    cracks per second, grains recomputed per crack and per sweep;
 2. ``paper-500`` on three engines in the same process: the incremental
    kernel, the full-recomputation numba kernel (``kernel="full"``, the
-   baseline) and the ``reference`` backend. The reference backend is timed
-   on the first ``--reference-avalanches`` avalanches and its time per sweep
-   is extrapolated to the whole run's sweeps (stated as such in the output);
-   all three are also compared on that same prefix;
+   baseline) and the ``reference`` backend, each on the whole run (the
+   reference once: about 1.5 min; with ``--quick`` its time per sweep on a
+   prefix is extrapolated instead, and said so), and all three on the first
+   ``--reference-avalanches`` avalanches, checked identical;
 3. the size series (L x L, L = 100 .. 1000) with the fitted exponents of
    time per crack and grains recomputed per crack against L;
 4. compile time: a fresh interpreter with an empty ``NUMBA_CACHE_DIR``
@@ -177,11 +177,15 @@ def fit_exponent(x: list[float], y: list[float]) -> float:
     return float(slope)
 
 
+def _mb(value: float | None, digits: int) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
 def fmt_row(name: str, scene: Scene, r: dict[str, Any]) -> str:
     return (
         f"| {name} | {scene.width} x {scene.height} | {r['avalanches']} | {r['cracks']} | "
-        f"{r['wall']:.3f} | {r['cpu']:.3f} | {r.get('traced_mb', float('nan')):.1f} | "
-        f"{r.get('rss_mb', float('nan')):.0f} | {r['avalanches'] / r['wall']:.0f} | "
+        f"{r['wall']:.3f} | {r['cpu']:.3f} | {_mb(r.get('traced_mb'), 1)} | "
+        f"{_mb(r.get('rss_mb'), 0)} | {r['avalanches'] / r['wall']:.0f} | "
         f"{r['cracks'] / r['wall']:.0f} | {r['recomputed'] / max(r['cracks'], 1):.0f} | "
         f"{r['recomputed'] / max(r['sweeps'], 1) / scene.n_grains:.3f} |"
     )
@@ -263,6 +267,11 @@ def main() -> None:
     )
     ref_per_sweep = prefix["reference"]["wall"] / prefix["reference"]["sweeps"]
     ref_extrapolated = ref_per_sweep * inc["sweeps"]
+    ref_whole = None
+    if not args.quick:
+        ref_run = run_once(scene, "reference")
+        assert np.array_equal(ref_run["crack_time"], run_once(scene, "numba")["crack_time"])
+        ref_whole = ref_run["wall"]
     report["paper500"] = {
         "incremental_wall": inc["wall"],
         "full_wall": full["wall"],
@@ -271,6 +280,8 @@ def main() -> None:
         "prefix_wall": {e: prefix[e]["wall"] for e in prefix},
         "prefix_sweeps": prefix["numba"]["sweeps"],
         "reference_extrapolated": ref_extrapolated,
+        "reference_whole": ref_whole,
+        "reference_over_incremental": None if ref_whole is None else ref_whole / inc["wall"],
         "identical_on_prefix": same,
         "full_over_incremental": full["wall"] / inc["wall"],
         "reference_over_incremental_extrapolated": ref_extrapolated / inc["wall"],
@@ -289,16 +300,21 @@ def main() -> None:
         f"| numba, full recomputation | {full['wall']:.3f} (median of {n_full}) | "
         f"{prefix['numba-full']['wall']:.3f} |"
     )
-    print(
-        f"| reference | {ref_extrapolated:.1f} (extrapolated: {ref_per_sweep * 1e3:.2f} ms/sweep x "
-        f"{inc['sweeps']} sweeps) | {prefix['reference']['wall']:.3f} |"
-    )
+    if ref_whole is None:
+        whole = (
+            f"{ref_extrapolated:.1f} (extrapolated: {ref_per_sweep * 1e3:.2f} ms/sweep x "
+            f"{inc['sweeps']} sweeps)"
+        )
+    else:
+        whole = f"{ref_whole:.1f} (one run, identical crack times)"
+    print(f"| reference | {whole} | {prefix['reference']['wall']:.3f} |")
     print(f"\nidentical crack times and sizes on the prefix: {same}")
+    measured = "" if ref_whole is None else f"{p['reference_over_incremental']:.0f} (whole run), "
     print(
         f"ratios: full / incremental = {p['full_over_incremental']:.1f} (whole run), "
-        f"{p['full_over_incremental_prefix']:.1f} (prefix); reference / incremental = "
-        f"{p['reference_over_incremental_extrapolated']:.0f} (extrapolated whole run), "
-        f"{p['reference_over_incremental_prefix']:.0f} (prefix, measured)"
+        f"{p['full_over_incremental_prefix']:.1f} (prefix); reference / incremental = {measured}"
+        f"{p['reference_over_incremental_prefix']:.0f} (prefix), "
+        f"{p['reference_over_incremental_extrapolated']:.0f} (prefix time per sweep x whole run's sweeps)"
     )
 
     print("\n## Size series (L x L, alpha 0.9, beta 0.25, seed 1, 1000 avalanches)\n")
