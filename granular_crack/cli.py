@@ -8,7 +8,7 @@ import os
 import shutil
 import sys
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import Any, cast
 
 import click
 
@@ -97,7 +97,7 @@ def run(
     from granular_crack.scene import Scene
     from granular_crack.scenefile import load_scene
 
-    values = {
+    values: dict[str, Any] = {
         "width": width, "height": height, "alpha": alpha, "beta": beta, "seed": seed,
         "threshold": threshold, "max_avalanches": max_avalanches or None,
         "max_cracked_fraction": max_cracked_fraction, "backend": backend,
@@ -141,7 +141,7 @@ def run(
     if as_json:
         click.echo(json.dumps(summary))
         return
-    lo, hi = summary["mean_force_window"]  # type: ignore[misc]
+    lo, hi = cast(tuple[int, int], summary["mean_force_window"])
     click.echo(
         f"scene        : {scene.width} x {scene.height}, alpha={scene.alpha}, beta={scene.beta}, "
         f"seed={scene.seed}, backend={result.backend}"

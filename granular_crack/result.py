@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import attrs
 import numpy as np
 from numpy.typing import NDArray
 
 from granular_crack.scene import Scene
+
+if TYPE_CHECKING:
+    from granular_crack.engine.trace import Trace
 
 
 @attrs.frozen(eq=False)
@@ -41,6 +46,28 @@ class Result:
     stop_reason: str
     wall_time: float
     version: str
+
+    @classmethod
+    def from_trace(
+        cls, scene: Scene, backend: str, trace: Trace, crack_time: NDArray[np.int64], wall_time: float
+    ) -> Result:
+        """A result from a backend's finished trace and the pile's crack times (lattice shape)."""
+        from granular_crack._version import __version__
+
+        return cls(
+            scene=scene,
+            backend=backend,
+            force=trace.force,
+            force_after=trace.force_after,
+            sizes=trace.sizes,
+            sweeps=trace.sweeps,
+            cracked_fraction=trace.cracked_fraction,
+            trigger=trace.trigger,
+            crack_time=crack_time,
+            stop_reason=trace.stop_reason,
+            wall_time=wall_time,
+            version=__version__,
+        )
 
     @property
     def n_avalanches(self) -> int:

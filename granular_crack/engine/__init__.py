@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import time
 import warnings
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from granular_crack._version import __version__
 from granular_crack.components import Components, build
 from granular_crack.engine import numba_backend, reference
 from granular_crack.engine.memory import check_memory
@@ -123,22 +123,11 @@ def simulate(
         max_avalanches=scene.max_avalanches,
         max_cracked_fraction=scene.max_cracked_fraction,
     ) as finish:
-        options = {"check_every": scene.check_every} if backend == "numba" else {}
+        options: dict[str, Any] = {"check_every": scene.check_every} if backend == "numba" else {}
         trace = _BACKENDS[backend](state, stream, components.crack, components.loading, limits, **options)
         finish(trace.force.shape[0], float(trace.cracked_fraction[-1]) if trace.force.shape[0] else 0.0)
-    return Result(
-        scene=scene,
-        backend=backend,
-        force=trace.force,
-        force_after=trace.force_after,
-        sizes=trace.sizes,
-        sweeps=trace.sweeps,
-        cracked_fraction=trace.cracked_fraction,
-        trigger=trace.trigger,
-        crack_time=state.crack_time.reshape(state.graph.shape),
-        stop_reason=trace.stop_reason,
-        wall_time=time.perf_counter() - start,
-        version=__version__,
+    return Result.from_trace(
+        scene, backend, trace, state.crack_time.reshape(state.graph.shape), time.perf_counter() - start
     )
 
 

@@ -25,6 +25,7 @@ import numpy as np
 from granular_crack._version import __version__
 from granular_crack.components import Components, build
 from granular_crack.engine.trace import Limits, Trace
+from granular_crack.result import Result
 from granular_crack.scene import Scene
 
 FORMAT = "granular-crack-checkpoint"
@@ -81,25 +82,11 @@ class Checkpointed:
         self.stop_reason = "" if reached_chunk_end else out.stop_reason
         self.elapsed += time.perf_counter() - start
 
-    def result(self):  # type: ignore[no-untyped-def]
+    def result(self) -> Result:
         """The finished run as a :class:`~granular_crack.result.Result`."""
-        from granular_crack.result import Result
-
         trace = self.trace.finish(self.t, self.stop_reason)
-        return Result(
-            scene=self.scene,
-            backend=self.backend,
-            force=trace.force,
-            force_after=trace.force_after,
-            sizes=trace.sizes,
-            sweeps=trace.sweeps,
-            cracked_fraction=trace.cracked_fraction,
-            trigger=trace.trigger,
-            crack_time=self.state.crack_time.reshape(self.state.graph.shape),
-            stop_reason=trace.stop_reason,
-            wall_time=self.elapsed,
-            version=__version__,
-        )
+        crack_time = self.state.crack_time.reshape(self.state.graph.shape)
+        return Result.from_trace(self.scene, self.backend, trace, crack_time, self.elapsed)
 
     # --- saving and restoring ---------------------------------------------------
 
@@ -186,7 +173,7 @@ def run_with_checkpoints(
     backend: str | None = None,
     chunk: int = 100,
     on_chunk: Callable[[Checkpointed], None] | None = None,
-):  # type: ignore[no-untyped-def]
+) -> Result:
     """Run ``scene`` to its stop rule, saving ``checkpoint`` as it goes; resume if it exists.
 
     Args:
