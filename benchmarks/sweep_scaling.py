@@ -1,10 +1,11 @@
-"""Wall time of one 32-run sweep on 1 and 2 local workers, measured in one run.
+"""Wall time of one sweep on 1 and 2 local workers, measured in one run.
 
-    .venv/bin/python benchmarks/sweep_scaling.py [--size 120] [--avalanches 3000]
+    .venv/bin/python benchmarks/sweep_scaling.py [SWEEP.toml]
 
-Grid: alpha in {0.5, 0.9} x beta in {0.1, 0.25, 0.5, 1.0} x 4 seeds = 32 runs.
-Each worker count runs the whole sweep into a fresh folder; the outputs of
-both are checked to be identical. Prints a Markdown table.
+The default sweep is docs/examples/sweeps/beta-200.toml (32 runs of the
+paper's 200 x 200 pile, 5000 avalanches each). Each worker count runs the
+whole sweep into a fresh folder; the outputs of both are checked to be
+identical. Prints Markdown tables: the timing and the pooled F_av(beta).
 """
 
 from __future__ import annotations
@@ -19,35 +20,20 @@ from pathlib import Path
 import numpy as np
 
 from granular_crack.io import load
-from granular_crack.sweep import Sweep, execute
+from granular_crack.sweep import Sweep, execute, read_summary
 
-SWEEP = """\
-[scene]
-width = {size}
-height = {size}
-max_avalanches = {avalanches}
-
-[grid]
-alpha = [0.5, 0.9]
-beta = [0.1, 0.25, 0.5, 1.0]
-
-[seeds]
-count = 4
-start = 1
-"""
+DEFAULT = Path(__file__).parent.parent / "docs" / "examples" / "sweeps" / "beta-200.toml"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--size", type=int, default=120)
-    parser.add_argument("--avalanches", type=int, default=3000)
+    parser.add_argument("sweep", nargs="?", type=Path, default=DEFAULT)
     args = parser.parse_args()
-    text = SWEEP.format(size=args.size, avalanches=args.avalanches)
     times: dict[int, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
         sweeps = {}
         for workers in (1, 2):
-            sweep = Sweep.from_toml(text, directory=Path(tmp) / f"w{workers}")
+            sweep = Sweep.load(args.sweep, directory=Path(tmp) / f"w{workers}")
             start = time.perf_counter()
             execute(sweep, workers=workers)
             times[workers] = time.perf_counter() - start
@@ -57,8 +43,10 @@ def main() -> None:
             and np.array_equal(load(a.path).force, load(b.path).force)
             for a, b in zip(sweeps[1].runs(), sweeps[2].runs(), strict=True)
         )
+        pooled = read_summary(sweeps[2].directory / "pooled.csv")
     n = len(sweeps[1].runs())
-    print(f"{n} runs of {args.size} x {args.size}, up to {args.avalanches} avalanches each")
+    scene = sweeps[1].runs()[0].scene
+    print(f"{args.sweep}: {n} runs of {scene.width} x {scene.height}")
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}")
     print()
     print("| workers | wall time (s) | runs / s | speed-up |")
@@ -67,6 +55,16 @@ def main() -> None:
         print(f"| {w} | {t:.1f} | {n / t:.2f} | {times[1] / t:.2f} |")
     print()
     print(f"identical outputs on 1 and 2 workers: {same}")
+    print()
+    keys = list(sweeps[1].grid)
+    print("| " + " | ".join(keys) + " | runs | F_av | F_av_err | tau | tau 95% interval |")
+    print("| " + " | ".join("---" for _ in keys) + " | --- | --- | --- | --- | --- |")
+    for row in pooled:
+        point = " | ".join(row[k] for k in keys)
+        print(
+            f"| {point} | {row['runs']} | {float(row['F_av']):.3f} | {float(row['F_av_err']):.3f} | "
+            f"{float(row['tau']):.2f} | [{float(row['tau_lo']):.2f}, {float(row['tau_hi']):.2f}] |"
+        )
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import attrs
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -138,3 +139,18 @@ def test_dry_run_lists_the_runs(tmp_path: Path) -> None:
     assert "4 runs (0 already done)" in out.output
     assert out.output.count("to run") == 4
     assert files(tmp_path / "o") == []
+
+
+SWEEP_EXAMPLES = sorted((Path(__file__).parent.parent / "docs" / "examples" / "sweeps").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SWEEP_EXAMPLES, ids=lambda p: p.name)
+def test_example_sweeps_are_valid_and_run_shortened(path: Path, tmp_path: Path) -> None:
+    sweep = Sweep.load(path, directory=tmp_path)
+    assert len(sweep.runs()) >= 2
+    # the same grid on a small pile, one seed, a few avalanches
+    base = {**sweep.base, "width": 12, "height": 12, "max_avalanches": 20}
+    small = attrs.evolve(sweep, base=base, seeds=sweep.seeds[:1], directory=tmp_path / "small")
+    rows = execute(small, workers=1)
+    assert len(rows) == len(small.points())
+    assert all(row["avalanches"] >= 1 for row in rows)
