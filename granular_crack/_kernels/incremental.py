@@ -144,16 +144,43 @@ def build_blocks(stress, thresholds, cracked, bmax, smax, bstale, inv):
 
 @njit(cache=True, nogil=True)
 def refresh_blocks(stress, thresholds, cracked, bmax, smax, bstale, stale, n_stale, sstale, inv):
-    """Rescan the ``n_stale`` blocks listed in ``stale`` and their superblocks."""
+    """Rescan the ``n_stale`` blocks listed in ``stale`` and their superblocks.
+
+    :func:`block_max` written out: an inlined helper taking arrays still costs
+    atomic refcount updates per call, here per block.
+    """
+    n = stress.shape[0]
     for i in range(n_stale):
         b = stale[i]
-        bmax[b] = block_max(b, stress, thresholds, cracked, inv)
+        lo = b << BLOCK_SHIFT
+        hi = min(lo + (1 << BLOCK_SHIFT), n)
+        m = 0.0
+        if lo >= 0:
+            if inv > 0.0:
+                for k in range(hi - lo):
+                    r = 0.0 if cracked[lo + k] else stress[lo + k] * inv
+                    m = r if r > m else m
+            else:
+                for k in range(hi - lo):
+                    if not cracked[lo + k]:
+                        r = stress[lo + k] / thresholds[lo + k]
+                        if r > m:
+                            m = r
+        bmax[b] = m
         bstale[b] = 0
         sstale[b >> SUPER_SHIFT] = 1
+    n_b = bmax.shape[0]
     for i in range(n_stale):
         s = stale[i] >> SUPER_SHIFT
         if sstale[s]:
-            smax[s] = super_max(s, bmax)
+            lo = s << SUPER_SHIFT
+            hi = min(lo + (1 << SUPER_SHIFT), n_b)
+            m = 0.0
+            if lo >= 0:
+                for k in range(hi - lo):
+                    v = bmax[lo + k]
+                    m = v if v > m else m
+            smax[s] = m
             sstale[s] = 0
 
 
@@ -280,36 +307,6 @@ def mark_row(g, width, row_lo, row_n, bounds):
         bounds[1] = i
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _row_segment(i, a, b, width, f, left, right, stress, tmp):
-    """New stress of cells ``a .. b-1`` of row ``i`` into ``tmp``, as :func:`full.propagate` computes it."""
-    base = i * width
-    if i == 0:
-        for k in range(a, b):
-            tmp[k] = f[k]
-        return
-    prev = base - width
-    o = i & 1
-    lo = max(a, 1 - o)
-    hi = min(b, width - o)
-    # Left-top parent (i-1, k-1+o), right-top (i-1, k+o); the wrap cells apart.
-    # Offsets checked >= 0 and loops from 0 let LLVM drop numba's negative-index
-    # checks and vectorise (slices would cost two atomic refcount updates each).
-    m = hi - lo
-    at = base + lo
-    up = prev + lo - 1 + o
-    if m > 0 and lo >= 0 and at >= 0 and up >= 0:
-        for k in range(m):
-            tmp[lo + k] = (0.0 + left[at + k] * stress[up + k]) + right[at + k] * stress[up + 1 + k]
-    if a < lo:  # k = 0 with o = 0: left-top is (i-1, L-1)
-        total = 0.0 + left[base] * stress[prev + width - 1]
-        tmp[0] = total + right[base] * stress[prev]
-    if hi < b:  # k = L-1 with o = 1: right-top is (i-1, 0)
-        k = width - 1
-        total = 0.0 + left[base + k] * stress[prev + k]
-        tmp[k] = total + right[base + k] * stress[prev]
-
-
 @njit(cache=True, nogil=True)
 def recompute_rows(
     width, f, left, right, stress, thresholds, cracked,
@@ -348,7 +345,33 @@ def recompute_rows(
                 if end <= width:
                     break
                 a, b = 0, end - width
-            _row_segment(i, a, b, width, f, left, right, stress, tmp)
+            # New stress of cells a .. b-1 into tmp, as full.propagate computes it.
+            # Written out here: an inlined helper taking arrays still costs atomic
+            # refcount updates per call. Offsets checked >= 0 and loops from 0 let
+            # LLVM drop numba's negative-index checks and vectorise.
+            if i == 0:
+                if a >= 0:
+                    for k in range(b - a):
+                        tmp[a + k] = f[a + k]
+            else:
+                prev = base - width
+                # Left-top parent (i-1, k-1+o), right-top (i-1, k+o); the wrap cells apart.
+                v_lo = max(a, 1 - o)
+                v_hi = min(b, width - o)
+                at = base + v_lo
+                up = prev + v_lo - 1 + o
+                if v_hi > v_lo and v_lo >= 0 and at >= 0 and up >= 0:
+                    for k in range(v_hi - v_lo):
+                        tmp[v_lo + k] = (0.0 + left[at + k] * stress[up + k]) + right[at + k] * stress[
+                            up + 1 + k
+                        ]
+                if a < v_lo:  # k = 0 with o = 0: left-top is (i-1, L-1)
+                    total = 0.0 + left[base] * stress[prev + width - 1]
+                    tmp[0] = total + right[base] * stress[prev]
+                if v_hi < b:  # k = L-1 with o = 1: right-top is (i-1, 0)
+                    k = width - 1
+                    total = 0.0 + left[base + k] * stress[prev + k]
+                    tmp[k] = total + right[base + k] * stress[prev]
             # The changed cells of a cone are contiguous: find the ends, copy between.
             at = base + a
             if a < 0 or at < 0:
