@@ -17,7 +17,9 @@ Prints Markdown tables:
    ``--reference-avalanches`` avalanches, checked identical;
 3. the size series (L x L, L = 100 .. 1000) with the fitted exponents of
    time per crack and grains recomputed per crack against L;
-4. compile time: a fresh interpreter with an empty ``NUMBA_CACHE_DIR``
+4. small alpha (0.5, 1e-3, 1e-12): the time per recomputed grain, to show
+   that piston forces driven towards underflow cause no subnormal slowdown;
+5. compile time: a fresh interpreter with an empty ``NUMBA_CACHE_DIR``
    runs a tiny scene (import + compile + run), minus the same run warm.
 
 Peak memory is measured two ways: ``traced`` is the peak of Python/NumPy
@@ -342,8 +344,20 @@ def main() -> None:
         f"time for 1000 avalanches ~ L^{f['time_exponent']:.2f} "
         "(a cone reaching the bottom of an L x L pile has ~ L^1.5 grains; the whole field L^2)"
     )
+    print("\n## Small alpha: f driven towards underflow (200 x 200, beta 0.25, until all cracked)\n")
+    print("| alpha | avalanches | wall s (median) | grains recomputed | ns per recomputed grain |")
+    print("|---|---|---|---|---|")
+    report["small_alpha"] = {}
+    side = 100 if args.quick else 200
+    for alpha in (0.5, 1e-3, 1e-12):
+        s = Scene(width=side, height=side, alpha=alpha, beta=0.25, seed=1)
+        r = measure(s, repeats)
+        report["small_alpha"][str(alpha)] = r
+        per = r["wall"] / r["recomputed"] * 1e9
+        line = f"| {alpha:g} | {r['avalanches']} | {r['wall']:.3f} | {r['recomputed']} | {per:.2f} |"
+        print(line, flush=True)
     if args.json:
-        for section in ("scenes", "series"):
+        for section in ("scenes", "series", "small_alpha"):
             for r in report[section].values():
                 for k in ("crack_time", "sizes", "force"):
                     r.pop(k, None)
