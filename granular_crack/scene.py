@@ -45,6 +45,17 @@ class Scene:
             difference. Costs one full recomputation per check; the run is
             otherwise the same. The ``reference`` backend ignores it (it
             always recomputes the whole field).
+        tolerance: speed against accuracy (``numba`` backend): 0 (default)
+            is exact; a positive value in [0, 1e-2] lets the incremental
+            update drop changes of the stress up to ``tolerance`` times the
+            threshold, so updates stop earlier below a crack. The field then
+            drifts from the exact one (see ``docs/tradeoffs.md``); the
+            ``reference`` backend ignores it.
+        recompute_every: ``numba`` backend: recompute the whole field at the
+            end of the first avalanche after every this many sweeps (an
+            integer >= 1, or None for never), which bounds the drift of
+            ``tolerance > 0``; with ``tolerance = 0`` it changes nothing but
+            the time.
         lattice, transfer, q_distribution, crack, loading: component names,
             resolved through the plugin registry (``granular-crack plugins``
             lists them).
@@ -70,6 +81,8 @@ class Scene:
     )
     backend: str = attrs.field(default="numba", validator=one_of("backend", BACKENDS))
     check_every: int | None = attrs.field(default=None, validator=optional_at_least("check_every", 1))
+    tolerance: float = attrs.field(default=0.0, validator=in_interval("tolerance", 0.0, 1e-2))
+    recompute_every: int | None = attrs.field(default=None, validator=optional_at_least("recompute_every", 1))
     lattice: str = "rotated-square"
     transfer: str = "q-model"
     q_distribution: str = "uniform"

@@ -48,8 +48,9 @@ CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (sta
     I_BAD,
     I_RESCANNED,
     I_SCANNED,
-) = range(15)
-N_STATE_I = 15
+    I_LAST_FULL,
+) = range(16)
+N_STATE_I = 16
 # Float state: scale, then the two values a failed check reports.
 N_STATE_F = 3
 # Phases: between avalanches; candidates of the next sweep collected, not yet cracked.
@@ -205,7 +206,7 @@ def _mark(c, dirty, seg_lo, seg_hi, bounds):
 def recompute(
     child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column,
     f, share, stress, thresholds, cracked,
-    scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates,
+    scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates, drop,
 ):  # fmt: skip
     """Recompute the dirty grains in grain order; return how many candidates were found.
 
@@ -214,7 +215,9 @@ def recompute(
     ``2**SEG_SHIFT`` grains, the range that holds them, so the scan touches
     little more than the dirty grains. Candidates (intact grains whose stress
     rose to threshold) go to ``candidates`` in grain order; blocks of changed
-    grains are appended to ``stale``.
+    grains are appended to ``stale``. ``drop > 0`` (the approximate
+    ``tolerance`` setting) keeps and propagates only changes larger than
+    ``drop``; 0 is exact.
     """
     m = 0
     n_stale = state_i[I_NSTALE]
@@ -237,6 +240,8 @@ def recompute(
                     new = total
                 count += 1
                 old = stress[i]
+                if drop > 0.0 and abs(new - old) <= drop:
+                    new = old
                 stress[i] = new
                 if new != old:
                     blk = i >> BLOCK_SHIFT
@@ -310,7 +315,7 @@ def mark_row(g, width, row_lo, row_n, bounds):
 @njit(cache=True, nogil=True)
 def recompute_rows(
     width, f, left, right, stress, thresholds, cracked,
-    scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, lim_u,
+    scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, lim_u, drop,
 ):  # fmt: skip
     """:func:`recompute` for the rotated square lattice, a row's dirty cells as one arc.
 
@@ -319,7 +324,9 @@ def recompute_rows(
     values; the arc of changed cells widens the next row's dirty arc by its
     children. ``left[g]``/``right[g]`` are the shares ``g`` gets from its
     left-top/right-top parent. ``lim_u > 0`` says every
-    ``thresholds[g] * limit_factor`` equals ``lim_u``.
+    ``thresholds[g] * limit_factor`` equals ``lim_u``. ``drop > 0`` (the
+    approximate ``tolerance`` setting): the changed arc is bounded by changes
+    larger than ``drop``, so smaller ones at its edges are not kept; 0 is exact.
     """
     m = 0
     n_stale = state_i[I_NSTALE]
@@ -377,17 +384,29 @@ def recompute_rows(
             if a < 0 or at < 0:
                 continue
             first = -1
-            for k in range(b - a):
-                if tmp[a + k] != stress[at + k]:
-                    first = a + k
-                    break
+            if drop > 0.0:
+                for k in range(b - a):
+                    if abs(tmp[a + k] - stress[at + k]) > drop:
+                        first = a + k
+                        break
+            else:
+                for k in range(b - a):
+                    if tmp[a + k] != stress[at + k]:
+                        first = a + k
+                        break
             if first < 0:
                 continue
             last = first
-            for k in range(b - 1 - first):
-                if tmp[b - 1 - k] != stress[base + b - 1 - k]:
-                    last = b - 1 - k
-                    break
+            if drop > 0.0:
+                for k in range(b - 1 - first):
+                    if abs(tmp[b - 1 - k] - stress[base + b - 1 - k]) > drop:
+                        last = b - 1 - k
+                        break
+            else:
+                for k in range(b - 1 - first):
+                    if tmp[b - 1 - k] != stress[base + b - 1 - k]:
+                        last = b - 1 - k
+                        break
             at = base + first
             n_hit = 0
             if lim_u > 0.0:  # every threshold * limit_factor is lim_u: one stream less
@@ -458,7 +477,7 @@ def check_field(parent_ptr, parent_idx, parent_edge, column, f, share, stress, t
 def run(
     child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column, top_ptr, top_idx,
     f, share, stress, thresholds, cracked, crack_time,
-    alpha, tie_tol, max_avalanches, max_fraction, check_every,
+    alpha, tie_tol, max_avalanches, max_fraction, check_every, tolerance, recompute_every, thr_ref,
     variates, state_i, state_f,
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
     candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
@@ -478,6 +497,9 @@ def run(
     ``inv`` is as in :func:`block_max`.
     ``check_every > 0`` compares the field with a full recomputation every
     that many sweeps (``scratch`` is its buffer).
+    Approximate settings: ``tolerance > 0`` drops changes of the true stress
+    up to ``tolerance * thr_ref``; ``recompute_every > 0`` recomputes the whole
+    field at the end of the first avalanche after each that many sweeps.
     """
     n = stress.shape[0]
     n_sup = smax.shape[0]
@@ -559,12 +581,16 @@ def run(
             peak_f = 0.0
             for k in range(f.shape[0]):
                 peak_f = max(peak_f, f[k])
+            full_now = recompute_every > 0 and state_i[I_ALL_SWEEPS] - state_i[I_LAST_FULL] >= recompute_every
             if 0.0 < peak_f < RENORMALISE_BELOW:
                 for k in range(f.shape[0]):
                     f[k] *= RENORMALISE_BY
+                full_now = True
+            if full_now:
                 propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)
                 build_blocks(stress, thresholds, cracked, bmax, smax, bstale, inv)
                 state_i[I_NSTALE] = 0
+                state_i[I_LAST_FULL] = state_i[I_ALL_SWEEPS]
             continue
         candidates[:m].sort()
         need = 0
@@ -615,17 +641,19 @@ def run(
         state_i[I_SIZE] += m
         state_i[I_SWEEPS] += 1
         state_i[I_ALL_SWEEPS] += 1
+        drop = tolerance * thr_ref / scale if tolerance > 0.0 else 0.0
         if width > 0:
             m = recompute_rows(
                 width, f, left, right, stress, thresholds, cracked,
                 scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
-                lim_u,
+                lim_u, drop,
             )  # fmt: skip
         else:
             m = recompute(
                 child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column,
                 f, share, stress, thresholds, cracked,
                 scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates,
+                drop,
             )  # fmt: skip
         state_i[I_M] = m
         if check_every > 0 and state_i[I_ALL_SWEEPS] % check_every == 0:

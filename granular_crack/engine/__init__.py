@@ -123,7 +123,13 @@ def simulate(
         max_avalanches=scene.max_avalanches,
         max_cracked_fraction=scene.max_cracked_fraction,
     ) as finish:
-        options: dict[str, Any] = {"check_every": scene.check_every} if backend == "numba" else {}
+        options: dict[str, Any] = {}
+        if backend == "numba":
+            options = {
+                "check_every": scene.check_every,
+                "tolerance": scene.tolerance,
+                "recompute_every": scene.recompute_every,
+            }
         trace = _BACKENDS[backend](state, stream, components.crack, components.loading, limits, **options)
         finish(trace.force.shape[0], float(trace.cracked_fraction[-1]) if trace.force.shape[0] else 0.0)
     return Result.from_trace(

@@ -74,6 +74,8 @@ def run(
     start: int = 0,
     trace: Trace | None = None,
     check_every: int | None = None,
+    tolerance: float = 0.0,
+    recompute_every: int | None = None,
     kernel: str = "incremental",
     counters: dict[str, int] | None = None,
     rows: bool = True,
@@ -87,6 +89,11 @@ def run(
         check_every: with the incremental kernel, recompute the whole field
             every this many sweeps and raise ``RuntimeError`` on any
             difference from the incrementally kept one (a debug option).
+        tolerance: approximate setting (incremental kernel): drop changes of
+            the true stress up to ``tolerance * max(thresholds)``; 0 is exact.
+        recompute_every: approximate setting: recompute the whole field at
+            the end of the first avalanche after every that many sweeps,
+            which bounds the drift ``tolerance`` lets accumulate.
         kernel: ``"incremental"`` (default) or ``"full"``.
         rows: use the row kernel when the lattice is the rotated square one
             (False forces the generic graph kernel; both give the same run).
@@ -100,6 +107,17 @@ def run(
         raise ValueError(f"kernel={kernel!r} is not allowed: kernel must be one of {', '.join(KERNELS)}")
     if check_every is not None and (not isinstance(check_every, int) or check_every < 1):
         raise ValueError(f"check_every={check_every!r} is not allowed: check_every must be an integer >= 1")
+    if not (isinstance(tolerance, int | float) and 0.0 <= tolerance < 1.0):
+        raise ValueError(f"tolerance={tolerance!r} is not allowed: tolerance must be a number in [0, 1)")
+    if recompute_every is not None and (not isinstance(recompute_every, int) or recompute_every < 1):
+        raise ValueError(
+            f"recompute_every={recompute_every!r} is not allowed: recompute_every must be an integer >= 1"
+        )
+    if tolerance > 0.0 and check_every:
+        raise ValueError(
+            f"check_every={check_every!r} with tolerance={tolerance!r}: the check compares with an exact "
+            "recomputation, so it needs tolerance=0"
+        )
     if kernel == "full":
         return _run_full(state, stream, crack, limits, counters, start, trace)
     params = crack.kernel_parameters()
@@ -150,6 +168,7 @@ def run(
             top_ptr, top_idx,
             state.f, state.share, state.stress, state.thresholds, state.cracked, state.crack_time,
             alpha, tie_tol, max_av, max_frac, int(check_every or 0),
+            float(tolerance), int(recompute_every or 0), float(state.thresholds.max()) if n else 1.0,
             stream.buffer, state_i, state_f,
             trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
             trace.trigger,
