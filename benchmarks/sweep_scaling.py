@@ -4,8 +4,9 @@
 
 The default sweep is docs/examples/sweeps/beta-200.toml (32 runs of the
 paper's 200 x 200 pile, 5000 avalanches each). Each worker count runs the
-whole sweep into a fresh folder; the outputs of both are checked to be
-identical. Prints Markdown tables: the timing and the pooled F_av(beta).
+whole sweep into a fresh folder (runs only; the pooling is timed once,
+apart); the outputs of both are checked to be identical. Prints Markdown
+tables: the timing and the pooled F_av(beta).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from granular_crack.io import load
-from granular_crack.sweep import Sweep, execute, read_summary
+from granular_crack.sweep import Sweep, execute, pool_sweep, read_summary, write_summary
 
 DEFAULT = Path(__file__).parent.parent / "docs" / "examples" / "sweeps" / "beta-200.toml"
 
@@ -35,9 +36,12 @@ def main() -> None:
         for workers in (1, 2):
             sweep = Sweep.load(args.sweep, directory=Path(tmp) / f"w{workers}")
             start = time.perf_counter()
-            execute(sweep, workers=workers)
+            execute(sweep, workers=workers, pooled=False)
             times[workers] = time.perf_counter() - start
             sweeps[workers] = sweep
+        start = time.perf_counter()
+        write_summary(pool_sweep(sweeps[2]), sweeps[2].directory / "pooled.csv")
+        pool_time = time.perf_counter() - start
         same = all(
             np.array_equal(load(a.path).crack_time, load(b.path).crack_time)
             and np.array_equal(load(a.path).force, load(b.path).force)
@@ -55,6 +59,7 @@ def main() -> None:
         print(f"| {w} | {t:.1f} | {n / t:.2f} | {times[1] / t:.2f} |")
     print()
     print(f"identical outputs on 1 and 2 workers: {same}")
+    print(f"pooling the seeds (pooled.csv, 200 bootstrap resamples per point): {pool_time:.1f} s")
     print()
     keys = list(sweeps[1].grid)
     print("| " + " | ".join(keys) + " | runs | F_av | F_av_err | tau | tau 95% interval |")

@@ -244,6 +244,7 @@ def execute(
     scheduler: str | None = None,
     timeout: float = 10.0,
     on_done: Callable[[int, int], None] | None = None,
+    pooled: bool = True,
 ) -> list[dict[str, Any]]:
     """Run every run of ``sweep`` not already done; write and return the summary rows.
 
@@ -253,6 +254,7 @@ def execute(
             (``tcp://host:8786``); runs go there instead of to local processes.
         timeout: seconds to wait for the scheduler before giving up.
         on_done: called with ``(done, total)`` after each run, for progress bars.
+        pooled: also write ``pooled.csv`` (a bootstrap per grid point: seconds).
     """
     runs = sweep.runs()
     if workers is not None and (not isinstance(workers, int) or workers < 1):
@@ -277,7 +279,8 @@ def execute(
         row = rows_by_file[str(run.path)]
         rows.append({"id": run.id, "seed": run.scene.seed, **dict(run.point), **row})
     write_summary(rows, sweep.directory / "summary.csv")
-    write_summary(pool_sweep(sweep), sweep.directory / "pooled.csv")
+    if pooled:
+        write_summary(pool_sweep(sweep), sweep.directory / "pooled.csv")
     return rows
 
 
