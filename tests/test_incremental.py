@@ -137,3 +137,18 @@ def test_row_kernel_is_used_for_the_rotated_square_lattice_only() -> None:
 
     chain = LatticeGraph.from_children([[1], [2], []], column=[0, 0, 0], n_columns=1)
     assert numba_backend.rotated_square_width(chain) == 0
+
+
+def test_splits_other_than_q_and_one_minus_q_use_the_generic_kernel() -> None:
+    """The row kernel stores one q per grain; a split that is not exactly (q, 1 - q) must not use it."""
+    scene = Scene(width=20, height=20, alpha=0.8, beta=0.5, seed=12, max_avalanches=200)
+    runs = []
+    for backend in ("numba", "reference"):
+        components = build(scene)
+        state, stream = initial_state(scene, components)
+        state.share[1 : 2 * scene.width : 2] *= 1.0 + 1e-6  # right shares of row 0 not 1 - q
+        limits = Limits(scene.max_avalanches, None)
+        engine = numba_backend.run if backend == "numba" else reference.run
+        trace = engine(state, stream, components.crack, components.loading, limits)
+        runs.append((trace, state.crack_time.copy(), state.stress.copy()))
+    _assert_same(scene, runs[0], runs[1])

@@ -314,7 +314,7 @@ def mark_row(g, width, row_lo, row_n, bounds):
 
 @njit(cache=True, nogil=True)
 def recompute_rows(
-    width, f, left, right, stress, thresholds, cracked,
+    width, f, q, stress, thresholds, cracked,
     scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, lim_u, drop,
 ):  # fmt: skip
     """:func:`recompute` for the rotated square lattice, a row's dirty cells as one arc.
@@ -322,8 +322,11 @@ def recompute_rows(
     Row by row: the row's dirty arc is computed in a tight loop (the same
     arithmetic as :func:`full.propagate`), then compared with the kept
     values; the arc of changed cells widens the next row's dirty arc by its
-    children. ``left[g]``/``right[g]`` are the shares ``g`` gets from its
-    left-top/right-top parent. ``lim_u > 0`` says every
+    children. ``q[p]`` is the share of grain ``p``'s load that goes to its
+    left child; its right child gets ``1.0 - q[p]``, which is exactly the
+    stored share (the wrapper checks that every split is ``(q, 1.0 - q)``, and
+    the crack rule's reroute keeps it so). Reading one ``q`` per parent from
+    the row above, instead of two shares per grain, halves that memory traffic. ``lim_u > 0`` says every
     ``thresholds[g] * limit_factor`` equals ``lim_u``. ``drop > 0`` (the
     approximate ``tolerance`` setting): the changed arc is bounded by changes
     larger than ``drop``, so smaller ones at its edges are not kept; 0 is exact.
@@ -369,16 +372,16 @@ def recompute_rows(
                 up = prev + v_lo - 1 + o
                 if v_hi > v_lo and v_lo >= 0 and at >= 0 and up >= 0:
                     for k in range(v_hi - v_lo):
-                        tmp[v_lo + k] = (0.0 + left[at + k] * stress[up + k]) + right[at + k] * stress[
+                        tmp[v_lo + k] = (0.0 + (1.0 - q[up + k]) * stress[up + k]) + q[up + 1 + k] * stress[
                             up + 1 + k
                         ]
                 if a < v_lo:  # k = 0 with o = 0: left-top is (i-1, L-1)
-                    total = 0.0 + left[base] * stress[prev + width - 1]
-                    tmp[0] = total + right[base] * stress[prev]
+                    total = 0.0 + (1.0 - q[prev + width - 1]) * stress[prev + width - 1]
+                    tmp[0] = total + q[prev] * stress[prev]
                 if v_hi < b:  # k = L-1 with o = 1: right-top is (i-1, 0)
                     k = width - 1
-                    total = 0.0 + left[base + k] * stress[prev + k]
-                    tmp[k] = total + right[base + k] * stress[prev]
+                    total = 0.0 + (1.0 - q[prev + k]) * stress[prev + k]
+                    tmp[k] = total + q[prev] * stress[prev]
             # The changed cells of a cone are contiguous: find the ends, copy between.
             at = base + a
             if a < 0 or at < 0:
@@ -481,7 +484,7 @@ def run(
     variates, state_i, state_f,
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
     candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
-    width, left, right, row_lo, row_n, tmp, inv,
+    width, q, row_lo, row_n, tmp, inv,
 ):  # fmt: skip
     """Run avalanches (extremal loading, threshold crack rule) until a stop, a refill or a failed check.
 
@@ -492,7 +495,7 @@ def run(
     the parentless grains of each column (CSR over columns).
     ``width > 0`` says the lattice is the rotated square one of that width
     (grain ``i * width + k``): the row kernel :func:`recompute_rows` runs,
-    with ``left``/``right`` kept equal to the shares of each grain's parents;
+    with ``q`` kept equal to each grain's share to its left child;
     otherwise the generic :func:`recompute` with ``dirty``/``seg_lo``/``seg_hi``.
     ``inv`` is as in :func:`block_max`.
     ``check_every > 0`` compares the field with a full recomputation every
@@ -626,13 +629,11 @@ def run(
             for j in range(parent_ptr[g], parent_ptr[g + 1]):
                 p = parent_idx[j]
                 pos = reroute(p, parent_edge[j], g, child_ptr, child_idx, share, cracked, variates, pos)
+                if width > 0:
+                    q[p] = share[child_ptr[p]]
                 for e in range(child_ptr[p], child_ptr[p + 1]):
                     c = child_idx[e]
                     if width > 0:
-                        if parent_idx[parent_ptr[c]] == p:
-                            left[c] = share[e]
-                        else:
-                            right[c] = share[e]
                         mark_row(c, width, row_lo, row_n, bounds)
                     else:
                         _mark(c, dirty, seg_lo, seg_hi, bounds)
@@ -644,7 +645,7 @@ def run(
         drop = tolerance * thr_ref / scale if tolerance > 0.0 else 0.0
         if width > 0:
             m = recompute_rows(
-                width, f, left, right, stress, thresholds, cracked,
+                width, f, q, stress, thresholds, cracked,
                 scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
                 lim_u, drop,
             )  # fmt: skip

@@ -145,13 +145,15 @@ def run(
     candidates = np.empty(n, dtype=np.int64)
     scratch = np.empty(n if check_every else 0, dtype=np.float64)
     width = rotated_square_width(g) if rows else 0
-    # Row kernel: the share each grain receives from its left-top / right-top parent.
-    left = np.zeros(n if width else 0, dtype=np.float64)
-    right = np.zeros(n if width else 0, dtype=np.float64)
+    # Row kernel: q[p], the share of p's load to its left child; the right one
+    # gets 1.0 - q[p], which must be the stored share bit for bit.
+    has = np.diff(g.child_ptr) > 0
+    left_edge = g.child_ptr[:-1][has]
+    if width and not np.array_equal(state.share[left_edge + 1], 1.0 - state.share[left_edge]):
+        width = 0  # a transfer rule with other splits: the generic kernel is exact for any
+    q = np.zeros(n if width else 0, dtype=np.float64)
     if width:
-        has = np.diff(g.parent_ptr) > 0
-        left[has] = state.share[g.parent_edge[g.parent_ptr[:-1][has]]]
-        right[has] = state.share[g.parent_edge[g.parent_ptr[:-1][has] + 1]]
+        q[has] = state.share[left_edge]
     n_rows = n // width if width else 0
     row_lo = np.zeros(n_rows, dtype=np.int64)
     row_n = np.zeros(n_rows, dtype=np.int64)
@@ -173,7 +175,7 @@ def run(
             trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
             trace.trigger,
             candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
-            width, left, right, row_lo, row_n, tmp, inv,
+            width, q, row_lo, row_n, tmp, inv,
         )  # fmt: skip
         stream.pos = int(state_i[incremental.I_POS])
         if code == incremental.NEED_VARIATES:
