@@ -156,16 +156,15 @@ def run(
 
 
 def _recorders(names: tuple[str, ...], scene: Any, out: str | None) -> dict[str, Any]:
-    """The recorders ``--record`` names, built for ``scene`` (checked before the run)."""
-    if not names:
+    """The recorders the scene and ``--record`` name, built for ``scene`` (checked before the run)."""
+    if not names and not scene.record:
         return {}
     if out is None:
-        raise click.UsageError("--record needs --out (the records are kept in the run file)")
-    from granular_crack.registry import get_registry
+        raise click.UsageError("recorders need --out (the records are kept in the run file)")
+    from granular_crack.recorder import build_recorders
 
-    registry = get_registry()
     try:
-        return {name: registry.get("recorder", name).from_scene(scene, registry) for name in names}
+        return build_recorders(names, scene)
     except ValueError as err:
         raise click.UsageError(f"--record: {err}") from None
 

@@ -9,6 +9,7 @@ numbers (what an output file or an analysis keeps). Built-ins: ``summary``,
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Iterable
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import attrs
@@ -16,7 +17,9 @@ import attrs
 from granular_crack.parameters import Configurable
 
 if TYPE_CHECKING:
+    from granular_crack.registry import Registry
     from granular_crack.result import Result
+    from granular_crack.scene import Scene
 
 
 class Recorder(Configurable, ABC):
@@ -65,3 +68,18 @@ class CrackMapRecorder(Recorder):
 
     def record(self, result: Result) -> dict[str, Any]:
         return {"crack_time": result.crack_time}
+
+
+def build_recorders(
+    names: Iterable[str], scene: Scene, registry: Registry | None = None
+) -> dict[str, Recorder]:
+    """The recorders named (``scene.record`` and any others), built for ``scene``.
+
+    Raises the registry's error (listing the available recorders) for an
+    unknown name, before anything runs.
+    """
+    from granular_crack.registry import get_registry
+
+    registry = get_registry() if registry is None else registry
+    wanted = dict.fromkeys([*scene.record, *names])
+    return {name: registry.get("recorder", name).from_scene(scene, registry) for name in wanted}

@@ -16,6 +16,19 @@ from granular_crack.validation import (
 BACKENDS = ("numba", "reference")
 
 
+def names(name: str):  # type: ignore[no-untyped-def]
+    """A tuple of distinct non-empty strings."""
+
+    def check(_inst: object, _attr: object, value: tuple[object, ...]) -> None:
+        bad = [v for v in value if not isinstance(v, str) or not v]
+        if bad or len(set(value)) != len(value):
+            raise ValueError(
+                f"{name}={list(value)!r} is not allowed: {name} must be a list of distinct, non-empty names"
+            )
+
+    return check
+
+
 @attrs.frozen(kw_only=True)
 class Scene:
     """One run of the model: lattice size, components, seed and stop rule.
@@ -65,6 +78,11 @@ class Scene:
             hashable :class:`~granular_crack.parameters.Params` (a ``dict``).
             The component checks them when the scene is run, for example
             ``q_distribution="beta", q_params={"a": 2.0}``.
+        record: names of recorders whose output the run file keeps besides
+            the per-avalanche table and the crack map (``granular-crack
+            plugins`` lists them; built-ins ``summary``, ``avalanches``,
+            ``crack-map``). They run only when named here (or with ``run
+            --record``).
     """
 
     width: int = attrs.field(validator=at_least("width", 3))
@@ -103,6 +121,7 @@ class Scene:
     loading_params: Params = attrs.field(
         factory=Params, converter=to_params, validator=params_validator("loading_params")
     )
+    record: tuple[str, ...] = attrs.field(default=(), converter=tuple, validator=names("record"))
 
     @property
     def n_grains(self) -> int:

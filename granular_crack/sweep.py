@@ -208,6 +208,7 @@ def run_one(scene_toml: str, path: str) -> dict[str, Any]:
     """
     from granular_crack.engine import simulate
     from granular_crack.io import load, save
+    from granular_crack.recorder import build_recorders
     from granular_crack.scenefile import scene_from_toml
 
     target = Path(path)
@@ -216,8 +217,10 @@ def run_one(scene_toml: str, path: str) -> dict[str, Any]:
         skipped = True
     else:
         target.parent.mkdir(parents=True, exist_ok=True)
-        result = simulate(scene_from_toml(scene_toml))
-        save(result, target)
+        scene = scene_from_toml(scene_toml)
+        recorders = build_recorders((), scene)
+        result = simulate(scene)
+        save(result, target, records={name: r.record(result) for name, r in recorders.items()})
         skipped = False
     return {**run_statistics(result), "file": str(target), "skipped": skipped}
 

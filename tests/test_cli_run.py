@@ -168,4 +168,17 @@ def test_record_errors(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "nope" in res.output and "summary" in res.output
     assert not out.exists()
     res = CliRunner().invoke(main, ["run", str(write(tmp_path)), "--record", "summary"])
-    assert res.exit_code == 2 and "--record needs --out" in res.output
+    assert res.exit_code == 2 and "recorders need --out" in res.output
+
+
+def test_a_scene_file_names_its_recorders(tmp_path: Path) -> None:
+    from granular_crack.io import load_records
+
+    out = tmp_path / "run.h5"
+    scene_file = write(tmp_path, SCENE + 'record = ["crack-map"]\n')
+    res = CliRunner().invoke(main, ["run", str(scene_file), "--out", str(out), "--record", "summary"])
+    assert res.exit_code == 0, res.output
+    records = load_records(out)
+    assert sorted(records) == ["crack-map", "summary"]
+    np.testing.assert_array_equal(records["crack-map"]["crack_time"], gc.load(out).crack_time)
+    assert gc.load(out).scene.record == ("crack-map",)
