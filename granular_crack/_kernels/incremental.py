@@ -7,8 +7,14 @@ marked dirty and recomputed in grain (topological) order; a grain's children
 are marked only when its new value differs from its old one. Every grain is
 recomputed with exactly the expression of :func:`full.propagate`, from
 parents that are already up to date, so the field stays bit-identical to a
-full recomputation: the update stops where rounding has absorbed the change,
-a few random-walk widths around its source.
+full recomputation: the update stops where rounding has absorbed the change.
+(A rerouted share is a dipole that dies out a few random-walk widths below
+its source; ``f -> alpha f`` is a 1 - alpha change of a whole column's load
+that reaches the bottom, in a cone about 8 random-walk widths across.)
+
+Two update kernels: :func:`recompute_rows` for the rotated square lattice
+(one dirty arc per row, a vectorised loop) and :func:`recompute` for any
+other lattice (dirty flags and per-segment ranges, in grain order).
 
 Thresholds are checked only on recomputed intact grains whose stress went
 up (an unchanged or lower grain was below threshold in the previous sweep).
