@@ -69,6 +69,12 @@ class Scene:
             integer >= 1, or None for never), which bounds the drift of
             ``tolerance > 0``; with ``tolerance = 0`` it changes nothing but
             the time.
+        precision: ``"float64"`` (default, exact) or ``"float32"``
+            (``numba`` backend): the stress field and the shares are stored
+            in single precision, which halves the memory traffic and lets
+            rounding stop updates sooner; row totals are then conserved to
+            about 1e-7 instead of 1e-15 (see ``docs/tradeoffs.md``). The
+            ``reference`` backend ignores it.
         lattice, transfer, q_distribution, crack, loading: component names,
             resolved through the plugin registry (``granular-crack plugins``
             lists them).
@@ -101,6 +107,7 @@ class Scene:
     check_every: int | None = attrs.field(default=None, validator=optional_at_least("check_every", 1))
     tolerance: float = attrs.field(default=0.0, validator=in_interval("tolerance", 0.0, 1e-2))
     recompute_every: int | None = attrs.field(default=None, validator=optional_at_least("recompute_every", 1))
+    precision: str = attrs.field(default="float64", validator=one_of("precision", ("float64", "float32")))
     lattice: str = "rotated-square"
     transfer: str = "q-model"
     q_distribution: str = "uniform"

@@ -63,3 +63,67 @@ def test_knobs_are_validated() -> None:
         attrs.evolve(BASE, recompute_every=0)
     with pytest.raises(ValueError, match="needs tolerance=0"):
         simulate(attrs.evolve(BASE, tolerance=1e-6, check_every=10))
+
+
+#: Measured worst row-total error (relative) of float32 runs: 1.1e-6 on the scenes below (the
+#: 8 x 3000 pile), 2.7e-6 on an 8 x 20000 pile; it grows with the height (~ H x 2^-24 at worst).
+FLOAT32_ROW_TOTAL_RTOL = 1e-5
+
+
+def _run32(scene: Scene, **options: object):  # type: ignore[no-untyped-def]
+    components = build(scene)
+    state, stream = initial_state(scene, components)
+    limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
+    trace = numba_backend.run(
+        state, stream, components.crack, components.loading, limits, precision="float32", **options
+    )
+    return trace, state
+
+
+@pytest.mark.parametrize(
+    "scene",
+    [
+        BASE,
+        Scene(width=3, height=1, alpha=0.0, beta=1.0, seed=1),
+        Scene(width=3, height=2, alpha=1e-12, beta=0.0, seed=1),
+        Scene(width=8, height=3000, alpha=0.9, beta=0.25, seed=1, max_avalanches=100),
+        Scene(width=24, height=24, alpha=1e-3, beta=1e-12, seed=2),
+        Scene(width=24, height=24, alpha=1.0, beta=1.0, seed=2, max_avalanches=300),
+    ],
+    ids=repr,
+)
+def test_float32_runs_are_sound_and_self_consistent(scene: Scene) -> None:
+    # check_every compares with a float32 full recomputation: the row and graph kernels stay exact
+    # with respect to their own precision.
+    for rows in (True, False):
+        trace, state = _run32(scene, check_every=1, rows=rows)
+        assert trace.stop_reason
+        assert np.isfinite(trace.force).all() and np.isfinite(state.stress).all()
+        totals = state.stress.reshape(state.graph.shape).sum(axis=1)
+        total = state.f.sum()
+        if total > 0:
+            assert np.abs(totals - total).max() / total <= FLOAT32_ROW_TOTAL_RTOL
+
+
+def test_float32_stays_close_to_float64() -> None:
+    exact = simulate(BASE)
+    single = simulate(attrs.evolve(BASE, precision="float32"))
+    assert single.backend == "numba"
+    window = slice(100, min(exact.n_avalanches, single.n_avalanches))
+    assert abs(single.force[window].mean() - exact.force[window].mean()) < 0.02 * exact.force[window].mean()
+
+
+def test_float32_ties_crack_together() -> None:
+    scene = Scene(width=6, height=1, alpha=1.0, beta=0.0, seed=0, tie_tol=1e-6, max_avalanches=1)
+    components = build(scene)
+    state, stream = initial_state(scene, components)
+    state.f[:] = [1.0, 1.0 - 5e-7, 0.5, 0.5, 0.5, 0.5]
+    trace = numba_backend.run(
+        state, stream, components.crack, components.loading, Limits(1, None), precision="float32"
+    )
+    assert trace.sizes[0] == 2 and trace.sweeps[0] == 1
+
+
+def test_precision_is_validated() -> None:
+    with pytest.raises(ValueError, match="precision"):
+        attrs.evolve(BASE, precision="float16")

@@ -69,6 +69,9 @@ NO_GRAIN = np.iinfo(np.int64).max
 
 RENORMALISE_BY = 2.0**256
 RENORMALISE_BELOW = 2.0**-256
+# A float32 field underflows below ~1e-38: its piston is renormalised far sooner.
+RENORMALISE_BY_32 = 2.0**32
+RENORMALISE_BELOW_32 = 2.0**-32
 # First-sweep candidates are searched in blocks whose max ratio reaches
 # peak * (1 - tie_tol) * (1 - MARGIN): far wider than the few ulps by which
 # ``scale * stress >= threshold * (1 - tie_tol)`` can differ from it.
@@ -322,6 +325,7 @@ def mark_row(g, width, row_lo, row_n, bounds):
 def recompute_rows(
     width, f, q, stress, thresholds, cracked,
     scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, lim_u, drop,
+    one,
 ):  # fmt: skip
     """:func:`recompute` for the rotated square lattice, a row's dirty cells as one arc.
 
@@ -332,7 +336,9 @@ def recompute_rows(
     left child; its right child gets ``1.0 - q[p]``, which is exactly the
     stored share (the wrapper checks that every split is ``(q, 1.0 - q)``, and
     the crack rule's reroute keeps it so). Reading one ``q`` per parent from
-    the row above, instead of two shares per grain, halves that memory traffic. ``lim_u > 0`` says every
+    the row above, instead of two shares per grain, halves that memory traffic.
+    ``one`` is 1 in the field's precision, so that ``one - q`` is rounded as
+    the stored share is (float32 runs). ``lim_u > 0`` says every
     ``thresholds[g] * limit_factor`` equals ``lim_u``. ``drop > 0`` (the
     approximate ``tolerance`` setting): the changed arc is bounded by changes
     larger than ``drop``, so smaller ones at its edges are not kept; 0 is exact.
@@ -378,15 +384,15 @@ def recompute_rows(
                 up = prev + v_lo - 1 + o
                 if v_hi > v_lo and v_lo >= 0 and at >= 0 and up >= 0:
                     for k in range(v_hi - v_lo):
-                        tmp[v_lo + k] = (0.0 + (1.0 - q[up + k]) * stress[up + k]) + q[up + 1 + k] * stress[
+                        tmp[v_lo + k] = (0.0 + (one - q[up + k]) * stress[up + k]) + q[up + 1 + k] * stress[
                             up + 1 + k
                         ]
                 if a < v_lo:  # k = 0 with o = 0: left-top is (i-1, L-1)
-                    total = 0.0 + (1.0 - q[prev + width - 1]) * stress[prev + width - 1]
+                    total = 0.0 + (one - q[prev + width - 1]) * stress[prev + width - 1]
                     tmp[0] = total + q[prev] * stress[prev]
                 if v_hi < b:  # k = L-1 with o = 1: right-top is (i-1, 0)
                     k = width - 1
-                    total = 0.0 + (1.0 - q[prev + k]) * stress[prev + k]
+                    total = 0.0 + (one - q[prev + k]) * stress[prev + k]
                     tmp[k] = total + q[prev] * stress[prev]
             # The changed cells of a cone are contiguous: find the ends, copy between.
             at = base + a
@@ -490,7 +496,7 @@ def run(
     variates, state_i, state_f,
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
     candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
-    width, q, row_lo, row_n, tmp, inv,
+    width, q, row_lo, row_n, tmp, inv, one, renorm_below, renorm_by,
 ):  # fmt: skip
     """Run avalanches (extremal loading, threshold crack rule) until a stop, a refill or a failed check.
 
@@ -504,6 +510,9 @@ def run(
     with ``q`` kept equal to each grain's share to its left child;
     otherwise the generic :func:`recompute` with ``dirty``/``seg_lo``/``seg_hi``.
     ``inv`` is as in :func:`block_max`.
+    ``f`` is multiplied by ``renorm_by`` after an avalanche when its largest
+    entry is below ``renorm_below`` (``RENORMALISE_*``, the same in every
+    float64 backend).
     ``check_every > 0`` compares the field with a full recomputation every
     that many sweeps (``scratch`` is its buffer).
     Approximate settings: ``tolerance > 0`` drops changes of the true stress
@@ -591,9 +600,13 @@ def run(
             for k in range(f.shape[0]):
                 peak_f = max(peak_f, f[k])
             full_now = recompute_every > 0 and state_i[I_ALL_SWEEPS] - state_i[I_LAST_FULL] >= recompute_every
-            if 0.0 < peak_f < RENORMALISE_BELOW:
+            if 0.0 < peak_f < renorm_below:
+                factor = renorm_by
+                if renorm_by != RENORMALISE_BY:  # float32: as often as needed (float64: once, as everywhere)
+                    while peak_f * factor < renorm_below:
+                        factor *= renorm_by
                 for k in range(f.shape[0]):
-                    f[k] *= RENORMALISE_BY
+                    f[k] *= factor
                 full_now = True
             if full_now:
                 propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)
@@ -653,7 +666,7 @@ def run(
             m = recompute_rows(
                 width, f, q, stress, thresholds, cracked,
                 scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
-                lim_u, drop,
+                lim_u, drop, one,
             )  # fmt: skip
         else:
             m = recompute(

@@ -129,6 +129,7 @@ def simulate(
                 "check_every": scene.check_every,
                 "tolerance": scene.tolerance,
                 "recompute_every": scene.recompute_every,
+                "precision": scene.precision,
             }
         trace = _BACKENDS[backend](state, stream, components.crack, components.loading, limits, **options)
         finish(trace.force.shape[0], float(trace.cracked_fraction[-1]) if trace.force.shape[0] else 0.0)

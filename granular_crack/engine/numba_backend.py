@@ -21,6 +21,7 @@ from granular_crack.lattice.base import LatticeGraph
 from granular_crack.loading.base import LoadingProtocol
 
 KERNELS = ("incremental", "full")
+PRECISIONS = ("float64", "float32")
 
 
 def supports(crack: CrackRule, loading: LoadingProtocol) -> str:
@@ -76,6 +77,7 @@ def run(
     check_every: int | None = None,
     tolerance: float = 0.0,
     recompute_every: int | None = None,
+    precision: str = "float64",
     kernel: str = "incremental",
     counters: dict[str, int] | None = None,
     rows: bool = True,
@@ -94,6 +96,11 @@ def run(
         recompute_every: approximate setting: recompute the whole field at
             the end of the first avalanche after every that many sweeps,
             which bounds the drift ``tolerance`` lets accumulate.
+        precision: ``"float64"`` (default, exact) or ``"float32"``: the field
+            and the shares are stored in single precision (each grain is
+            computed from them in double and rounded once); the state keeps
+            float64 copies. A float32 run is its own, self-consistent model:
+            ``check_every`` compares with a float32 full recomputation.
         kernel: ``"incremental"`` (default) or ``"full"``.
         rows: use the row kernel when the lattice is the rotated square one
             (False forces the generic graph kernel; both give the same run).
@@ -113,6 +120,12 @@ def run(
         raise ValueError(
             f"recompute_every={recompute_every!r} is not allowed: recompute_every must be an integer >= 1"
         )
+    if precision not in PRECISIONS:
+        raise ValueError(
+            f"precision={precision!r} is not allowed: precision must be one of {', '.join(PRECISIONS)}"
+        )
+    if precision != "float64" and kernel == "full":
+        raise ValueError("kernel='full' is the float64 baseline: use precision='float64'")
     if tolerance > 0.0 and check_every:
         raise ValueError(
             f"check_every={check_every!r} with tolerance={tolerance!r}: the check compares with an exact "
@@ -127,14 +140,31 @@ def run(
     n = g.n_grains
     trace = Trace.empty(limits.capacity(n)) if trace is None else trace
     max_av, max_frac = limits.kernel_args(n)
-    initial_field(g, state.f, state.share, state.stress)
+    dtype = np.float32 if precision == "float32" else np.float64
+    has = np.diff(g.child_ptr) > 0
+    left_edge = g.child_ptr[:-1][has]
+    share = state.share
+    stress = state.stress
+    if dtype is np.float32:
+        share = state.share.astype(np.float32)
+        two = np.diff(g.child_ptr)[has] == 2
+        # Two-way splits stay (q, 1 - q) in float32, as the row kernel needs.
+        share[left_edge[two] + 1] = np.float32(1.0) - share[left_edge[two]]
+        stress = np.empty(n, dtype=np.float32)
+    one = dtype(1.0)
+    renormalise = (
+        (incremental.RENORMALISE_BELOW_32, incremental.RENORMALISE_BY_32)
+        if dtype is np.float32
+        else (incremental.RENORMALISE_BELOW, incremental.RENORMALISE_BY)
+    )
+    initial_field(g, state.f, share, stress)
     top_ptr, top_idx = top_grains(g)
     nb, ns = incremental.n_blocks(n), incremental.n_supers(n)
     bmax = np.zeros(nb, dtype=np.float64)
     smax = np.zeros(ns, dtype=np.float64)
     bstale = np.zeros(nb, dtype=np.uint8)
     inv = incremental.uniform_inverse(state.thresholds)
-    incremental.build_blocks(state.stress, state.thresholds, state.cracked, bmax, smax, bstale, inv)
+    incremental.build_blocks(stress, state.thresholds, state.cracked, bmax, smax, bstale, inv)
     stale = np.empty(nb, dtype=np.int64)
     sstale = np.zeros(ns, dtype=np.uint8)
     n_seg = incremental.n_segments(n)
@@ -143,21 +173,19 @@ def run(
     seg_hi = np.full(n_seg, -1, dtype=np.int64)
     bounds = np.array([incremental.NO_GRAIN, -1], dtype=np.int64)
     candidates = np.empty(n, dtype=np.int64)
-    scratch = np.empty(n if check_every else 0, dtype=np.float64)
+    scratch = np.empty(n if check_every else 0, dtype=dtype)
     width = rotated_square_width(g) if rows else 0
     # Row kernel: q[p], the share of p's load to its left child; the right one
     # gets 1.0 - q[p], which must be the stored share bit for bit.
-    has = np.diff(g.child_ptr) > 0
-    left_edge = g.child_ptr[:-1][has]
-    if width and not np.array_equal(state.share[left_edge + 1], 1.0 - state.share[left_edge]):
+    if width and not np.array_equal(share[left_edge + 1], one - share[left_edge]):
         width = 0  # a transfer rule with other splits: the generic kernel is exact for any
-    q = np.zeros(n if width else 0, dtype=np.float64)
+    q = np.zeros(n if width else 0, dtype=dtype)
     if width:
-        q[has] = state.share[left_edge]
+        q[has] = share[left_edge]
     n_rows = n // width if width else 0
     row_lo = np.zeros(n_rows, dtype=np.int64)
     row_n = np.zeros(n_rows, dtype=np.int64)
-    tmp = np.empty(width, dtype=np.float64)
+    tmp = np.empty(width, dtype=dtype)
     state_i = np.zeros(incremental.N_STATE_I, dtype=np.int64)
     state_i[incremental.I_T] = start
     state_i[incremental.I_CRACKED] = int(state.cracked.sum())
@@ -168,14 +196,14 @@ def run(
         code = incremental.run(
             g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
             top_ptr, top_idx,
-            state.f, state.share, state.stress, state.thresholds, state.cracked, state.crack_time,
+            state.f, share, stress, state.thresholds, state.cracked, state.crack_time,
             alpha, tie_tol, max_av, max_frac, int(check_every or 0),
             float(tolerance), int(recompute_every or 0), float(state.thresholds.max()) if n else 1.0,
             stream.buffer, state_i, state_f,
             trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
             trace.trigger,
             candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
-            width, q, row_lo, row_n, tmp, inv,
+            width, q, row_lo, row_n, tmp, inv, one, *renormalise,
         )  # fmt: skip
         stream.pos = int(state_i[incremental.I_POS])
         if code == incremental.NEED_VARIATES:
@@ -185,6 +213,9 @@ def run(
             _check_failed(code, state_i, state_f)
         break
     state.scale = float(state_f[0])
+    if dtype is np.float32:  # the state keeps float64 copies (exact widening)
+        state.share[:] = share
+        state.stress[:] = stress
     if counters is not None:
         counters["recomputed"] = int(state_i[incremental.I_RECOMPUTED])
         counters["sweeps"] = int(state_i[incremental.I_ALL_SWEEPS])
