@@ -4,7 +4,8 @@
     .venv/bin/python benchmarks/tradeoffs.py --quick    # smaller, prints only
 
 Scene: the paper's 200 x 200 pile (alpha 0.9, beta 0.25), 5000 avalanches,
-seeds 1..4 (``--seeds``). For each setting (``tolerance``, ``recompute_every``)
+seeds 1..4 (``--seeds``). For each setting (``tolerance``, ``recompute_every``,
+``precision``)
 and seed it records the wall time, ``F_av`` over avalanches 1001..5000, the
 avalanche sizes of that window (pooled over seeds for ``tau``), the first
 avalanche whose size, trigger or force differs from the exact run, and,
@@ -34,20 +35,23 @@ from granular_crack.scene import Scene
 
 ROOT = Path(__file__).resolve().parent.parent
 
-SETTINGS: list[tuple[str, float, int | None]] = [
-    ("exact (default)", 0.0, None),
-    ("recompute_every=10", 0.0, 10),
-    ("tolerance=1e-9", 1e-9, None),
-    ("tolerance=1e-6", 1e-6, None),
-    ("tolerance=1e-6, recompute_every=20", 1e-6, 20),
-    ("tolerance=1e-4", 1e-4, None),
-    ("tolerance=1e-4, recompute_every=20", 1e-4, 20),
-    ("tolerance=1e-3", 1e-3, None),
-    ("tolerance=1e-3, recompute_every=20", 1e-3, 20),
+SETTINGS: list[tuple[str, float, int | None, str]] = [
+    ("exact (default)", 0.0, None, "float64"),
+    ("recompute_every=10", 0.0, 10, "float64"),
+    ("tolerance=1e-9", 1e-9, None, "float64"),
+    ("tolerance=1e-6", 1e-6, None, "float64"),
+    ("tolerance=1e-6, recompute_every=20", 1e-6, 20, "float64"),
+    ("tolerance=1e-4", 1e-4, None, "float64"),
+    ("tolerance=1e-4, recompute_every=20", 1e-4, 20, "float64"),
+    ("tolerance=1e-3", 1e-3, None, "float64"),
+    ("tolerance=1e-3, recompute_every=20", 1e-3, 20, "float64"),
+    ("precision=float32", 0.0, None, "float32"),
+    ("precision=float32, tolerance=1e-6", 1e-6, None, "float32"),
+    ("precision=float32, tolerance=1e-4", 1e-4, None, "float32"),
 ]
 
 
-def one_run(scene: Scene, tolerance: float, recompute_every: int | None) -> dict[str, Any]:
+def one_run(scene: Scene, tolerance: float, recompute_every: int | None, precision: str) -> dict[str, Any]:
     components = build(scene)
     state, stream = initial_state(scene, components)
     limits = Limits(scene.max_avalanches, None)
@@ -55,7 +59,7 @@ def one_run(scene: Scene, tolerance: float, recompute_every: int | None) -> dict
     start = time.perf_counter()
     trace = numba_backend.run(
         state, stream, components.crack, components.loading, limits,
-        tolerance=tolerance, recompute_every=recompute_every, counters=counters,
+        tolerance=tolerance, recompute_every=recompute_every, precision=precision, counters=counters,
     )  # fmt: skip
     wall = time.perf_counter() - start
     kept = state.stress.copy()
@@ -99,12 +103,13 @@ def main() -> None:
     scenes = [
         Scene(width=side, height=side, alpha=0.9, beta=0.25, seed=s, max_avalanches=avalanches) for s in seeds
     ]
-    one_run(Scene(width=20, height=20, alpha=0.9, beta=0.25, max_avalanches=20), 1e-6, 5)  # compile
+    for precision in ("float64", "float32"):  # compile or load the kernels
+        one_run(Scene(width=20, height=20, alpha=0.9, beta=0.25, max_avalanches=20), 1e-6, 5, precision)
     results: dict[str, list[dict[str, Any]]] = {}
-    for label, tol, every in SETTINGS:
+    for label, tol, every, precision in SETTINGS:
         runs = []
         for scene in scenes:
-            timed = [one_run(scene, tol, every) for _ in range(args.repeats)]
+            timed = [one_run(scene, tol, every, precision) for _ in range(args.repeats)]
             best = timed[-1]
             best["wall"] = statistics.median(r["wall"] for r in timed)
             runs.append(best)
@@ -114,7 +119,7 @@ def main() -> None:
     exact = results[SETTINGS[0][0]]
     exact_wall = sum(r["wall"] for r in exact)
     rows = []
-    for label, _, _ in SETTINGS:
+    for label, *_ in SETTINGS:
         runs = results[label]
         wall = sum(r["wall"] for r in runs)
         f_av = np.array([r["force"][window:].mean() for r in runs])
