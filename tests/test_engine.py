@@ -147,3 +147,49 @@ def test_the_papers_headline_figure() -> None:
     assert 0.52 <= f_av <= 0.60
     assert r.force[:500].min() < f_av
     assert r.force[:20].mean() > f_av  # starts above the plateau: the drop is real
+
+
+def test_a_subclass_that_overrides_the_rule_is_not_run_by_the_compiled_kernel() -> None:
+    """The kernel implements the paper's rule; an override must run as written."""
+    import warnings
+
+    from granular_crack.crack import ThresholdCrackRule
+    from granular_crack.engine import BackendFallbackWarning
+    from granular_crack.loading import ExtremalLoading
+
+    class NoReroute(ThresholdCrackRule):
+        def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
+            for g in grains.tolist():
+                state.f[state.graph.column[g]] *= self.alpha
+
+    class OtherThresholds(ThresholdCrackRule):
+        def thresholds(self, graph, rng):  # type: ignore[no-untyped-def]
+            return np.full(graph.n_grains, 2.0)
+
+    class Loud(ExtremalLoading):
+        def load(self, state):  # type: ignore[no-untyped-def]
+            return super().load(state)
+
+    assert NoReroute(alpha=0.9).kernel_parameters() is None
+    assert OtherThresholds(alpha=0.9).kernel_parameters() == (0.9, 1e-12)
+    assert ThresholdCrackRule(alpha=0.9).kernel_parameters() == (0.9, 1e-12)
+    assert not Loud().compiled and ExtremalLoading().compiled
+
+    from granular_crack.components import Components
+    from granular_crack.engine import choose_backend
+    from granular_crack.lattice import RotatedSquareLattice
+    from granular_crack.transfer import QModel, UniformQ
+
+    scene = gc.Scene(width=10, height=10, alpha=0.9, beta=0.3)
+    parts = dict(lattice=RotatedSquareLattice(width=10, height=10), transfer=QModel(UniformQ(beta=0.3)))
+    with pytest.warns(BackendFallbackWarning, match="no compiled path"):
+        chosen = choose_backend(
+            scene, Components(crack=NoReroute(alpha=0.9), loading=ExtremalLoading(), **parts)
+        )
+    assert chosen[0] == "reference"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        chosen = choose_backend(
+            scene, Components(crack=OtherThresholds(alpha=0.9), loading=ExtremalLoading(), **parts)
+        )
+    assert chosen[0] == "numba"

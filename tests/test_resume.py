@@ -185,3 +185,34 @@ def test_damaged_and_newer_run_files_name_the_file(tmp_path: Path) -> None:
         h5.attrs["format_version"] = 7
     with pytest.raises(ValueError, match=r"format_version=7 is newer .*\(<= 1\).*this is "):
         load(good)
+
+
+@pytest.mark.parametrize("options", [{"precision": "float32"}, {"recompute_every": 5}], ids=str)
+def test_resume_is_exact_with_the_scene_options(tmp_path: Path, options: dict) -> None:
+    scene = gc.Scene(width=40, height=40, alpha=0.9, beta=0.3, seed=4, **options)
+    run = Checkpointed(scene)
+    while not run.done:
+        run.advance(29)
+        run.save(tmp_path / "c.ckpt")
+        run = Checkpointed.restore(tmp_path / "c.ckpt", scene)
+    assert_same_run(run.result(), gc.simulate(scene))
+
+
+def test_approximate_runs_refuse_checkpoints(tmp_path: Path) -> None:
+    scene = gc.Scene(width=20, height=20, alpha=0.9, beta=0.3, tolerance=1e-3)
+    with pytest.raises(CheckpointError, match=r"tolerance=0.001: checkpoints resume bit for bit only"):
+        run_with_checkpoints(scene, tmp_path / "c.ckpt", every_avalanches=10)
+    assert not (tmp_path / "c.ckpt").exists()
+
+
+def test_a_component_without_a_compiled_path_checkpoints_on_the_reference_backend(tmp_path: Path) -> None:
+    from granular_crack.engine import BackendFallbackWarning
+
+    pytest.importorskip("granular_crack_geometry")
+    scene = gc.Scene(width=12, height=10, alpha=0.9, beta=0.3, loading="uniform-additive", max_avalanches=30)
+    with pytest.warns(BackendFallbackWarning):
+        got = run_with_checkpoints(scene, tmp_path / "c.ckpt", every_avalanches=7)
+    with pytest.warns(BackendFallbackWarning):
+        want = gc.simulate(scene)
+    assert got.backend == want.backend == "reference"
+    assert_same_run(got, want)

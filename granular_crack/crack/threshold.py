@@ -59,7 +59,20 @@ class ThresholdCrackRule(CrackRule):
             for j in range(g_.parent_ptr[g], g_.parent_ptr[g + 1]):
                 reroute(state, int(g_.parent_idx[j]), int(g_.parent_edge[j]), g, stream)
 
-    def kernel_parameters(self) -> tuple[float, float]:
+    def kernel_parameters(self) -> tuple[float, float] | None:
+        """``(alpha, tie_tol)`` for the compiled kernel, which implements this very rule.
+
+        None for a subclass that overrides :meth:`at_threshold` or
+        :meth:`crack`: the kernel would not run the override, so such a rule
+        runs on the reference backend (a subclass that only changes
+        :meth:`thresholds` keeps the compiled path).
+        """
+        cls = type(self)
+        if (
+            cls.at_threshold is not ThresholdCrackRule.at_threshold
+            or cls.crack is not ThresholdCrackRule.crack
+        ):
+            return None
         return (float(self.alpha), float(self.tie_tol))
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -15,7 +16,7 @@ from granular_crack.engine.memory import check_memory
 from granular_crack.engine.progress import ProgressCallback, watch
 from granular_crack.engine.state import PileState
 from granular_crack.engine.stream import VariateStream
-from granular_crack.engine.trace import Limits
+from granular_crack.engine.trace import Limits, Trace
 from granular_crack.registry import Registry
 from granular_crack.result import Result
 from granular_crack.scene import BACKENDS, Scene
@@ -42,6 +43,42 @@ def compiled_support(components: Components) -> str:
     if not loading.compiled:
         return f"loading protocol {loading.name!r} has no compiled path (compiled is False)"
     return ""
+
+
+def choose_backend(
+    scene: Scene, components: Components, backend: str | None = None
+) -> tuple[str, Callable[..., Trace], dict[str, Any]]:
+    """The backend that runs ``scene``, its run function and the scene's options for it.
+
+    ``backend`` overrides ``scene.backend``. If ``"numba"`` cannot run a
+    component (a crack rule or loading protocol without a compiled path),
+    the choice falls back to ``"reference"`` with a
+    :class:`BackendFallbackWarning`. Every way of running a scene (a plain
+    run, a checkpointed one) goes through here, so all run it alike.
+    """
+    backend = scene.backend if backend is None else backend
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r} is not allowed: backend must be one of {', '.join(BACKENDS)}")
+    if backend == "numba":
+        why = compiled_support(components)
+        if why:
+            # A component written in plain Python still runs with the default
+            # engine; Result.backend records what actually ran.
+            warnings.warn(
+                f"backend='numba' cannot run this scene ({why}); running it on backend='reference'",
+                BackendFallbackWarning,
+                stacklevel=3,
+            )
+            backend = "reference"
+    options: dict[str, Any] = {}
+    if backend == "numba":
+        options = {
+            "check_every": scene.check_every,
+            "tolerance": scene.tolerance,
+            "recompute_every": scene.recompute_every,
+            "precision": scene.precision,
+        }
+    return backend, _BACKENDS[backend], options
 
 
 def initial_state(scene: Scene, components: Components) -> tuple[PileState, VariateStream]:
@@ -98,22 +135,9 @@ def simulate(
         registry: where component names are looked up (default: the
             process-wide :func:`granular_crack.registry.get_registry`).
     """
-    backend = scene.backend if backend is None else backend
-    if backend not in BACKENDS:
-        raise ValueError(f"backend={backend!r} is not allowed: backend must be one of {', '.join(BACKENDS)}")
     start = time.perf_counter()
     components = build(scene, registry)
-    if backend == "numba":
-        why = compiled_support(components)
-        if why:
-            # A component written in plain Python still runs with the default
-            # engine; Result.backend records what actually ran.
-            warnings.warn(
-                f"backend='numba' cannot run this scene ({why}); running it on backend='reference'",
-                BackendFallbackWarning,
-                stacklevel=2,
-            )
-            backend = "reference"
+    backend, run, options = choose_backend(scene, components, backend)
     state, stream = initial_state(scene, components)
     limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
     with watch(
@@ -123,15 +147,7 @@ def simulate(
         max_avalanches=scene.max_avalanches,
         max_cracked_fraction=scene.max_cracked_fraction,
     ) as finish:
-        options: dict[str, Any] = {}
-        if backend == "numba":
-            options = {
-                "check_every": scene.check_every,
-                "tolerance": scene.tolerance,
-                "recompute_every": scene.recompute_every,
-                "precision": scene.precision,
-            }
-        trace = _BACKENDS[backend](state, stream, components.crack, components.loading, limits, **options)
+        trace = run(state, stream, components.crack, components.loading, limits, **options)
         finish(trace.force.shape[0], float(trace.cracked_fraction[-1]) if trace.force.shape[0] else 0.0)
     return Result.from_trace(
         scene, backend, trace, state.crack_time.reshape(state.graph.shape), time.perf_counter() - start

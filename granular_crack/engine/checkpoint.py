@@ -47,12 +47,11 @@ class Checkpointed:
     """
 
     def __init__(self, scene: Scene, backend: str | None = None) -> None:
-        from granular_crack.engine import _BACKENDS, initial_state
+        from granular_crack.engine import choose_backend, initial_state
 
         self.scene = scene
-        self.backend = scene.backend if backend is None else backend
-        self._run = _BACKENDS[self.backend]
         self.components: Components = build(scene)
+        self.backend, self._run, self._options = choose_backend(scene, self.components, backend)
         self.state, self.stream = initial_state(scene, self.components)
         self.limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
         self.trace = Trace.empty(self.limits.capacity(self.state.graph.n_grains))
@@ -73,7 +72,7 @@ class Checkpointed:
         chunk = Limits(until, self.scene.max_cracked_fraction)
         out = self._run(
             self.state, self.stream, self.components.crack, self.components.loading, chunk,
-            start=self.t, trace=self.trace,
+            start=self.t, trace=self.trace, **self._options,
         )  # fmt: skip
         self.t = out.force.shape[0]
         reached_chunk_end = out.stop_reason == "max_avalanches" and (
@@ -190,6 +189,13 @@ def run_with_checkpoints(
         raise ValueError(f"every_avalanches={every_avalanches!r} is not allowed: it must be >= 1")
     if every_seconds is not None and not every_seconds > 0:
         raise ValueError(f"every_seconds={every_seconds!r} is not allowed: it must be > 0")
+    if scene.tolerance > 0:
+        # A resumed run recomputes its field exactly, which an approximate run
+        # never does: it would go on from another state than the killed run.
+        raise CheckpointError(
+            f"tolerance={scene.tolerance!r}: checkpoints resume bit for bit only for exact runs "
+            "(tolerance = 0); run without checkpoints or with tolerance = 0"
+        )
     path = Path(checkpoint)
     run = Checkpointed.restore(path, scene, backend) if path.exists() else Checkpointed(scene, backend)
     step = every_avalanches if every_avalanches is not None else chunk

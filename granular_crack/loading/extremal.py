@@ -38,4 +38,5 @@ class ExtremalLoading(LoadingProtocol):
 
     @property
     def compiled(self) -> bool:
-        return True
+        """True: the kernels implement this protocol; False for a subclass overriding :meth:`load`."""
+        return type(self).load is ExtremalLoading.load
