@@ -123,6 +123,11 @@ class MislabelledRule(ThresholdCrackRule):
 
     name = "mislabelled"
 
+    def kernel_parameters(self) -> tuple[float, float]:
+        # Claims, wrongly, that the compiled kernel runs this rule (a plain
+        # override of crack() would lose the compiled path by itself).
+        return (float(self.alpha), float(self.tie_tol))
+
     def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
         g_ = state.graph
         for g in grains.tolist():
