@@ -52,15 +52,12 @@ def sweep_command(
     the sweep skips the runs already complete. The per-run statistics go to
     summary.csv and the seeds pooled per grid point to pooled.csv.
     """
-    from granular_crack.engine.memory import check_memory
     from granular_crack.sweep import Sweep, SweepError, execute
 
     try:
         sweep = Sweep.load(sweep_file, directory=Path(out) if out else None)
-        runs = sweep.runs()
-        for scene in {r.scene.n_grains: r.scene for r in runs}.values():
-            check_memory(scene)
-    except (SweepError, MemoryError) as err:
+        runs = sweep.check()
+    except SweepError as err:
         raise click.UsageError(str(err)) from None
     done = sum(r.path.exists() for r in runs)
     click.echo(f"{sweep_file}: {len(runs)} runs ({done} already done) into {sweep.directory}")

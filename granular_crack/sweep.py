@@ -171,6 +171,29 @@ class Sweep:
             raise SweepError(f"{self.source}: the sweep has no runs (empty grid or no seeds)")
         return runs
 
+    def check(self) -> list[Run]:
+        """Every run, with its components, recorders and memory checked: nothing has run yet.
+
+        Raises :class:`SweepError` naming the grid point and the seed.
+        """
+        from granular_crack.components import build
+        from granular_crack.engine.memory import check_memory
+        from granular_crack.recorder import build_recorders
+        from granular_crack.registry import PluginError
+
+        runs = self.runs()
+        for run in runs:
+            try:
+                build(run.scene)
+                build_recorders((), run.scene)
+                check_memory(run.scene)
+            except (ValueError, MemoryError, PluginError, ImportError) as exc:
+                where = ", ".join(f"{k}={v!r}" for k, v in run.point) or "the base scene"
+                raise SweepError(
+                    f"{self.source}: {exc} (grid point {where}, seed {run.scene.seed})"
+                ) from None
+        return runs
+
 
 def _seeds(table: Any, source: str) -> tuple[int, ...]:
     def is_int(v: Any) -> bool:
@@ -259,7 +282,7 @@ def execute(
         on_done: called with ``(done, total)`` after each run, for progress bars.
         pooled: also write ``pooled.csv`` (a bootstrap per grid point: seconds).
     """
-    runs = sweep.runs()
+    runs = sweep.check()
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise SweepError(f"workers={workers!r} is not allowed: workers must be an integer >= 1")
     # Connect first: an unreachable scheduler must leave nothing behind.

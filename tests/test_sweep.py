@@ -31,10 +31,6 @@ start = 3
 ARRAYS = ("force", "force_after", "sizes", "sweeps", "cracked_fraction", "trigger", "crack_time")
 
 
-def files(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.rglob("*") if p.is_file()) if folder.exists() else []
-
-
 def test_grid_times_seeds_and_stable_ids(tmp_path: Path) -> None:
     sweep = Sweep.from_toml(BASE, directory=tmp_path)
     runs = sweep.runs()
@@ -102,6 +98,9 @@ BAD = [
     ("no seeds", BASE.replace("count = 2", "count = 0"), "seeds.count=0"),
     ("seed in scene", BASE.replace("alpha = 0.9", "alpha = 0.9\nseed = 1"), "scene.seed is not allowed"),
     ("not toml", BASE + "\n[[[", "not valid TOML"),
+    ("unknown component", BASE.replace("alpha = 0.9", 'alpha = 0.9\nq_distribution = "nope"'), "'nope'"),
+    ("unknown recorder", BASE.replace("alpha = 0.9", 'alpha = 0.9\nrecord = ["nope"]'), "'nope'"),
+    ("bad component parameter", BASE.replace("alpha = 0.9", "alpha = 0.9\n[scene.q_params]\nzz = 1"), "zz"),
 ]
 
 
@@ -111,7 +110,7 @@ def test_bad_sweeps_say_why_and_write_nothing(tmp_path: Path, case: str, text: s
     out = CliRunner().invoke(main, ["sweep", str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "o")])
     assert out.exit_code == 2, out.output
     assert message in out.output
-    assert files(tmp_path / "o") == []
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_lattice_too_big_for_memory_is_refused_before_anything_runs(tmp_path: Path) -> None:
@@ -119,7 +118,7 @@ def test_a_lattice_too_big_for_memory_is_refused_before_anything_runs(tmp_path: 
     out = CliRunner().invoke(main, ["sweep", str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "o")])
     assert out.exit_code == 2
     assert "GiB" in out.output and "refused before allocating" in out.output
-    assert files(tmp_path / "o") == []
+    assert not (tmp_path / "o").exists()
 
 
 def test_an_unreachable_scheduler_is_an_error_and_writes_nothing(tmp_path: Path) -> None:
@@ -127,7 +126,7 @@ def test_an_unreachable_scheduler_is_an_error_and_writes_nothing(tmp_path: Path)
     sweep = Sweep.from_toml(BASE, directory=tmp_path / "o")
     with pytest.raises(SweepError, match=r"scheduler='tcp://127.0.0.1:9' cannot be reached"):
         execute(sweep, scheduler="tcp://127.0.0.1:9", timeout=1.0)
-    assert files(tmp_path / "o") == []
+    assert not (tmp_path / "o").exists()
 
 
 def test_dry_run_lists_the_runs(tmp_path: Path) -> None:
@@ -138,7 +137,7 @@ def test_dry_run_lists_the_runs(tmp_path: Path) -> None:
     assert out.exit_code == 0, out.output
     assert "4 runs (0 already done)" in out.output
     assert out.output.count("to run") == 4
-    assert files(tmp_path / "o") == []
+    assert not (tmp_path / "o").exists()
 
 
 SWEEP_EXAMPLES = sorted((Path(__file__).parent.parent / "docs" / "examples" / "sweeps").glob("*.toml"))
