@@ -15,7 +15,21 @@ import click
 from granular_crack._version import __version__
 
 
-@click.group()
+class _Group(click.Group):
+    """Plugin failures (an import error in a distribution, a misspelt hook) end in one clear line."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        import pluggy
+
+        from granular_crack.registry import PluginError
+
+        try:
+            return super().invoke(ctx)
+        except (PluginError, pluggy.PluginValidationError) as err:
+            raise click.ClickException(f"plugin error: {err}") from None
+
+
+@click.group(cls=_Group)
 @click.version_option(__version__, prog_name="granular-crack")
 def main() -> None:
     """Simulate cracking avalanches in piles of brittle grains (F. Slanina's model)."""

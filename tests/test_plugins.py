@@ -332,6 +332,23 @@ def test_a_plugin_failing_to_import_names_distribution_and_entry_point(fake_dist
     assert "'broken-grains'" in out.output and "Traceback" not in out.output
 
 
+def test_every_command_reports_a_broken_plugin_in_one_line(fake_dists, monkeypatch, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    fake_dists("broken-grains", {"broken": "broken_grains_mod2"}, {
+        "broken_grains_mod2.py": "import a_module_that_does_not_exist\n",
+    })  # fmt: skip
+    monkeypatch.setattr(registry_module, "_REGISTRY", None)  # the process-wide one, built afresh
+    scene = tmp_path / "s.toml"
+    scene.write_text("width = 5\nheight = 5\nalpha = 0.5\nbeta = 0.5\nmax_avalanches = 3\n")
+    for args in (
+        ["run", "--width", "5", "--height", "5", "--avalanches", "3"],
+        ["scene", "check", str(scene)],
+    ):
+        out = CliRunner().invoke(main, args)
+        assert out.exit_code == 1, (args, out.output)
+        assert "plugin error" in out.output and "'broken-grains'" in out.output, out.output
+        assert out.exception is None or isinstance(out.exception, SystemExit)
+
+
 def test_a_hookimpl_matching_no_spec_fails_loudly(registry: Registry) -> None:
     class Misspelt:
         @gc.hookimpl
