@@ -75,6 +75,11 @@ class Scene:
             rounding stop updates sooner; row totals are then conserved to
             about 1e-7 instead of 1e-15 (see ``docs/tradeoffs.md``). The
             ``reference`` backend ignores it.
+        force_step: ``numba`` backend: 0 (default) is the exact extremal
+            loading; a positive value in (0, 1] raises the piston in finite
+            steps of that relative size (from the second avalanche on), so
+            that it overshoots and several grains start an avalanche
+            together (avalanches merge). The ``reference`` backend ignores it.
         lattice, transfer, q_distribution, crack, loading: component names,
             resolved through the plugin registry (``granular-crack plugins``
             lists them).
@@ -108,6 +113,7 @@ class Scene:
     tolerance: float = attrs.field(default=0.0, validator=in_interval("tolerance", 0.0, 1e-2))
     recompute_every: int | None = attrs.field(default=None, validator=optional_at_least("recompute_every", 1))
     precision: str = attrs.field(default="float64", validator=one_of("precision", ("float64", "float32")))
+    force_step: float = attrs.field(default=0.0, validator=in_interval("force_step", 0.0, 1.0))
     lattice: str = "rotated-square"
     transfer: str = "q-model"
     q_distribution: str = "uniform"

@@ -127,3 +127,25 @@ def test_float32_ties_crack_together() -> None:
 def test_precision_is_validated() -> None:
     with pytest.raises(ValueError, match="precision"):
         attrs.evolve(BASE, precision="float16")
+
+
+def test_force_steps_merge_avalanches() -> None:
+    scene = Scene(width=60, height=60, alpha=0.9, beta=0.25, seed=4, max_cracked_fraction=0.3)
+    exact = simulate(scene)
+    stepped = simulate(attrs.evolve(scene, force_step=0.05))
+    assert stepped.stop_reason == exact.stop_reason == "max_cracked_fraction"
+    # The same grains crack (about), in fewer, larger avalanches.
+    assert stepped.n_avalanches < 0.7 * exact.n_avalanches
+    assert stepped.sizes.mean() > exact.sizes.mean()
+    # The first avalanche is extremal; later ones start above threshold: F only grows in steps.
+    assert stepped.force[0] == exact.force[0]
+    ratio = stepped.force[1:] / stepped.force_after[:-1]
+    assert (ratio >= 1.05 * (1 - 1e-12)).all()
+
+
+def test_force_step_zero_is_the_extremal_loading() -> None:
+    a = simulate(BASE)
+    b = simulate(attrs.evolve(BASE, force_step=0.0))
+    np.testing.assert_array_equal(a.crack_time, b.crack_time)
+    with pytest.raises(ValueError, match="force_step"):
+        attrs.evolve(BASE, force_step=-0.1)

@@ -493,6 +493,7 @@ def run(
     child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column, top_ptr, top_idx,
     f, share, stress, thresholds, cracked, crack_time,
     alpha, tie_tol, max_avalanches, max_fraction, check_every, tolerance, recompute_every, thr_ref,
+    force_step,
     variates, state_i, state_f,
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
     candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
@@ -518,6 +519,10 @@ def run(
     Approximate settings: ``tolerance > 0`` drops changes of the true stress
     up to ``tolerance * thr_ref``; ``recompute_every > 0`` recomputes the whole
     field at the end of the first avalanche after each that many sweeps.
+    ``force_step > 0`` replaces the extremal loading by finite force steps:
+    from the second avalanche on, the scale grows from its last value by
+    factors ``1 + force_step`` until the most loaded grain reaches threshold,
+    overshooting it, so that several grains start the avalanche together.
     """
     n = stress.shape[0]
     n_sup = smax.shape[0]
@@ -550,6 +555,15 @@ def run(
             scale = 1.0 / peak
             if not np.isfinite(scale):
                 return 3
+            if force_step > 0.0 and state_f[0] > 0.0:
+                # Finite force steps: the piston goes up from where it is in steps of
+                # (1 + force_step) until the most loaded grain reaches threshold.
+                growth = 1.0 + force_step
+                k = max(1, int(np.ceil(np.log(scale / state_f[0]) / np.log1p(force_step))))
+                stepped = state_f[0] * growth**k
+                while stepped < scale:
+                    stepped *= growth
+                scale = stepped
             trigger = -1
             b = sb << SUPER_SHIFT
             while bmax[b] != peak:
@@ -569,6 +583,8 @@ def run(
             # First sweep: every intact grain at threshold, found through the blocks.
             m = 0
             bound = peak * limit_factor * (1.0 - MARGIN)
+            if force_step > 0.0:  # the piston overshoots: grains below peak reach threshold too
+                bound = limit_factor / scale * (1.0 - MARGIN)
             if peak < TINY:
                 bound = 0.0
             for s in range(n_sup):

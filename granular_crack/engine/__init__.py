@@ -77,6 +77,7 @@ def choose_backend(
             "tolerance": scene.tolerance,
             "recompute_every": scene.recompute_every,
             "precision": scene.precision,
+            "force_step": scene.force_step,
         }
     return backend, _BACKENDS[backend], options
 

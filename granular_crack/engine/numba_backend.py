@@ -78,6 +78,7 @@ def run(
     tolerance: float = 0.0,
     recompute_every: int | None = None,
     precision: str = "float64",
+    force_step: float = 0.0,
     kernel: str = "incremental",
     counters: dict[str, int] | None = None,
     rows: bool = True,
@@ -101,6 +102,11 @@ def run(
             computed from them in double and rounded once); the state keeps
             float64 copies. A float32 run is its own, self-consistent model:
             ``check_every`` compares with a float32 full recomputation.
+        force_step: 0 (default): the exact extremal loading. A positive
+            value: finite force steps of relative size ``force_step`` (the
+            first avalanche is extremal; later ones start when the piston,
+            raised in steps of ``1 + force_step``, first puts a grain at
+            threshold), which merges avalanches.
         kernel: ``"incremental"`` (default) or ``"full"``.
         rows: use the row kernel when the lattice is the rotated square one
             (False forces the generic graph kernel; both give the same run).
@@ -124,6 +130,10 @@ def run(
         raise ValueError(
             f"precision={precision!r} is not allowed: precision must be one of {', '.join(PRECISIONS)}"
         )
+    if not (isinstance(force_step, int | float) and 0.0 <= force_step <= 1.0):
+        raise ValueError(f"force_step={force_step!r} is not allowed: force_step must be a number in [0, 1]")
+    if force_step > 0.0 and kernel == "full":
+        raise ValueError("kernel='full' runs the extremal loading only: use force_step=0")
     if precision != "float64" and kernel == "full":
         raise ValueError("kernel='full' is the float64 baseline: use precision='float64'")
     if tolerance > 0.0 and check_every:
@@ -199,6 +209,7 @@ def run(
             state.f, share, stress, state.thresholds, state.cracked, state.crack_time,
             alpha, tie_tol, max_av, max_frac, int(check_every or 0),
             float(tolerance), int(recompute_every or 0), float(state.thresholds.max()) if n else 1.0,
+            float(force_step),
             stream.buffer, state_i, state_f,
             trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
             trace.trigger,
