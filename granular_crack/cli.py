@@ -162,7 +162,7 @@ def run(
     )
     click.echo(f"avalanches   : {summary['avalanches']}")
     click.echo(f"cracked nu   : {summary['cracked_fraction']:.4f}")
-    click.echo(f"mean force   : {summary['mean_force']:.4f} (avalanches {lo}..{hi})")
+    click.echo(f"mean force   : {summary['mean_force']:.4f} (stationary window: avalanches {lo}..{hi})")
     click.echo(f"stop reason  : {summary['stop_reason']}")
     click.echo(f"wall time    : {summary['wall_time']:.2f} s")
     if out is not None:

@@ -79,14 +79,27 @@ class Result:
         """The seed of the run."""
         return self.scene.seed
 
+    def stationary_window(self) -> tuple[int, int]:
+        """The stationary window (first, last avalanche), as detected by
+        :func:`granular_crack.analysis.stationary_window`; the last 80 % of the
+        run where it is too short for the detection."""
+        from granular_crack.analysis import stationary_window
+
+        t = self.n_avalanches
+        try:
+            w = stationary_window(self.force, self.cracked_fraction)
+        except ValueError:
+            return (t // 5 + 1, t)
+        return (w.start, w.stop)
+
     def summary(self, window: tuple[int, int] | None = None) -> dict[str, object]:
         """Headline numbers: avalanches, final ``nu``, mean force over ``window``, stop reason.
 
         ``window`` is an inclusive range of avalanche numbers; by default the
-        last 80 % of the run (the paper's stationary window at 5000 is 1001..5000).
+        detected stationary window (:meth:`stationary_window`).
         """
         t = self.n_avalanches
-        lo, hi = window if window else (t // 5 + 1, t)
+        lo, hi = window if window else self.stationary_window()
         part = self.force[max(lo, 1) - 1 : hi]
         return {
             "avalanches": t,

@@ -28,8 +28,9 @@ def test_run_json_matches_the_library() -> None:
     summary = json.loads(out.output.strip().splitlines()[-1])
     r = gc.simulate(gc.Scene(width=20, height=15, alpha=0.9, beta=0.25, seed=1, max_avalanches=100))
     assert summary["avalanches"] == r.n_avalanches
-    t = r.n_avalanches
-    assert summary["mean_force"] == float(r.force[t // 5 :].mean())
+    lo, hi = r.stationary_window()
+    assert summary["mean_force_window"] == [lo, hi]
+    assert summary["mean_force"] == float(r.force[lo - 1 : hi].mean())
     assert summary["seed"] == 1
 
 
