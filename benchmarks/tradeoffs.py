@@ -5,7 +5,7 @@
 
 Scene: the paper's 200 x 200 pile (alpha 0.9, beta 0.25), 5000 avalanches,
 seeds 1..4 (``--seeds``). For each setting (``tolerance``, ``recompute_every``,
-``precision``)
+``precision``, ``force_step``)
 and seed it records the wall time, ``F_av`` over avalanches 1001..5000, the
 avalanche sizes of that window (pooled over seeds for ``tau``), the first
 avalanche whose size, trigger or force differs from the exact run, and,
@@ -35,23 +35,28 @@ from granular_crack.scene import Scene
 
 ROOT = Path(__file__).resolve().parent.parent
 
-SETTINGS: list[tuple[str, float, int | None, str]] = [
-    ("exact (default)", 0.0, None, "float64"),
-    ("recompute_every=10", 0.0, 10, "float64"),
-    ("tolerance=1e-9", 1e-9, None, "float64"),
-    ("tolerance=1e-6", 1e-6, None, "float64"),
-    ("tolerance=1e-6, recompute_every=20", 1e-6, 20, "float64"),
-    ("tolerance=1e-4", 1e-4, None, "float64"),
-    ("tolerance=1e-4, recompute_every=20", 1e-4, 20, "float64"),
-    ("tolerance=1e-3", 1e-3, None, "float64"),
-    ("tolerance=1e-3, recompute_every=20", 1e-3, 20, "float64"),
-    ("precision=float32", 0.0, None, "float32"),
-    ("precision=float32, tolerance=1e-6", 1e-6, None, "float32"),
-    ("precision=float32, tolerance=1e-4", 1e-4, None, "float32"),
+# (label, tolerance, recompute_every, precision, force_step)
+SETTINGS: list[tuple[str, float, int | None, str, float]] = [
+    ("exact (default)", 0.0, None, "float64", 0.0),
+    ("recompute_every=10", 0.0, 10, "float64", 0.0),
+    ("tolerance=1e-9", 1e-9, None, "float64", 0.0),
+    ("tolerance=1e-6", 1e-6, None, "float64", 0.0),
+    ("tolerance=1e-6, recompute_every=20", 1e-6, 20, "float64", 0.0),
+    ("tolerance=1e-4", 1e-4, None, "float64", 0.0),
+    ("tolerance=1e-4, recompute_every=20", 1e-4, 20, "float64", 0.0),
+    ("tolerance=1e-3", 1e-3, None, "float64", 0.0),
+    ("tolerance=1e-3, recompute_every=20", 1e-3, 20, "float64", 0.0),
+    ("precision=float32", 0.0, None, "float32", 0.0),
+    ("precision=float32, tolerance=1e-6", 1e-6, None, "float32", 0.0),
+    ("precision=float32, tolerance=1e-4", 1e-4, None, "float32", 0.0),
+    ("force_step=1e-3", 0.0, None, "float64", 1e-3),
+    ("force_step=1e-2", 0.0, None, "float64", 1e-2),
 ]
 
 
-def one_run(scene: Scene, tolerance: float, recompute_every: int | None, precision: str) -> dict[str, Any]:
+def one_run(
+    scene: Scene, tolerance: float, recompute_every: int | None, precision: str, force_step: float = 0.0
+) -> dict[str, Any]:
     components = build(scene)
     state, stream = initial_state(scene, components)
     limits = Limits(scene.max_avalanches, None)
@@ -59,7 +64,8 @@ def one_run(scene: Scene, tolerance: float, recompute_every: int | None, precisi
     start = time.perf_counter()
     trace = numba_backend.run(
         state, stream, components.crack, components.loading, limits,
-        tolerance=tolerance, recompute_every=recompute_every, precision=precision, counters=counters,
+        tolerance=tolerance, recompute_every=recompute_every, precision=precision,
+        force_step=force_step, counters=counters,
     )  # fmt: skip
     wall = time.perf_counter() - start
     kept = state.stress.copy()
@@ -106,10 +112,10 @@ def main() -> None:
     for precision in ("float64", "float32"):  # compile or load the kernels
         one_run(Scene(width=20, height=20, alpha=0.9, beta=0.25, max_avalanches=20), 1e-6, 5, precision)
     results: dict[str, list[dict[str, Any]]] = {}
-    for label, tol, every, precision in SETTINGS:
+    for label, tol, every, precision, step in SETTINGS:
         runs = []
         for scene in scenes:
-            timed = [one_run(scene, tol, every, precision) for _ in range(args.repeats)]
+            timed = [one_run(scene, tol, every, precision, step) for _ in range(args.repeats)]
             best = timed[-1]
             best["wall"] = statistics.median(r["wall"] for r in timed)
             runs.append(best)
