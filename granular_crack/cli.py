@@ -180,7 +180,7 @@ def _recorders(names: tuple[str, ...], scene: Any, out: str | None) -> dict[str,
     try:
         return build_recorders(names, scene)
     except ValueError as err:
-        raise click.UsageError(f"--record: {err}") from None
+        raise click.UsageError(f"record: {err}") from None
 
 
 def _checkpoint_every(value: str | None, out: str | None) -> tuple[int | None, float | None] | None:
@@ -276,6 +276,7 @@ def scene() -> None:
 def scene_check(files: tuple[str, ...], show: bool) -> None:
     """Validate scene FILES without running them: keys, types, ranges and component names."""
     from granular_crack.components import build
+    from granular_crack.recorder import build_recorders
     from granular_crack.scenefile import load_scene, scene_to_toml
 
     failed = 0
@@ -283,6 +284,7 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
         try:
             s = load_scene(path)
             build(s)
+            build_recorders((), s)
         except ValueError as err:
             failed += 1
             message = str(err)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import attrs
 
 from granular_crack.parameters import Params, params_validator, to_params
@@ -16,10 +18,19 @@ from granular_crack.validation import (
 BACKENDS = ("numba", "reference")
 
 
-def names(name: str):  # type: ignore[no-untyped-def]
+def as_names(value: object) -> object:
+    """A list or tuple of names as a tuple; anything else is left for :func:`names` to refuse."""
+    return tuple(value) if isinstance(value, list | tuple) else value
+
+
+def names(name: str) -> Callable[[object, object, object], None]:
     """A tuple of distinct non-empty strings."""
 
-    def check(_inst: object, _attr: object, value: tuple[object, ...]) -> None:
+    def check(_inst: object, _attr: object, value: object) -> None:
+        if not isinstance(value, tuple):
+            raise ValueError(
+                f"{name}={value!r} is not allowed: {name} must be a list of distinct, non-empty names"
+            )
         bad = [v for v in value if not isinstance(v, str) or not v]
         if bad or len(set(value)) != len(value):
             raise ValueError(
@@ -134,7 +145,7 @@ class Scene:
     loading_params: Params = attrs.field(
         factory=Params, converter=to_params, validator=params_validator("loading_params")
     )
-    record: tuple[str, ...] = attrs.field(default=(), converter=tuple, validator=names("record"))
+    record: tuple[str, ...] = attrs.field(default=(), converter=as_names, validator=names("record"))
 
     @property
     def n_grains(self) -> int:

@@ -182,3 +182,9 @@ def test_a_scene_file_names_its_recorders(tmp_path: Path) -> None:
     assert sorted(records) == ["crack-map", "summary"]
     np.testing.assert_array_equal(records["crack-map"]["crack_time"], gc.load(out).crack_time)
     assert gc.load(out).scene.record == ("crack-map",)
+
+
+def test_scene_check_refuses_an_unknown_recorder(tmp_path: Path) -> None:
+    res = CliRunner().invoke(main, ["scene", "check", str(write(tmp_path, SCENE + 'record = ["nope"]\n'))])
+    assert res.exit_code == 1
+    assert "'nope'" in res.output and "summary" in res.output

@@ -35,6 +35,9 @@ BAD = [
     ("max_cracked_fraction", 0.0, r"\(0.0, 1.0\]"),
     ("max_cracked_fraction", 1.2, r"\(0.0, 1.0\]"),
     ("backend", "cuda", "numba, reference"),
+    ("record", "summary", "list of distinct, non-empty names"),
+    ("record", ["summary", "summary"], "list of distinct, non-empty names"),
+    ("record", [""], "list of distinct, non-empty names"),
 ]
 
 
