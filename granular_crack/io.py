@@ -128,30 +128,28 @@ def _write_records(group: Any, records: Mapping[str, Mapping[str, Any]], compres
 
 def load_records(path: str | Path) -> dict[str, dict[str, Any]]:
     """The recorders' outputs kept in a run file (empty if none were recorded)."""
-    import h5py
-
-    with h5py.File(path, "r") as h5:
+    path = Path(path)
+    with _open(path) as h5:
         if "records" not in h5:
             return {}
         out: dict[str, dict[str, Any]] = {}
-        for name, sub in h5["records"].items():
-            values: dict[str, Any] = {
-                k: _text(v) if isinstance(v, bytes | str) else v for k, v in sub.attrs.items()
-            }
-            values.update({k: sub[k][()] for k in sub})
-            out[name] = values
+        try:
+            for name, sub in h5["records"].items():
+                values: dict[str, Any] = {
+                    k: _text(v) if isinstance(v, bytes | str) else v for k, v in sub.attrs.items()
+                }
+                values.update({k: sub[k][()] for k in sub})
+                out[name] = values
+        except (KeyError, OSError) as exc:
+            raise ValueError(f"{path}: damaged run file: {exc}") from None
         return out
 
 
-def _text(value: object) -> str:
-    return value.decode("utf-8") if isinstance(value, bytes) else str(value)
-
-
-def load(path: str | Path) -> Result:
-    """Read a run file written by :func:`save` back into the same :class:`Result`."""
+@contextlib.contextmanager
+def _open(path: Path) -> Iterator[Any]:
+    """An HDF5 file opened for reading; a missing, truncated or foreign file names ``path``."""
     import h5py
 
-    path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such run file")
     try:
@@ -159,30 +157,60 @@ def load(path: str | Path) -> Result:
     except OSError as exc:
         raise ValueError(f"{path}: unreadable run file (truncated or damaged?): {exc}") from None
     with h5:
+        yield h5
+
+
+def _text(value: object) -> str:
+    return value.decode("utf-8") if isinstance(value, bytes) else str(value)
+
+
+def load(path: str | Path) -> Result:
+    """Read a run file written by :func:`save` back into the same :class:`Result`.
+
+    A missing, truncated, damaged or inconsistent file, or one of a newer
+    format, is an error that names the file.
+    """
+    path = Path(path)
+    with _open(path) as h5:
         fmt = _text(h5.attrs.get("format", ""))
         if fmt != FORMAT:
             raise ValueError(f"{path}: not a granular-crack run file (format={fmt!r}, expected {FORMAT!r})")
-        version = int(h5.attrs["format_version"])
-        if version > FORMAT_VERSION:
-            raise ValueError(
-                f"{path}: run-file format_version={version} is newer than this package reads "
-                f"(<= {FORMAT_VERSION}); it was written by granular-crack "
-                f"{_text(h5.attrs.get('version', '?'))}, this is {__version__}: upgrade granular-crack"
-            )
         try:
+            version = int(h5.attrs["format_version"])
+            if version > FORMAT_VERSION:
+                raise ValueError(
+                    f"{path}: run-file format_version={version} is newer than this package reads "
+                    f"(<= {FORMAT_VERSION}); it was written by granular-crack "
+                    f"{_text(h5.attrs.get('version', '?'))}, this is {__version__}: upgrade granular-crack"
+                )
             scene = scene_from_toml(_text(h5.attrs["scene_toml"]), source=f"{path}:scene_toml")
             columns: dict[str, np.ndarray] = {
                 name: np.asarray(h5["avalanches"][name][()], dtype=dtype) for name, dtype in COLUMNS.items()
             }
             crack_time = np.asarray(h5["crack_time"][()], dtype=np.int64)
-        except (KeyError, OSError) as exc:
-            raise ValueError(f"{path}: damaged run file: {exc}") from None
-        return Result(
-            scene=scene,
-            backend=_text(h5.attrs["backend"]),
-            crack_time=crack_time,
-            stop_reason=_text(h5.attrs["stop_reason"]),
-            wall_time=float(h5.attrs["wall_time"]),
-            version=_text(h5.attrs["version"]),
-            **columns,
-        )
+            backend = _text(h5.attrs["backend"])
+            stop_reason = _text(h5.attrs["stop_reason"])
+            wall_time = float(h5.attrs["wall_time"])
+            made_by = _text(h5.attrs["version"])
+            n = int(h5.attrs["n_avalanches"])
+        except (KeyError, OSError, TypeError) as exc:
+            raise ValueError(f"{path}: damaged run file: {exc!r}") from None
+    lengths = {name: len(col) for name, col in columns.items()}
+    if set(lengths.values()) != {n} and lengths:
+        raise ValueError(f"{path}: damaged run file: n_avalanches={n} but the columns have lengths {lengths}")
+    if np.count_nonzero(crack_time) != columns["sizes"].sum() or (n and crack_time.max() > n):
+        raise ValueError(f"{path}: damaged run file: the crack map does not match the avalanche sizes")
+    return Result(
+        scene=scene,
+        backend=backend,
+        stop_reason=stop_reason,
+        wall_time=wall_time,
+        version=made_by,
+        crack_time=crack_time,
+        force=columns["force"],
+        force_after=columns["force_after"],
+        sizes=columns["sizes"],
+        sweeps=columns["sweeps"],
+        cracked_fraction=columns["cracked_fraction"],
+        trigger=columns["trigger"],
+    )

@@ -216,3 +216,39 @@ def test_a_component_without_a_compiled_path_checkpoints_on_the_reference_backen
         want = gc.simulate(scene)
     assert got.backend == want.backend == "reference"
     assert_same_run(got, want)
+
+
+@pytest.mark.parametrize("attr", ["format_version", "backend", "stop_reason", "wall_time", "version"])
+def test_a_run_file_missing_an_attribute_names_the_file(tmp_path: Path, attr: str) -> None:
+    import h5py
+
+    from granular_crack.io import save
+
+    path = save(gc.simulate(gc.Scene(width=10, height=10, alpha=0.9, beta=0.25, max_avalanches=9)),
+                tmp_path / "run.h5")  # fmt: skip
+    with h5py.File(path, "a") as h5:
+        del h5.attrs[attr]
+    with pytest.raises(ValueError, match=f"{path}: damaged run file"):
+        load(path)
+
+
+def test_inconsistent_columns_or_crack_map_are_damage(tmp_path: Path) -> None:
+    import h5py
+
+    from granular_crack.io import load_records, save
+
+    result = gc.simulate(gc.Scene(width=10, height=10, alpha=0.9, beta=0.25, max_avalanches=9))
+    for damage in ("short column", "crack map"):
+        path = save(result, tmp_path / f"{damage}.h5")
+        with h5py.File(path, "a") as h5:
+            if damage == "short column":
+                del h5["avalanches/force"]
+                h5["avalanches/force"] = np.zeros(3)
+            else:
+                h5["crack_time"][...] = 0
+        with pytest.raises(ValueError, match=f"{path}: damaged run file"):
+            load(path)
+    garbage = tmp_path / "garbage.h5"
+    garbage.write_bytes(b"not hdf5" * 20)
+    with pytest.raises(ValueError, match=f"{garbage}: unreadable run file"):
+        load_records(garbage)

@@ -131,14 +131,18 @@ class Checkpointed:
             fmt = h5.attrs.get("format", "")
             if fmt != FORMAT:
                 raise CheckpointError(f"{path}: not a granular-crack checkpoint (format={fmt!r})")
-            version = int(h5.attrs["format_version"])
+            try:
+                version = int(h5.attrs["format_version"])
+                made_by = h5.attrs.get("version", "?")
+                same_scene = h5.attrs["scene_toml"] == scene_to_toml(scene)
+            except (KeyError, ValueError, TypeError) as exc:
+                raise CheckpointError(f"{path}: damaged checkpoint: {exc!r}") from None
             if version > FORMAT_VERSION:
                 raise CheckpointError(
                     f"{path}: checkpoint format_version={version} is newer than this package reads "
-                    f"(<= {FORMAT_VERSION}); written by granular-crack {h5.attrs['version']}, "
-                    f"this is {__version__}"
+                    f"(<= {FORMAT_VERSION}); written by granular-crack {made_by}, this is {__version__}"
                 )
-            if h5.attrs["scene_toml"] != scene_to_toml(scene):
+            if not same_scene:
                 raise CheckpointError(
                     f"{path}: the checkpoint belongs to another scene; remove it to start afresh"
                 )
