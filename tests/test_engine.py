@@ -145,8 +145,12 @@ def test_the_papers_headline_figure() -> None:
     check_consistent(r)
     f_av = r.force[1000:5000].mean()
     assert 0.52 <= f_av <= 0.60
-    assert r.force[:500].min() < f_av
-    assert r.force[:20].mean() > f_av  # starts above the plateau: the drop is real
+    # The transient: a drop below anything the stationary regime reaches
+    # (50-avalanche running means; measured 0.467 against 0.503 at seed 1),
+    # from a start above the plateau.
+    smooth = np.convolve(r.force, np.ones(50) / 50, mode="valid")
+    assert smooth[:500].min() < smooth[1000:].min() - 0.02
+    assert r.force[:20].mean() > f_av
 
 
 def test_a_subclass_that_overrides_the_rule_is_not_run_by_the_compiled_kernel() -> None:
