@@ -8,6 +8,8 @@ import attrs
 
 from granular_crack.parameters import Params, params_validator, to_params
 from granular_crack.validation import (
+    as_float,
+    as_int,
     at_least,
     in_interval,
     one_of,
@@ -107,24 +109,37 @@ class Scene:
             --record``).
     """
 
-    width: int = attrs.field(validator=at_least("width", 3))
-    height: int = attrs.field(validator=at_least("height", 1))
-    alpha: float = attrs.field(validator=in_interval("alpha", 0.0, 1.0))
-    beta: float = attrs.field(validator=in_interval("beta", 0.0, 1.0))
-    seed: int = attrs.field(default=0, validator=at_least("seed", 0))
-    threshold: float = attrs.field(default=1.0, validator=positive_finite("threshold"))
-    tie_tol: float = attrs.field(default=1e-12, validator=in_interval("tie_tol", 0.0, 1e-3))
-    max_avalanches: int | None = attrs.field(default=None, validator=optional_at_least("max_avalanches", 1))
+    width: int = attrs.field(converter=as_int, validator=at_least("width", 3))
+    height: int = attrs.field(converter=as_int, validator=at_least("height", 1))
+    alpha: float = attrs.field(converter=as_float, validator=in_interval("alpha", 0.0, 1.0))
+    beta: float = attrs.field(converter=as_float, validator=in_interval("beta", 0.0, 1.0))
+    seed: int = attrs.field(converter=as_int, default=0, validator=at_least("seed", 0))
+    threshold: float = attrs.field(converter=as_float, default=1.0, validator=positive_finite("threshold"))
+    tie_tol: float = attrs.field(
+        converter=as_float, default=1e-12, validator=in_interval("tie_tol", 0.0, 1e-3)
+    )
+    max_avalanches: int | None = attrs.field(
+        converter=as_int, default=None, validator=optional_at_least("max_avalanches", 1)
+    )
     max_cracked_fraction: float | None = attrs.field(
+        converter=as_float,
         default=None,
         validator=in_interval("max_cracked_fraction", 0.0, 1.0, low_open=True, optional=True),
     )
     backend: str = attrs.field(default="numba", validator=one_of("backend", BACKENDS))
-    check_every: int | None = attrs.field(default=None, validator=optional_at_least("check_every", 1))
-    tolerance: float = attrs.field(default=0.0, validator=in_interval("tolerance", 0.0, 1e-2))
-    recompute_every: int | None = attrs.field(default=None, validator=optional_at_least("recompute_every", 1))
+    check_every: int | None = attrs.field(
+        converter=as_int, default=None, validator=optional_at_least("check_every", 1)
+    )
+    tolerance: float = attrs.field(
+        converter=as_float, default=0.0, validator=in_interval("tolerance", 0.0, 1e-2)
+    )
+    recompute_every: int | None = attrs.field(
+        converter=as_int, default=None, validator=optional_at_least("recompute_every", 1)
+    )
     precision: str = attrs.field(default="float64", validator=one_of("precision", ("float64", "float32")))
-    force_step: float = attrs.field(default=0.0, validator=in_interval("force_step", 0.0, 1.0))
+    force_step: float = attrs.field(
+        converter=as_float, default=0.0, validator=in_interval("force_step", 0.0, 1.0)
+    )
     lattice: str = "rotated-square"
     transfer: str = "q-model"
     q_distribution: str = "uniform"

@@ -3,10 +3,27 @@
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 Validator = Callable[[Any, Any, Any], None]
+
+
+def as_int(value: Any) -> Any:
+    """A NumPy (or other) integer as a Python int; anything else unchanged, for the validator."""
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_):
+        return int(value)
+    return value
+
+
+def as_float(value: Any) -> Any:
+    """A real number (NumPy scalars included) as a Python float; anything else unchanged."""
+    if isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_):
+        return float(value)
+    return value
 
 
 def _is_int(value: Any) -> bool:

@@ -67,3 +67,15 @@ def test_scenes_are_frozen_and_evolve() -> None:
 def test_unknown_backend_at_simulate_time() -> None:
     with pytest.raises(ValueError, match="backend='gpu'"):
         gc.simulate(gc.Scene(**GOOD), backend="gpu")
+
+
+def test_numpy_scalars_are_accepted_as_python_numbers() -> None:
+    import numpy as np
+
+    s = gc.Scene(width=np.int64(10), height=np.int32(4), alpha=np.float64(0.5), beta=1, seed=np.uint16(7))
+    assert (s.width, s.height, s.alpha, s.beta, s.seed) == (10, 4, 0.5, 1.0, 7)
+    assert type(s.width) is int and type(s.alpha) is float and type(s.beta) is float
+    with pytest.raises(ValueError, match="width=True is not allowed"):
+        gc.Scene(**{**GOOD, "width": True})
+    with pytest.raises(ValueError, match="is not allowed: width must be an integer"):
+        gc.Scene(**{**GOOD, "width": np.float64(10.0)})
