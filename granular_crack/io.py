@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -57,9 +57,17 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
-    tmp = Path(tmp_name)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{path}: the folder {str(folder)!r} does not exist")
+    # A fresh name created with the usual permissions (0666 less the umask),
+    # so the renamed file is like any other the user writes (mkstemp: 0600).
+    while True:
+        tmp = folder / f".{path.name}.{secrets.token_hex(4)}.tmp"
+        try:
+            tmp.touch(exist_ok=False)
+            break
+        except FileExistsError:  # pragma: no cover - 2**-32
+            continue
     try:
         yield tmp
         os.replace(tmp, path)

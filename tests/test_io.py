@@ -113,3 +113,18 @@ def test_a_record_that_cannot_be_stored_leaves_no_file(result: gc.Result, tmp_pa
     with pytest.raises(TypeError, match="cannot be stored"):
         io.save(result, tmp_path / "run.h5", records={"bad": {"x": [object()]}})
     assert list(tmp_path.iterdir()) == []
+
+
+def test_files_get_the_usual_permissions_and_a_missing_folder_is_named(
+    result: gc.Result, tmp_path: Path
+) -> None:
+    import os
+    import stat
+
+    umask = os.umask(0o022)
+    os.umask(umask)
+    path = io.save(result, tmp_path / "run.h5")
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
+    with pytest.raises(FileNotFoundError, match=r"'.*nowhere' does not exist"):
+        io.save(result, tmp_path / "nowhere" / "run.h5")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.h5"]
