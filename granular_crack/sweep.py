@@ -255,12 +255,23 @@ def run_statistics(result: Any) -> dict[str, Any]:
     return stats(result)
 
 
+#: A temporary file lives only while a finished run is being written (well
+#: under a minute); one older than this was left by a killed process.
+STALE_AFTER_S = 600.0
+
+
 def _clean_stale_temporaries(folder: Path) -> None:
-    """Remove temporary files left by a process killed while writing (never a complete output)."""
+    """Remove temporary files a killed process left behind (never a complete output).
+
+    Only old ones: another sweep sharing the folder may be writing right now.
+    """
+    import time
+
     if folder.is_dir():
         for tmp in folder.glob(".*.tmp"):
             with contextlib.suppress(OSError):
-                tmp.unlink()
+                if time.time() - tmp.stat().st_mtime > STALE_AFTER_S:
+                    tmp.unlink()
 
 
 def execute(

@@ -158,7 +158,8 @@ def test_sigkill_and_resume_a_sweep(tmp_path: Path) -> None:
     assert f"skipped {len(done_before)}" in out.stdout
     for name, mtime in done_before.items():
         assert (runs / name).stat().st_mtime_ns == mtime, "a finished run was run again"
-    assert not list(runs.glob(".*.tmp"))
+    # a killed write may leave a temporary file, never a file under a run's name
+    assert all(p.name.startswith(".") for p in runs.glob("*.tmp"))
     clean = Sweep.load(tmp_path / "sweep.toml", directory=tmp_path / "clean")
     execute(clean, workers=1)
     for run in clean.runs():

@@ -153,3 +153,20 @@ def test_example_sweeps_are_valid_and_run_shortened(path: Path, tmp_path: Path) 
     rows = execute(small, workers=1)
     assert len(rows) == len(small.points())
     assert all(row["avalanches"] >= 1 for row in rows)
+
+
+def test_only_old_temporary_files_are_cleaned(tmp_path: Path) -> None:
+    import os
+    import time
+
+    from granular_crack.sweep import STALE_AFTER_S
+
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    old, fresh = runs / ".a.h5.0000.tmp", runs / ".b.h5.1111.tmp"
+    old.touch()
+    fresh.touch()
+    past = time.time() - STALE_AFTER_S - 5
+    os.utime(old, (past, past))
+    execute(Sweep.from_toml(BASE, directory=tmp_path), workers=1)
+    assert not old.exists() and fresh.exists()  # another sweep may be writing the fresh one
