@@ -232,3 +232,13 @@ def test_morphology_of_a_run() -> None:
     assert m["cracked"] == int((r.crack_time > 0).sum()) == int(sizes.sum())
     assert m["clusters"] == sizes.size and m["largest"] == sizes[0]
     assert m["weighted_mean_size"] == pytest.approx((sizes.astype(float) ** 2).sum() / sizes.sum())
+
+
+def test_fit_power_law_refuses_what_is_not_a_size() -> None:
+    from granular_crack.analysis import fit_power_law
+
+    for bad, message in (([1.5, 2, 3], "whole numbers"), ([np.nan, 2], "whole numbers"), ([0, 2], ">= 1")):
+        with pytest.raises(ValueError, match=message):
+            fit_power_law(bad, n_boot=0)
+    with pytest.raises(ValueError, match="ci_level=2"):
+        fit_power_law([1, 2, 3], ci_level=2)

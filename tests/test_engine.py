@@ -197,3 +197,18 @@ def test_a_subclass_that_overrides_the_rule_is_not_run_by_the_compiled_kernel() 
             scene, Components(crack=OtherThresholds(alpha=0.9), loading=ExtremalLoading(), **parts)
         )
     assert chosen[0] == "numba"
+
+
+@pytest.mark.parametrize("beta", [1e-6, 0.25, 0.5, 1.0])
+def test_initial_q_lies_in_the_papers_interval(beta: float) -> None:
+    from granular_crack.components import build
+    from granular_crack.engine import initial_state
+
+    scene = gc.Scene(width=50, height=40, alpha=0.9, beta=beta, seed=8)
+    state, _ = initial_state(scene, build(scene))
+    q = state.share[0::2]
+    lo, hi = (1 - beta) / 2, (1 + beta) / 2
+    assert q.min() >= lo and q.max() < hi
+    # uniform: the sample fills the interval (2000 draws: the gaps at the ends are tiny)
+    assert q.min() - lo < 0.01 * beta and hi - q.max() < 0.01 * beta
+    assert abs(q.mean() - 0.5) < 0.03 * beta

@@ -182,7 +182,14 @@ def fit_power_law(
         tau_bounds: where ``tau`` is looked for.
         seed: seed of the bootstrap's ``numpy.random.Generator``.
     """
-    x = np.asarray(sizes, dtype=np.int64)
+    raw = np.asarray(sizes)
+    if raw.dtype.kind == "f" and not (np.isfinite(raw).all() and (raw == np.round(raw)).all()):
+        raise ValueError("sizes must be whole numbers >= 1 (found a fraction, NaN or infinity)")
+    if raw.dtype.kind not in "iuf" and raw.size:
+        raise ValueError(f"sizes must be whole numbers >= 1, not {raw.dtype}")
+    if not 0 < ci_level < 1:
+        raise ValueError(f"ci_level={ci_level!r} is not allowed: ci_level must be in (0, 1)")
+    x = raw.astype(np.int64)
     if x.size == 0:
         raise ValueError("sizes is empty: cannot fit a power law")
     if (x < 1).any():

@@ -11,10 +11,12 @@ import itertools
 import numpy as np
 from numpy.typing import NDArray
 
+from granular_crack.crack.base import CrackRule
 from granular_crack.engine.state import RENORMALISE_BELOW, RENORMALISE_BY, PileState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
 from granular_crack.lattice.base import LatticeGraph
+from granular_crack.loading.base import LoadingProtocol
 
 
 class LevelPlan:
@@ -61,11 +63,11 @@ class LevelPlan:
         return stress
 
 
-def run(  # type: ignore[no-untyped-def]
+def run(
     state: PileState,
     stream: VariateStream,
-    crack,
-    loading,
+    crack: CrackRule,
+    loading: LoadingProtocol,
     limits: Limits,
     *,
     start: int = 0,

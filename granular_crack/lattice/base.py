@@ -14,6 +14,7 @@ from abc import ABC, abstractmethod
 from typing import ClassVar
 
 import attrs
+import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
@@ -162,10 +163,8 @@ class Lattice(Configurable, ABC):
     def graph(self) -> LatticeGraph:
         """Return the lattice as flat arrays (see :class:`LatticeGraph`)."""
 
-    def to_networkx(self):  # type: ignore[no-untyped-def]
+    def to_networkx(self) -> nx.DiGraph:
         """The lattice as a ``networkx.DiGraph`` (parent -> child edges, with ``column``)."""
-        import networkx as nx
-
         g = self.graph()
         dg = nx.DiGraph()
         dg.add_nodes_from((int(i), {"column": int(c)}) for i, c in enumerate(g.column))
