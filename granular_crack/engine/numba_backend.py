@@ -106,7 +106,9 @@ def run(
             value: finite force steps of relative size ``force_step`` (the
             first avalanche is extremal; later ones start when the piston,
             raised in steps of ``1 + force_step``, first puts a grain at
-            threshold), which merges avalanches.
+            threshold), which merges avalanches. A resumed run (``start``)
+            starts its steps afresh, and one with ``tolerance > 0`` starts
+            from the exact field: neither resumes bit for bit.
         kernel: ``"incremental"`` (default) or ``"full"``.
         rows: use the row kernel when the lattice is the rotated square one
             (False forces the generic graph kernel; both give the same run).
