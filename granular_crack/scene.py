@@ -76,7 +76,7 @@ class Scene:
             update drop changes of the stress up to ``tolerance`` times the
             threshold, so updates stop earlier below a crack. The field then
             drifts from the exact one (see ``docs/tradeoffs.md``); the
-            ``reference`` backend ignores it.
+            ``reference`` backend refuses a scene that sets it.
         recompute_every: ``numba`` backend: recompute the whole field at the
             end of the first avalanche after every this many sweeps (an
             integer >= 1, or None for never), which bounds the drift of
@@ -87,12 +87,13 @@ class Scene:
             in single precision, which halves the memory traffic and lets
             rounding stop updates sooner; row totals are then conserved to
             about 1e-7 instead of 1e-15 (see ``docs/tradeoffs.md``). The
-            ``reference`` backend ignores it.
+            ``reference`` backend refuses a scene that sets it.
         force_step: ``numba`` backend: 0 (default) is the exact extremal
             loading; a positive value in (0, 1] raises the piston in finite
             steps of that relative size (from the second avalanche on), so
             that it overshoots and several grains start an avalanche
-            together (avalanches merge). The ``reference`` backend ignores it.
+            together (avalanches merge). The ``reference`` backend refuses a
+            scene that sets it.
         lattice, transfer, q_distribution, crack, loading: component names,
             resolved through the plugin registry (``granular-crack plugins``
             lists them).

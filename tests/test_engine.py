@@ -212,3 +212,14 @@ def test_initial_q_lies_in_the_papers_interval(beta: float) -> None:
     # uniform: the sample fills the interval (2000 draws: the gaps at the ends are tiny)
     assert q.min() - lo < 0.01 * beta and hi - q.max() < 0.01 * beta
     assert abs(q.mean() - 0.5) < 0.03 * beta
+
+
+@pytest.mark.parametrize(
+    "option", [{"tolerance": 1e-6}, {"precision": "float32"}, {"force_step": 0.01}], ids=str
+)
+def test_the_reference_backend_refuses_numba_only_options(option: dict) -> None:
+    scene = gc.Scene(width=10, height=10, alpha=0.9, beta=0.3, max_avalanches=5, **option)
+    ((name, value),) = option.items()
+    with pytest.raises(ValueError, match=rf"{name}={value!r} is implemented by the numba backend only"):
+        gc.simulate(scene, backend="reference")
+    assert gc.simulate(scene).n_avalanches == 5

@@ -199,9 +199,11 @@ def test_resume_is_exact_with_the_scene_options(tmp_path: Path, options: dict) -
     assert_same_run(run.result(), gc.simulate(scene))
 
 
-def test_approximate_runs_refuse_checkpoints(tmp_path: Path) -> None:
-    scene = gc.Scene(width=20, height=20, alpha=0.9, beta=0.3, tolerance=1e-3)
-    with pytest.raises(CheckpointError, match=r"tolerance=0.001: checkpoints resume bit for bit only"):
+@pytest.mark.parametrize("option", [{"tolerance": 1e-3}, {"force_step": 0.01}], ids=str)
+def test_approximate_or_stepped_runs_refuse_checkpoints(tmp_path: Path, option: dict) -> None:
+    scene = gc.Scene(width=20, height=20, alpha=0.9, beta=0.3, **option)
+    ((name, value),) = option.items()
+    with pytest.raises(CheckpointError, match=rf"{name}={value!r}: checkpoints resume bit for bit only"):
         run_with_checkpoints(scene, tmp_path / "c.ckpt", every_avalanches=10)
     assert not (tmp_path / "c.ckpt").exists()
 

@@ -70,6 +70,19 @@ def choose_backend(
                 stacklevel=3,
             )
             backend = "reference"
+    if backend == "reference":
+        # Refuse rather than silently run another model than the scene asks for.
+        numba_only = {
+            "tolerance": (scene.tolerance, 0.0),
+            "precision": (scene.precision, "float64"),
+            "force_step": (scene.force_step, 0.0),
+        }
+        for name, (value, exact) in numba_only.items():
+            if value != exact:
+                raise ValueError(
+                    f"{name}={value!r} is implemented by the numba backend only, and this scene runs "
+                    f"on backend='reference'; use {name}={exact!r} there"
+                )
     options: dict[str, Any] = {}
     if backend == "numba":
         options = {

@@ -193,13 +193,15 @@ def run_with_checkpoints(
         raise ValueError(f"every_avalanches={every_avalanches!r} is not allowed: it must be >= 1")
     if every_seconds is not None and not every_seconds > 0:
         raise ValueError(f"every_seconds={every_seconds!r} is not allowed: it must be > 0")
-    if scene.tolerance > 0:
-        # A resumed run recomputes its field exactly, which an approximate run
-        # never does: it would go on from another state than the killed run.
-        raise CheckpointError(
-            f"tolerance={scene.tolerance!r}: checkpoints resume bit for bit only for exact runs "
-            "(tolerance = 0); run without checkpoints or with tolerance = 0"
-        )
+    # A resumed run recomputes its field exactly and starts with an extremal
+    # loading step: an approximate or force-stepped run would go on from
+    # another state than the killed one.
+    for name, value in (("tolerance", scene.tolerance), ("force_step", scene.force_step)):
+        if value > 0:
+            raise CheckpointError(
+                f"{name}={value!r}: checkpoints resume bit for bit only with {name} = 0; "
+                f"run without checkpoints or with {name} = 0"
+            )
     path = Path(checkpoint)
     run = Checkpointed.restore(path, scene, backend) if path.exists() else Checkpointed(scene, backend)
     step = every_avalanches if every_avalanches is not None else chunk
