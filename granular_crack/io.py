@@ -12,6 +12,8 @@ attributes only, nothing pickled):
   ``trigger`` (int64); avalanche ``t`` is row ``t - 1``;
 - dataset ``crack_time``: int64, the lattice shape (``(H, W)``), the
   avalanche that cracked each grain, 0 if intact.
+- group ``snapshots`` (only with ``Scene.snapshot_every``): ``avalanche``
+  (int64, ``(K,)``) and ``stress`` (float64, ``(K, *lattice shape)``);
 - group ``records`` (only when recorders were asked for): ``records/<name>``
   per recorder, arrays as datasets, numbers and strings as attributes.
 
@@ -32,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from granular_crack._version import __version__
-from granular_crack.result import Result
+from granular_crack.result import Result, Snapshots
 from granular_crack.scenefile import scene_from_toml, scene_to_toml
 
 FORMAT = "granular-crack-run"
@@ -111,6 +113,12 @@ def save(
         h5.create_dataset(
             "crack_time", data=np.asarray(result.crack_time, dtype=np.int64), compression=compression
         )
+        if result.snapshots is not None:
+            snaps = h5.create_group("snapshots")
+            snaps.create_dataset("avalanche", data=np.asarray(result.snapshots.avalanche, dtype=np.int64))
+            snaps.create_dataset(
+                "stress", data=np.asarray(result.snapshots.stress, dtype=np.float64), compression=compression
+            )
         if records:
             _write_records(h5.create_group("records"), records, compression)
     return path
@@ -200,6 +208,12 @@ def load(path: str | Path) -> Result:
             stop_reason = _text(h5.attrs["stop_reason"])
             wall_time = float(h5.attrs["wall_time"])
             made_by = _text(h5.attrs["version"])
+            snapshots = None
+            if "snapshots" in h5:
+                snapshots = Snapshots(
+                    avalanche=np.asarray(h5["snapshots/avalanche"][()], dtype=np.int64),
+                    stress=np.asarray(h5["snapshots/stress"][()], dtype=np.float64),
+                )
             n = int(h5.attrs["n_avalanches"])
         except (KeyError, OSError, TypeError) as exc:
             raise ValueError(f"{path}: damaged run file: {exc!r}") from None
@@ -221,4 +235,5 @@ def load(path: str | Path) -> Result:
         sweeps=columns["sweeps"],
         cracked_fraction=columns["cracked_fraction"],
         trigger=columns["trigger"],
+        snapshots=snapshots,
     )

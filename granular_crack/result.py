@@ -15,6 +15,20 @@ if TYPE_CHECKING:
 
 
 @attrs.frozen(eq=False)
+class Snapshots:
+    """Stress fields kept during a run (``Scene.snapshot_every``).
+
+    Attributes:
+        avalanche: ``ndarray(int64, (K,))``, the avalanche after which each was taken.
+        stress: ``ndarray(float64, (K, *lattice shape))``, the true stress
+            (units of the threshold) of every grain, cracked ones included.
+    """
+
+    avalanche: NDArray[np.int64]
+    stress: NDArray[np.float64]
+
+
+@attrs.frozen(eq=False)
 class Result:
     """What a run produced. Avalanches are numbered from 1; index ``t-1`` is avalanche ``t``.
 
@@ -32,6 +46,7 @@ class Result:
         stop_reason: ``all_cracked``, ``max_cracked_fraction``, ``max_avalanches`` or ``no_load``.
         wall_time: seconds the run took (set-up and compilation included).
         version: package version that produced it.
+        snapshots: stress fields kept during the run (``Scene.snapshot_every``), or None.
     """
 
     scene: Scene
@@ -46,10 +61,17 @@ class Result:
     stop_reason: str
     wall_time: float
     version: str
+    snapshots: Snapshots | None = None
 
     @classmethod
     def from_trace(
-        cls, scene: Scene, backend: str, trace: Trace, crack_time: NDArray[np.int64], wall_time: float
+        cls,
+        scene: Scene,
+        backend: str,
+        trace: Trace,
+        crack_time: NDArray[np.int64],
+        wall_time: float,
+        snapshots: Snapshots | None = None,
     ) -> Result:
         """A result from a backend's finished trace and the pile's crack times (lattice shape)."""
         from granular_crack._version import __version__
@@ -67,6 +89,7 @@ class Result:
             stop_reason=trace.stop_reason,
             wall_time=wall_time,
             version=__version__,
+            snapshots=snapshots,
         )
 
     @property

@@ -94,6 +94,11 @@ class Scene:
             that it overshoots and several grains start an avalanche
             together (avalanches merge). The ``reference`` backend refuses a
             scene that sets it.
+        snapshot_every: keep a snapshot of the stress field (true units,
+            lattice shape) after every this many avalanches, and after the
+            last, in ``Result.snapshots``; None (default) keeps none. Each
+            costs ``8 N`` bytes. Exact runs only (``tolerance`` and
+            ``force_step`` 0): the run is the same with or without them.
         lattice, transfer, q_distribution, crack, loading: component names,
             resolved through the plugin registry (``granular-crack plugins``
             lists them).
@@ -140,6 +145,9 @@ class Scene:
     precision: str = attrs.field(default="float64", validator=one_of("precision", ("float64", "float32")))
     force_step: float = attrs.field(
         converter=as_float, default=0.0, validator=in_interval("force_step", 0.0, 1.0)
+    )
+    snapshot_every: int | None = attrs.field(
+        converter=as_int, default=None, validator=optional_at_least("snapshot_every", 1)
     )
     lattice: str = "rotated-square"
     transfer: str = "q-model"

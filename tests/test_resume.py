@@ -203,7 +203,7 @@ def test_resume_is_exact_with_the_scene_options(tmp_path: Path, options: dict) -
 def test_approximate_or_stepped_runs_refuse_checkpoints(tmp_path: Path, option: dict) -> None:
     scene = gc.Scene(width=20, height=20, alpha=0.9, beta=0.3, **option)
     ((name, value),) = option.items()
-    with pytest.raises(CheckpointError, match=rf"{name}={value!r}: checkpoints resume bit for bit only"):
+    with pytest.raises(CheckpointError, match=rf"{name}={value!r} \(it must be 0\): checkpoints resume bit"):
         run_with_checkpoints(scene, tmp_path / "c.ckpt", every_avalanches=10)
     assert not (tmp_path / "c.ckpt").exists()
 
@@ -255,3 +255,9 @@ def test_inconsistent_columns_or_crack_map_are_damage(tmp_path: Path) -> None:
     garbage.write_bytes(b"not hdf5" * 20)
     with pytest.raises(ValueError, match=f"{garbage}: unreadable run file"):
         load_records(garbage)
+
+
+def test_snapshots_and_checkpoints_do_not_mix_yet(tmp_path: Path) -> None:
+    scene = gc.Scene(width=20, height=20, alpha=0.9, beta=0.3, snapshot_every=5)
+    with pytest.raises(CheckpointError, match="snapshot_every=5: snapshots are not kept in checkpoints yet"):
+        run_with_checkpoints(scene, tmp_path / "c.ckpt", every_avalanches=10)

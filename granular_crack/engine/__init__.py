@@ -149,6 +149,8 @@ def simulate(
         registry: where component names are looked up (default: the
             process-wide :func:`granular_crack.registry.get_registry`).
     """
+    if scene.snapshot_every is not None:
+        return _simulate_with_snapshots(scene, backend, progress)
     start = time.perf_counter()
     components = build(scene, registry)
     backend, run, options = choose_backend(scene, components, backend)
@@ -166,6 +168,30 @@ def simulate(
     return Result.from_trace(
         scene, backend, trace, state.crack_time.reshape(state.graph.shape), time.perf_counter() - start
     )
+
+
+def _simulate_with_snapshots(scene: Scene, backend: str | None, progress: ProgressCallback | None) -> Result:
+    """``simulate`` in chunks of ``scene.snapshot_every`` avalanches, a snapshot after each."""
+    from granular_crack.engine.checkpoint import Checkpointed, not_chunkable
+
+    why = not_chunkable(scene)
+    if why:
+        raise ValueError(f"snapshot_every={scene.snapshot_every!r} needs an exact run: {why}")
+    every = int(scene.snapshot_every)  # type: ignore[arg-type]
+    run = Checkpointed(scene, backend)
+    with watch(
+        run.state.crack_time,
+        run.state.cracked,
+        progress,
+        max_avalanches=scene.max_avalanches,
+        max_cracked_fraction=scene.max_cracked_fraction,
+    ) as finish:
+        while not run.done:
+            run.advance(every)
+            if run.t and (not run.snapshots or run.snapshots[-1][0] != run.t):
+                run.snapshot()
+        finish(run.t, float(run.trace.cracked_fraction[run.t - 1]) if run.t else 0.0)
+    return run.result()
 
 
 def stress_field(scene: Scene, *, registry: Registry | None = None) -> NDArray[np.float64]:

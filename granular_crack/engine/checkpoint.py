@@ -21,17 +21,31 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from granular_crack._version import __version__
 from granular_crack.components import Components, build
 from granular_crack.engine.trace import Limits, Trace
-from granular_crack.result import Result
+from granular_crack.result import Result, Snapshots
 from granular_crack.scene import Scene
 
 FORMAT = "granular-crack-checkpoint"
 FORMAT_VERSION = 1
 _STATE = ("f", "share", "thresholds", "cracked", "crack_time")
 _TRACE = ("force", "force_after", "sizes", "sweeps", "cracked_fraction", "trigger")
+
+
+def not_chunkable(scene: Scene) -> str:
+    """Why a run of ``scene`` in chunks would differ from one in a single call, or ``""``.
+
+    Every kernel call starts from an exactly recomputed field and an extremal
+    loading step, which an approximate (``tolerance``) or force-stepped run
+    never does mid-run.
+    """
+    for name, value in (("tolerance", scene.tolerance), ("force_step", scene.force_step)):
+        if value > 0:
+            return f"{name}={value!r} (it must be 0)"
+    return ""
 
 
 class CheckpointError(ValueError):
@@ -58,10 +72,20 @@ class Checkpointed:
         self.t = 0
         self.stop_reason = ""
         self.elapsed = 0.0
+        self.snapshots: list[tuple[int, NDArray[np.float64]]] = []
 
     @property
     def done(self) -> bool:
+        """True once the run's stop rule has fired."""
         return bool(self.stop_reason)
+
+    def snapshot(self) -> None:
+        """Keep the true stress field now (after avalanche ``t``) for ``Result.snapshots``."""
+        mean_f = float(self.state.f.mean())
+        # The true scale after the last avalanche, robust to a renormalised f.
+        scale = float(self.trace.force_after[self.t - 1]) / mean_f if self.t and mean_f > 0 else 0.0
+        stress = scale * self.state.stress.astype(np.float64)
+        self.snapshots.append((self.t, stress.reshape(self.state.graph.shape)))
 
     def advance(self, avalanches: int) -> None:
         """Run at most ``avalanches`` more avalanches (or to the stop rule)."""
@@ -85,7 +109,13 @@ class Checkpointed:
         """The finished run as a :class:`~granular_crack.result.Result`."""
         trace = self.trace.finish(self.t, self.stop_reason)
         crack_time = self.state.crack_time.reshape(self.state.graph.shape)
-        return Result.from_trace(self.scene, self.backend, trace, crack_time, self.elapsed)
+        snapshots = None
+        if self.snapshots:
+            snapshots = Snapshots(
+                avalanche=np.array([t for t, _ in self.snapshots], dtype=np.int64),
+                stress=np.stack([w for _, w in self.snapshots]),
+            )
+        return Result.from_trace(self.scene, self.backend, trace, crack_time, self.elapsed, snapshots)
 
     # --- saving and restoring ---------------------------------------------------
 
@@ -193,15 +223,14 @@ def run_with_checkpoints(
         raise ValueError(f"every_avalanches={every_avalanches!r} is not allowed: it must be >= 1")
     if every_seconds is not None and not every_seconds > 0:
         raise ValueError(f"every_seconds={every_seconds!r} is not allowed: it must be > 0")
-    # A resumed run recomputes its field exactly and starts with an extremal
-    # loading step: an approximate or force-stepped run would go on from
-    # another state than the killed one.
-    for name, value in (("tolerance", scene.tolerance), ("force_step", scene.force_step)):
-        if value > 0:
-            raise CheckpointError(
-                f"{name}={value!r}: checkpoints resume bit for bit only with {name} = 0; "
-                f"run without checkpoints or with {name} = 0"
-            )
+    why = not_chunkable(scene)
+    if why:
+        raise CheckpointError(f"{why}: checkpoints resume bit for bit only for exact runs")
+    if scene.snapshot_every is not None:
+        raise CheckpointError(
+            f"snapshot_every={scene.snapshot_every!r}: snapshots are not kept in checkpoints yet; "
+            "run without checkpoints or without snapshots"
+        )
     path = Path(checkpoint)
     run = Checkpointed.restore(path, scene, backend) if path.exists() else Checkpointed(scene, backend)
     step = every_avalanches if every_avalanches is not None else chunk
