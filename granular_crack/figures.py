@@ -219,6 +219,8 @@ def plot_run(result: Result, path: str | Path | None = None, *, dpi: int = 110) 
     is_grid = np.ndim(result.crack_time) == 2
     if is_grid:
         morphology_figure(result, fig.add_subplot(grid[0, 0]))
+    elif np.size(result.crack_time) == 0:
+        _note(fig.add_subplot(grid[0, 0]), "no crack map: the scene set crack_map = false")
     else:
         _note(fig.add_subplot(grid[0, 0]), f"crack map of shape {np.shape(result.crack_time)}: not a grid")
     try:

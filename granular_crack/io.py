@@ -220,7 +220,9 @@ def load(path: str | Path) -> Result:
     lengths = {name: len(col) for name, col in columns.items()}
     if set(lengths.values()) != {n} and lengths:
         raise ValueError(f"{path}: damaged run file: n_avalanches={n} but the columns have lengths {lengths}")
-    if np.count_nonzero(crack_time) != columns["sizes"].sum() or (n and crack_time.max() > n):
+    if not crack_time.size and not scene.crack_map:
+        pass  # the scene kept no crack map
+    elif np.count_nonzero(crack_time) != columns["sizes"].sum() or (n and crack_time.max() > n):
         raise ValueError(f"{path}: damaged run file: the crack map does not match the avalanche sizes")
     return Result(
         scene=scene,

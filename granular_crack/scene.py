@@ -8,10 +8,12 @@ import attrs
 
 from granular_crack.parameters import Params, params_validator, to_params
 from granular_crack.validation import (
+    as_bool,
     as_float,
     as_int,
     at_least,
     in_interval,
+    is_bool,
     one_of,
     optional_at_least,
     positive_finite,
@@ -94,6 +96,10 @@ class Scene:
             that it overshoots and several grains start an avalanche
             together (avalanches merge). The ``reference`` backend refuses a
             scene that sets it.
+        crack_map: keep the crack map ``Result.crack_time`` (default True).
+            False: the run neither writes nor stores it (``crack_time`` is
+            then an empty array), for scenes that need only the avalanche
+            table, e.g. the force trace; 8 bytes per grain saved.
         snapshot_every: keep a snapshot of the stress field (true units,
             lattice shape) after every this many avalanches, and after the
             last, in ``Result.snapshots``; None (default) keeps none. Each
@@ -149,6 +155,7 @@ class Scene:
     snapshot_every: int | None = attrs.field(
         converter=as_int, default=None, validator=optional_at_least("snapshot_every", 1)
     )
+    crack_map: bool = attrs.field(default=True, converter=as_bool, validator=is_bool("crack_map"))
     lattice: str = "rotated-square"
     transfer: str = "q-model"
     q_distribution: str = "uniform"

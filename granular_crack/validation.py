@@ -19,6 +19,11 @@ def as_int(value: Any) -> Any:
     return value
 
 
+def as_bool(value: Any) -> Any:
+    """A NumPy bool as a Python bool; anything else unchanged, for the validator."""
+    return bool(value) if isinstance(value, np.bool_) else value
+
+
 def as_float(value: Any) -> Any:
     """A real number (NumPy scalars included) as a Python float; anything else unchanged."""
     if isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_):
@@ -89,6 +94,16 @@ def positive_finite(name: str) -> Validator:
     def check(_inst: Any, _attr: Any, value: Any) -> None:
         if not (_is_real(value) and math.isfinite(value) and value > 0):
             raise ValueError(f"{name}={value!r} is not allowed: {name} must be a finite number > 0")
+
+    return check
+
+
+def is_bool(name: str) -> Validator:
+    """``True`` or ``False`` (not 0 or 1)."""
+
+    def check(_inst: Any, _attr: Any, value: Any) -> None:
+        if not isinstance(value, bool | np.bool_):
+            raise ValueError(f"{name}={value!r} is not allowed: {name} must be true or false")
 
     return check
 

@@ -223,3 +223,20 @@ def test_the_reference_backend_refuses_numba_only_options(option: dict) -> None:
     with pytest.raises(ValueError, match=rf"{name}={value!r} is implemented by the numba backend only"):
         gc.simulate(scene, backend="reference")
     assert gc.simulate(scene).n_avalanches == 5
+
+
+@pytest.mark.parametrize("backend", ["numba", "reference"])
+def test_a_scene_without_a_crack_map_runs_the_same_and_stores_none(backend: str, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from granular_crack.io import load, save
+
+    scene = gc.Scene(width=30, height=20, alpha=0.9, beta=0.3, seed=2, max_avalanches=120, backend=backend)
+    full = gc.simulate(scene)
+    light = gc.simulate(attrs.evolve(scene, crack_map=False))
+    assert light.crack_time.size == 0 and full.crack_time.shape == (20, 30)
+    for name in ("force", "force_after", "sizes", "sweeps", "cracked_fraction", "trigger"):
+        np.testing.assert_array_equal(getattr(light, name), getattr(full, name), err_msg=name)
+    back = load(save(light, tmp_path / "light.h5"))
+    assert back.crack_time.size == 0 and not back.scene.crack_map
+    np.testing.assert_array_equal(back.force, full.force)
+    with pytest.raises(ValueError, match="crack_map=1 is not allowed: crack_map must be true or false"):
+        attrs.evolve(scene, crack_map=1)

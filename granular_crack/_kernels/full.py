@@ -125,6 +125,7 @@ def run(
     caller refills ``variates``, resets ``state_i[I_POS]`` and calls again.
     """
     n = stress.shape[0]
+    keep_map = crack_time.shape[0] > 0
     limit_factor = 1.0 - tie_tol
     while True:
         if state_i[I_PHASE] == PH_LOAD:
@@ -195,7 +196,8 @@ def run(
         for c in range(m):
             g = candidates[c]
             cracked[g] = True
-            crack_time[g] = t
+            if keep_map:  # an empty crack_time: the scene keeps no crack map
+                crack_time[g] = t
         for c in range(m):
             g = candidates[c]
             f[column[g]] *= alpha

@@ -525,6 +525,7 @@ def run(
     overshooting it, so that several grains start the avalanche together.
     """
     n = stress.shape[0]
+    keep_map = crack_time.shape[0] > 0
     n_sup = smax.shape[0]
     limit_factor = 1.0 - tie_tol
     # Uniform power-of-two thresholds (inv > 0): the same limit for every grain, bit for bit.
@@ -645,7 +646,8 @@ def run(
         for c in range(m):
             g = candidates[c]
             cracked[g] = True
-            crack_time[g] = t
+            if keep_map:  # an empty crack_time: the scene keeps no crack map
+                crack_time[g] = t
             blk = g >> BLOCK_SHIFT
             if not bstale[blk]:
                 bstale[blk] = 1

@@ -140,6 +140,8 @@ def morphology(result: Result, lattice: Lattice | None = None) -> dict[str, Any]
     ``lattice`` defaults to the one the run's scene names (so a plugin
     lattice's own contacts are used), built through the registry.
     """
+    if np.size(result.crack_time) == 0:
+        raise ValueError("the run kept no crack map (its scene set crack_map = false): no morphology")
     if lattice is None:
         from granular_crack.components import build
 

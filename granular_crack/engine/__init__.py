@@ -119,7 +119,7 @@ def initial_state(scene: Scene, components: Components) -> tuple[PileState, Vari
         share=share,
         thresholds=thresholds,
         cracked=np.zeros(graph.n_grains, dtype=np.bool_),
-        crack_time=np.zeros(graph.n_grains, dtype=np.int64),
+        crack_time=np.zeros(graph.n_grains if scene.crack_map else 0, dtype=np.int64),
         stress=np.zeros(graph.n_grains, dtype=np.float64),
     )
     return state, VariateStream(components.transfer, rng)
@@ -165,9 +165,7 @@ def simulate(
     ) as finish:
         trace = run(state, stream, components.crack, components.loading, limits, **options)
         finish(trace.force.shape[0], float(trace.cracked_fraction[-1]) if trace.force.shape[0] else 0.0)
-    return Result.from_trace(
-        scene, backend, trace, state.crack_time.reshape(state.graph.shape), time.perf_counter() - start
-    )
+    return Result.from_trace(scene, backend, trace, state.crack_map(), time.perf_counter() - start)
 
 
 def _simulate_with_snapshots(scene: Scene, backend: str | None, progress: ProgressCallback | None) -> Result:

@@ -108,7 +108,7 @@ class Checkpointed:
     def result(self) -> Result:
         """The finished run as a :class:`~granular_crack.result.Result`."""
         trace = self.trace.finish(self.t, self.stop_reason)
-        crack_time = self.state.crack_time.reshape(self.state.graph.shape)
+        crack_time = self.state.crack_map()
         snapshots = None
         if self.snapshots:
             snapshots = Snapshots(

@@ -99,7 +99,8 @@ def run(
         while at.any():
             grains = np.flatnonzero(at)
             state.cracked[grains] = True
-            state.crack_time[grains] = t
+            if state.crack_time.size:  # empty: the scene keeps no crack map
+                state.crack_time[grains] = t
             crack.crack(state, grains, stream)
             size += len(grains)
             sweeps += 1

@@ -44,3 +44,7 @@ class PileState:
     crack_time: NDArray[np.int64]
     stress: NDArray[np.float64]
     scale: float = 1.0
+
+    def crack_map(self) -> NDArray[np.int64]:
+        """``crack_time`` in the lattice's shape, or empty where the scene keeps no crack map."""
+        return self.crack_time.reshape(self.graph.shape) if self.crack_time.size else self.crack_time
