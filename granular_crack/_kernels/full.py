@@ -39,6 +39,18 @@ def propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress):
             stress[g] = total
 
 
+@njit(cache=True, nogil=True, inline="always")
+def stop_code(n_cracked, n, t, max_fraction, max_avalanches):
+    """The stop rule before avalanche ``t + 1``: an index of trace.STOP_REASONS, or -1 to go on."""
+    if n_cracked == n:
+        return 0
+    if n_cracked / n >= max_fraction:
+        return 1
+    if t >= max_avalanches:
+        return 2
+    return -1
+
+
 @njit(cache=True, nogil=True)
 def column_mean(f):
     total = 0.0
@@ -130,13 +142,9 @@ def run(
     while True:
         if state_i[I_PHASE] == PH_LOAD:
             t = state_i[I_T]
-            n_cracked = state_i[I_CRACKED]
-            if n_cracked == n:
-                return 0
-            if n_cracked / n >= max_fraction:
-                return 1
-            if t >= max_avalanches:
-                return 2
+            code = stop_code(state_i[I_CRACKED], n, t, max_fraction, max_avalanches)
+            if code >= 0:
+                return code
             peak = 0.0
             trigger = -1
             for g in range(n):

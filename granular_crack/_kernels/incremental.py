@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from granular_crack._kernels.full import column_mean, propagate, reroute
+from granular_crack._kernels.full import column_mean, propagate, reroute, stop_code
 
 # Kernel return codes: 0..3 index trace.STOP_REASONS.
 NEED_VARIATES = -1  # refill the variate buffer (state_i[I_NEED] of them) and call again
@@ -533,13 +533,9 @@ def run(
     while True:
         if state_i[I_PHASE] == PH_LOAD:
             t = state_i[I_T]
-            n_cracked = state_i[I_CRACKED]
-            if n_cracked == n:
-                return 0
-            if n_cracked / n >= max_fraction:
-                return 1
-            if t >= max_avalanches:
-                return 2
+            code = stop_code(state_i[I_CRACKED], n, t, max_fraction, max_avalanches)
+            if code >= 0:
+                return code
             refresh_blocks(
                 stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv
             )
