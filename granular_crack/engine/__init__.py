@@ -150,7 +150,7 @@ def simulate(
             process-wide :func:`granular_crack.registry.get_registry`).
     """
     if scene.snapshot_every is not None:
-        return _simulate_with_snapshots(scene, backend, progress)
+        return _simulate_with_snapshots(scene, backend, progress, registry)
     start = time.perf_counter()
     components = build(scene, registry)
     backend, run, options = choose_backend(scene, components, backend)
@@ -168,7 +168,9 @@ def simulate(
     return Result.from_trace(scene, backend, trace, state.crack_map(), time.perf_counter() - start)
 
 
-def _simulate_with_snapshots(scene: Scene, backend: str | None, progress: ProgressCallback | None) -> Result:
+def _simulate_with_snapshots(
+    scene: Scene, backend: str | None, progress: ProgressCallback | None, registry: Registry | None
+) -> Result:
     """``simulate`` in chunks of ``scene.snapshot_every`` avalanches, a snapshot after each."""
     from granular_crack.engine.checkpoint import Checkpointed, not_chunkable
 
@@ -176,7 +178,7 @@ def _simulate_with_snapshots(scene: Scene, backend: str | None, progress: Progre
     if why:
         raise ValueError(f"snapshot_every={scene.snapshot_every!r} needs an exact run: {why}")
     every = int(scene.snapshot_every)  # type: ignore[arg-type]
-    run = Checkpointed(scene, backend)
+    run = Checkpointed(scene, backend, registry=registry)
     with watch(
         run.state.crack_time,
         run.state.cracked,

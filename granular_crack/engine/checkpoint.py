@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from granular_crack._version import __version__
 from granular_crack.components import Components, build
 from granular_crack.engine.trace import Limits, Trace
+from granular_crack.registry import Registry
 from granular_crack.result import Result, Snapshots
 from granular_crack.scene import Scene
 
@@ -57,14 +58,16 @@ class Checkpointed:
 
     Args:
         scene: what to run.
-        backend: ``"numba"`` or ``"reference"``; must be able to run the scene's components.
+        backend: overrides ``scene.backend``; chosen as :func:`simulate` does
+            (a component without a compiled path falls back to ``"reference"``).
+        registry: where component names are looked up (default: the process-wide one).
     """
 
-    def __init__(self, scene: Scene, backend: str | None = None) -> None:
+    def __init__(self, scene: Scene, backend: str | None = None, *, registry: Registry | None = None) -> None:
         from granular_crack.engine import choose_backend, initial_state
 
         self.scene = scene
-        self.components: Components = build(scene)
+        self.components: Components = build(scene, registry)
         self.backend, self._run, self._options = choose_backend(scene, self.components, backend)
         self.state, self.stream = initial_state(scene, self.components)
         self.limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
