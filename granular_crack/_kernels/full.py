@@ -20,8 +20,8 @@ N_STATE_I = 8
 # Phases: between avalanches, first sweep pending (trigger included), later sweep pending.
 PH_LOAD, PH_FIRST, PH_SWEEP = 0, 1, 2
 
-RENORMALISE_BY = 2.0**256
-RENORMALISE_BELOW = 2.0**-256
+# f is renormalised by an exact power of two (see engine/state.py, the one definition).
+from granular_crack.engine.state import RENORMALISE_BELOW, RENORMALISE_BY  # noqa: E402
 
 
 @njit(cache=True, nogil=True)
@@ -49,6 +49,23 @@ def stop_code(n_cracked, n, t, max_fraction, max_avalanches):
     if t >= max_avalanches:
         return 2
     return -1
+
+
+@njit(cache=True, nogil=True)
+def close_avalanche(t, scale, f, n, state_i, out_sizes, out_sweeps, out_nu, out_force_after):
+    """Record the end of avalanche ``t``, set the phase to loading; return the largest ``f``.
+
+    Once per avalanche, so a call (not inlined) costs nothing that matters.
+    """
+    out_sizes[t - 1] = state_i[I_SIZE]
+    out_sweeps[t - 1] = state_i[I_SWEEPS]
+    out_nu[t - 1] = state_i[I_CRACKED] / n
+    out_force_after[t - 1] = scale * column_mean(f)
+    state_i[I_PHASE] = PH_LOAD
+    peak_f = 0.0
+    for k in range(f.shape[0]):
+        peak_f = max(peak_f, f[k])
+    return peak_f
 
 
 @njit(cache=True, nogil=True)
@@ -184,14 +201,7 @@ def run(
                     p = parent_idx[j]
                     need += child_ptr[p + 1] - child_ptr[p] - 1
         if m == 0:
-            out_sizes[t - 1] = state_i[I_SIZE]
-            out_sweeps[t - 1] = state_i[I_SWEEPS]
-            out_nu[t - 1] = state_i[I_CRACKED] / n
-            out_force_after[t - 1] = scale * column_mean(f)
-            state_i[I_PHASE] = PH_LOAD
-            peak_f = 0.0
-            for k in range(f.shape[0]):
-                peak_f = max(peak_f, f[k])
+            peak_f = close_avalanche(t, scale, f, n, state_i, out_sizes, out_sweeps, out_nu, out_force_after)
             if 0.0 < peak_f < RENORMALISE_BELOW:
                 for k in range(f.shape[0]):
                     f[k] *= RENORMALISE_BY

@@ -30,7 +30,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from granular_crack._kernels.full import column_mean, propagate, reroute, stop_code
+from granular_crack._kernels import full
+from granular_crack._kernels.full import (
+    RENORMALISE_BY,
+    close_avalanche,
+    column_mean,
+    propagate,
+    reroute,
+    stop_code,
+)
 
 # Kernel return codes: 0..3 index trace.STOP_REASONS.
 NEED_VARIATES = -1  # refill the variate buffer (state_i[I_NEED] of them) and call again
@@ -61,14 +69,16 @@ N_STATE_I = 16
 N_STATE_F = 3
 # Phases: between avalanches; candidates of the next sweep collected, not yet cracked.
 PH_LOAD, PH_APPLY = 0, 1
+# full.close_avalanche and full.stop_code read this layout through full's names.
+assert (I_T, I_PHASE, I_CRACKED, I_SIZE, I_SWEEPS, PH_LOAD) == (
+    full.I_T, full.I_PHASE, full.I_CRACKED, full.I_SIZE, full.I_SWEEPS, full.PH_LOAD,
+)  # fmt: skip
 
 BLOCK_SHIFT = 5
 SUPER_SHIFT = 6
 SEG_SHIFT = 6
 NO_GRAIN = np.iinfo(np.int64).max
 
-RENORMALISE_BY = 2.0**256
-RENORMALISE_BELOW = 2.0**-256
 # A float32 field underflows below ~1e-38: its piston is renormalised far sooner.
 RENORMALISE_BY_32 = 2.0**32
 RENORMALISE_BELOW_32 = 2.0**-32
@@ -604,14 +614,7 @@ def run(
         t = state_i[I_T]
         m = state_i[I_M]
         if m == 0:
-            out_sizes[t - 1] = state_i[I_SIZE]
-            out_sweeps[t - 1] = state_i[I_SWEEPS]
-            out_nu[t - 1] = state_i[I_CRACKED] / n
-            out_force_after[t - 1] = scale * column_mean(f)
-            state_i[I_PHASE] = PH_LOAD
-            peak_f = 0.0
-            for k in range(f.shape[0]):
-                peak_f = max(peak_f, f[k])
+            peak_f = close_avalanche(t, scale, f, n, state_i, out_sizes, out_sweeps, out_nu, out_force_after)
             full_now = recompute_every > 0 and state_i[I_ALL_SWEEPS] - state_i[I_LAST_FULL] >= recompute_every
             if 0.0 < peak_f < renorm_below:
                 factor = renorm_by

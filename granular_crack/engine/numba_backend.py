@@ -167,7 +167,7 @@ def run(
     renormalise = (
         (incremental.RENORMALISE_BELOW_32, incremental.RENORMALISE_BY_32)
         if dtype is np.float32
-        else (incremental.RENORMALISE_BELOW, incremental.RENORMALISE_BY)
+        else (full.RENORMALISE_BELOW, full.RENORMALISE_BY)
     )
     initial_field(g, state.f, share, stress)
     top_ptr, top_idx = top_grains(g)
