@@ -163,11 +163,22 @@ def build_blocks(stress, thresholds, cracked, bmax, smax, bstale, inv):
 
 
 @njit(cache=True, nogil=True)
-def refresh_blocks(stress, thresholds, cracked, bmax, smax, bstale, stale, n_stale, sstale, inv):
+def refresh_blocks(
+    stress, thresholds, cracked, bmax, smax, bstale, stale, n_stale, sstale, inv, stress_bits, peek, peek_bits
+):  # fmt: skip
     """Rescan the ``n_stale`` blocks listed in ``stale`` and their superblocks.
 
-    :func:`block_max` written out: an inlined helper taking arrays still costs
-    atomic refcount updates per call, here per block.
+    The same maxima as :func:`block_max`, written out for speed: an inlined
+    helper taking arrays still costs atomic refcount updates per call, here
+    per block; and a float max does not vectorise (numba's ``r if r > m
+    else m`` is a dependency chain of scalar compares, 4 cycles a grain).
+    With uniform thresholds (``inv > 0``) the max is taken over the bit
+    patterns instead: ``stress_bits`` is ``stress`` viewed as signed integers
+    of its width, whose order is that of non-negative floats, and integer
+    maxima vectorise. ``max(stress) * inv`` equals ``max(stress * inv)``
+    because rounding a product is monotone. ``peek`` (one element, the
+    field's dtype) and ``peek_bits`` (its integer view) turn the bits back
+    into a float.
     """
     n = stress.shape[0]
     for i in range(n_stale):
@@ -177,15 +188,18 @@ def refresh_blocks(stress, thresholds, cracked, bmax, smax, bstale, stale, n_sta
         m = 0.0
         if lo >= 0:
             if inv > 0.0:
+                mb = 0
                 for k in range(hi - lo):
-                    r = 0.0 if cracked[lo + k] else stress[lo + k] * inv
-                    m = r if r > m else m
+                    x = stress_bits[lo + k]
+                    r = 0 if cracked[lo + k] else x
+                    mb = r if r > mb else mb
+                peek_bits[0] = mb
+                m = peek[0] * inv
             else:
                 for k in range(hi - lo):
-                    if not cracked[lo + k]:
-                        r = stress[lo + k] / thresholds[lo + k]
-                        if r > m:
-                            m = r
+                    x = stress[lo + k] / thresholds[lo + k]  # loaded unconditionally: a select, no branch
+                    r = 0.0 if cracked[lo + k] else x
+                    m = r if r > m else m
         bmax[b] = m
         bstale[b] = 0
         sstale[b >> SUPER_SHIFT] = 1
@@ -379,8 +393,9 @@ def recompute_rows(
                 a, b = 0, end - width
             # New stress of cells a .. b-1 into tmp, as full.propagate computes it.
             # Written out here: an inlined helper taking arrays still costs atomic
-            # refcount updates per call. Offsets checked >= 0 and loops from 0 let
-            # LLVM drop numba's negative-index checks and vectorise.
+            # refcount updates per call. numba wraps negative indices, and where LLVM
+            # cannot prove an index >= 0 it vectorises with gathers and scatters, or
+            # not at all: offsets are checked >= 0 and loops run from 0.
             if i == 0:
                 if a >= 0:
                     for k in range(b - a):
@@ -390,13 +405,16 @@ def recompute_rows(
                 # Left-top parent (i-1, k-1+o), right-top (i-1, k+o); the wrap cells apart.
                 v_lo = max(a, 1 - o)
                 v_hi = min(b, width - o)
-                at = base + v_lo
                 up = prev + v_lo - 1 + o
-                if v_hi > v_lo and v_lo >= 0 and at >= 0 and up >= 0:
-                    for k in range(v_hi - v_lo):
-                        tmp[v_lo + k] = (0.0 + (one - q[up + k]) * stress[up + k]) + q[up + 1 + k] * stress[
-                            up + 1 + k
-                        ]
+                if v_hi > v_lo and v_lo >= 0 and up >= 0:
+                    # Unsigned indices: numba adds no wraparound, so LLVM emits plain
+                    # vector loads. (With signed ones it proved only one of up + k and
+                    # up + 1 + k non-negative and gathered the other: paper-500 took 1.6x as long.)
+                    t0 = np.uint64(v_lo)
+                    u0 = np.uint64(up)
+                    u1 = np.uint64(up + 1)
+                    for k in range(np.uint64(v_hi - v_lo)):
+                        tmp[t0 + k] = (0.0 + (one - q[u0 + k]) * stress[u0 + k]) + q[u1 + k] * stress[u1 + k]
                 if a < v_lo:  # k = 0 with o = 0: left-top is (i-1, L-1)
                     total = 0.0 + (one - q[prev + width - 1]) * stress[prev + width - 1]
                     tmp[0] = total + q[prev] * stress[prev]
@@ -433,6 +451,8 @@ def recompute_rows(
                         last = b - 1 - k
                         break
             at = base + first
+            if at < 0:  # never; tells LLVM the stores below need no negative-index wraparound
+                continue
             n_hit = 0
             if lim_u > 0.0:  # every threshold * limit_factor is lim_u: one stream less
                 for k in range(last + 1 - first):
@@ -507,7 +527,7 @@ def run(
     variates, state_i, state_f,
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
     candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
-    width, q, row_lo, row_n, tmp, inv, one, renorm_below, renorm_by,
+    width, q, row_lo, row_n, tmp, inv, one, renorm_below, renorm_by, stress_bits, peek, peek_bits,
 ):  # fmt: skip
     """Run avalanches (extremal loading, threshold crack rule) until a stop, a refill or a failed check.
 
@@ -520,7 +540,8 @@ def run(
     (grain ``i * width + k``): the row kernel :func:`recompute_rows` runs,
     with ``q`` kept equal to each grain's share to its left child;
     otherwise the generic :func:`recompute` with ``dirty``/``seg_lo``/``seg_hi``.
-    ``inv`` is as in :func:`block_max`.
+    ``inv`` is as in :func:`block_max`; ``stress_bits``, ``peek`` and
+    ``peek_bits`` as in :func:`refresh_blocks`.
     ``f`` is multiplied by ``renorm_by`` after an avalanche when its largest
     entry is below ``renorm_below`` (``RENORMALISE_*``, the same in every
     float64 backend).
@@ -547,8 +568,9 @@ def run(
             if code >= 0:
                 return code
             refresh_blocks(
-                stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv
-            )
+                stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv,
+                stress_bits, peek, peek_bits,
+            )  # fmt: skip
             state_i[I_RESCANNED] += state_i[I_NSTALE]
             state_i[I_NSTALE] = 0
             peak = 0.0

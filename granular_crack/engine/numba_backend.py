@@ -202,6 +202,9 @@ def run(
     state_i[incremental.I_T] = start
     state_i[incremental.I_CRACKED] = int(state.cracked.sum())
     state_f = np.zeros(incremental.N_STATE_F, dtype=np.float64)
+    # Integer views for the vectorised block maxima (see incremental.refresh_blocks).
+    bits = np.int32 if dtype is np.float32 else np.int64
+    peek = np.zeros(1, dtype=dtype)
     stream.ensure(1)
     while True:
         state_i[incremental.I_POS] = stream.pos
@@ -216,7 +219,7 @@ def run(
             trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
             trace.trigger,
             candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
-            width, q, row_lo, row_n, tmp, inv, one, *renormalise,
+            width, q, row_lo, row_n, tmp, inv, one, *renormalise, stress.view(bits), peek, peek.view(bits),
         )  # fmt: skip
         stream.pos = int(state_i[incremental.I_POS])
         if code == incremental.NEED_VARIATES:
