@@ -43,6 +43,7 @@ import tracemalloc
 from pathlib import Path
 from typing import Any
 
+import attrs
 import numpy as np
 
 from granular_crack.components import build
@@ -121,17 +122,29 @@ def traced_peak(scene: Scene, engine: str = "numba") -> int:
 
 
 def rss_peak(scene: Scene) -> float:
-    """Peak RSS (MB) of a fresh interpreter that runs ``scene`` once on the numba backend (warm cache)."""
+    """Peak RSS (MB) of a fresh interpreter that runs ``scene`` once on the numba backend (warm cache).
+
+    A tiny scene runs first in its own interpreter, through the same ``simulate``
+    call: it fills numba's disk cache for these signatures if an edit of the
+    kernels emptied it, so that the measured run loads the kernels instead of
+    compiling them (LLVM's compile-time memory is not the engine's).
+    """
     code = (
         "import resource, sys\n"
         "from granular_crack.scene import Scene\n"
         "from granular_crack.engine import simulate\n"
-        f"simulate(Scene(width={scene.width}, height={scene.height}, alpha={scene.alpha}, "
-        f"beta={scene.beta}, seed={scene.seed}, max_avalanches={scene.max_avalanches}))\n"
+        "simulate(Scene(width={width}, height={height}, alpha={alpha}, "
+        "beta={beta}, seed={seed}, max_avalanches={max_avalanches}))\n"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    return int(out.stdout.split()[-1]) / 1024.0
+    tiny = attrs.evolve(scene, width=20, height=20, max_avalanches=20)
+    out = ""
+    for run in (tiny, scene):
+        fields = {k: getattr(run, k) for k in ("width", "height", "alpha", "beta", "seed", "max_avalanches")}
+        out = subprocess.run(
+            [sys.executable, "-c", code.format(**fields)], capture_output=True, text=True, check=True
+        ).stdout
+    return int(out.split()[-1]) / 1024.0
 
 
 def compile_time() -> dict[str, float]:
