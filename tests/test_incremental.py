@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from granular_crack._kernels import incremental
 from granular_crack.components import build
 from granular_crack.engine import initial_state, numba_backend, reference, simulate
 from granular_crack.engine.trace import Limits
@@ -152,3 +155,49 @@ def test_splits_other_than_q_and_one_minus_q_use_the_generic_kernel() -> None:
         trace = engine(state, stream, components.crack, components.loading, limits)
         runs.append((trace, state.crack_time.copy(), state.stress.copy()))
     _assert_same(scene, runs[0], runs[1])
+
+
+_BLOCK_VALUES = st.one_of(
+    st.floats(min_value=0.0, max_value=1e300),
+    st.sampled_from([0.0, -0.0, 5e-324, 1.0, np.nextafter(1.0, 2.0), 1e-300, np.inf]),
+    st.floats(max_value=-1e-300, min_value=-1e300),  # never in a field; must lose to 0 all the same
+)
+
+
+@settings(max_examples=60)
+@given(
+    values=st.lists(_BLOCK_VALUES, min_size=1, max_size=200),
+    data=st.data(),
+    dtype=st.sampled_from([np.float64, np.float32]),
+    threshold=st.sampled_from([1.0, 0.25, 4.0, 0.7, None]),
+)
+def test_block_rescan_equals_a_plain_maximum(values, data, dtype, threshold) -> None:  # type: ignore[no-untyped-def]
+    """refresh_blocks (integer maxima over bit patterns, or the division path) against NumPy."""
+    with np.errstate(over="ignore"):
+        stress = np.array(values, dtype=dtype)
+    n = stress.shape[0]
+    cracked = np.array(data.draw(st.lists(st.booleans(), min_size=n, max_size=n)))
+    if threshold is None:  # thresholds that differ per grain: the division path
+        thresholds = np.array(data.draw(st.lists(st.floats(0.1, 10.0), min_size=n, max_size=n)))
+    else:
+        thresholds = np.full(n, threshold)
+    inv = incremental.uniform_inverse(thresholds)
+    nb, ns = incremental.n_blocks(n), incremental.n_supers(n)
+    bmax, smax = np.full(nb, -1.0), np.full(ns, -1.0)
+    bstale = np.ones(nb, dtype=np.uint8)
+    stale = np.arange(nb, dtype=np.int64)
+    bits = np.int32 if dtype is np.float32 else np.int64
+    peek = np.zeros(1, dtype=dtype)
+    incremental.refresh_blocks(
+        stress, thresholds, cracked, bmax, smax, bstale, stale, nb, np.zeros(ns, dtype=np.uint8), inv,
+        stress.view(bits), peek, peek.view(bits),
+    )  # fmt: skip
+    size = 1 << incremental.BLOCK_SHIFT
+    with np.errstate(over="ignore"):
+        ratio = np.where(cracked, 0.0, stress.astype(np.float64) / thresholds)
+    expected = [max(0.0, float(ratio[b * size : (b + 1) * size].max())) for b in range(nb)]
+    np.testing.assert_array_equal(bmax, expected)
+    assert not bstale.any()
+    for s in range(ns):
+        blocks = bmax[s << incremental.SUPER_SHIFT : (s + 1) << incremental.SUPER_SHIFT]
+        assert smax[s] == max(0.0, blocks.max())

@@ -174,9 +174,11 @@ def refresh_blocks(
     else m`` is a dependency chain of scalar compares, 4 cycles a grain).
     With uniform thresholds (``inv > 0``) the max is taken over the bit
     patterns instead: ``stress_bits`` is ``stress`` viewed as signed integers
-    of its width, whose order is that of non-negative floats, and integer
-    maxima vectorise. ``max(stress) * inv`` equals ``max(stress * inv)``
-    because rounding a product is monotone. ``peek`` (one element, the
+    of its width, and integer maxima vectorise. Non-negative floats (the
+    field is never negative) order as their bits do; negative ones, -0.0
+    included, have negative bits and lose to the starting 0 in both forms, so
+    the two agree for every value but NaN. ``max(stress) * inv`` equals
+    ``max(stress * inv)`` because rounding a product is monotone. ``peek`` (one element, the
     field's dtype) and ``peek_bits`` (its integer view) turn the bits back
     into a float.
     """
