@@ -2,6 +2,9 @@
 
     .venv/bin/python benchmarks/row_kernel.py
 
+Both row modes: ``square`` (the rotated square lattice's vectorised loop)
+and ``band`` (any lattice of rows, parents read from the graph).
+
 Calls ``incremental.recompute_rows`` on an L x L pile of the paper's scene
 with row 0 wholly dirty and every ``f`` scaled, so that the whole field is
 recomputed row by row: the arithmetic and memory traffic of the vectorised
@@ -21,7 +24,7 @@ from granular_crack.engine import initial_state, numba_backend
 from granular_crack.scene import Scene
 
 
-def ns_per_grain(width: int, passes_per_grain: float = 2e8) -> tuple[float, int]:
+def ns_per_grain(width: int, band: bool, passes_per_grain: float = 2e8) -> tuple[float, int]:
     scene = Scene(width=width, height=width, alpha=0.9, beta=0.25, seed=1)
     components = build(scene)
     state, _ = initial_state(scene, components)
@@ -42,6 +45,7 @@ def ns_per_grain(width: int, passes_per_grain: float = 2e8) -> tuple[float, int]
     candidates = np.empty(n, dtype=np.int64)
     tmp = np.empty(width)
     limit = 1.0 - scene.tie_tol
+    reach = numba_backend.band_reach(g)
 
     def once(factor: float) -> None:
         f[:] *= factor  # every column changes, so every grain of every row does
@@ -52,6 +56,7 @@ def ns_per_grain(width: int, passes_per_grain: float = 2e8) -> tuple[float, int]
         incremental.recompute_rows(
             width, f, q, stress, state.thresholds, state.cracked, 1e-9, limit,
             row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, limit, 0.0, 1.0,
+            band, reach, g.parent_ptr, g.parent_idx, g.column, state.share[g.parent_edge],
         )  # fmt: skip
 
     once(0.9)  # compile
@@ -63,9 +68,11 @@ def ns_per_grain(width: int, passes_per_grain: float = 2e8) -> tuple[float, int]
 
 
 def main() -> None:
-    for width in (200, 500, 1000):
-        ns, passes = ns_per_grain(width)
-        print(f"L = {width}: {ns:.2f} ns per grain ({passes} passes over the whole {width} x {width} field)")
+    for band in (False, True):
+        for width in (200, 500, 1000):
+            ns, passes = ns_per_grain(width, band)
+            mode = "band" if band else "square"
+            print(f"{mode:6} L = {width}: {ns:.2f} ns per grain ({passes} passes over the whole field)")
 
 
 if __name__ == "__main__":

@@ -76,21 +76,22 @@ EDGE_SCENES = [
 def test_incremental_kernels_equal_reference(scene: Scene) -> None:
     expected = _run(scene, "reference")
     _assert_same(scene, _run(scene, "numba"), expected)
-    # The generic graph kernel (used for lattices other than the rotated square one).
-    _assert_same(scene, _run(scene, "numba", rows=False), expected)
+    # The band and generic graph kernels (used for other lattices of rows and for any DAG).
+    _assert_same(scene, _run(scene, "numba", update="band"), expected)
+    _assert_same(scene, _run(scene, "numba", update="graph"), expected)
 
 
-@pytest.mark.parametrize("rows", [True, False])
-def test_full_kernel_equals_incremental(rows: bool) -> None:
+@pytest.mark.parametrize("update", ["square", "band", "graph"])
+def test_full_kernel_equals_incremental(update: str) -> None:
     scene = Scene(width=60, height=50, alpha=0.8, beta=0.4, seed=11, max_avalanches=400)
-    _assert_same(scene, _run(scene, "numba", kernel="full"), _run(scene, "numba", rows=rows))
+    _assert_same(scene, _run(scene, "numba", kernel="full"), _run(scene, "numba", update=update))
 
 
-@pytest.mark.parametrize("rows", [True, False])
-def test_incremental_recomputes_less_than_the_whole_field(rows: bool) -> None:
+@pytest.mark.parametrize("update", ["square", "band", "graph"])
+def test_incremental_recomputes_less_than_the_whole_field(update: str) -> None:
     scene = Scene(width=100, height=100, alpha=0.9, beta=0.25, seed=1, max_avalanches=300)
     counters: dict[str, int] = {}
-    trace, _, _ = _run(scene, "numba", rows=rows, counters=counters)
+    trace, _, _ = _run(scene, "numba", update=update, counters=counters)
     assert counters["sweeps"] == trace.sweeps.sum()
     assert 0 < counters["recomputed"] < 0.6 * counters["sweeps"] * scene.n_grains
 
@@ -103,8 +104,8 @@ def test_check_every_passes_on_a_correct_run() -> None:
     assert result.stop_reason == "all_cracked"
 
 
-@pytest.mark.parametrize("rows", [True, False])
-def test_check_every_catches_a_corrupted_field(monkeypatch: pytest.MonkeyPatch, rows: bool) -> None:
+@pytest.mark.parametrize("update", ["square", "band", "graph"])
+def test_check_every_catches_a_corrupted_field(monkeypatch: pytest.MonkeyPatch, update: str) -> None:
     """A field that is off by one ulp in one grain, far from any crack, must be reported."""
     exact_field = numba_backend.initial_field
 
@@ -119,11 +120,11 @@ def test_check_every_catches_a_corrupted_field(monkeypatch: pytest.MonkeyPatch, 
     limits = Limits(scene.max_avalanches, None)
     with pytest.raises(RuntimeError, match=f"grain {scene.n_grains - 1} has stress"):
         numba_backend.run(
-            state, stream, components.crack, components.loading, limits, check_every=1, rows=rows
+            state, stream, components.crack, components.loading, limits, check_every=1, update=update
         )
     # Without the check the corruption goes unnoticed.
     state, stream = initial_state(scene, components)
-    numba_backend.run(state, stream, components.crack, components.loading, limits, rows=rows)
+    numba_backend.run(state, stream, components.crack, components.loading, limits, update=update)
 
 
 def test_check_every_is_validated() -> None:

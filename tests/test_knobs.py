@@ -93,10 +93,10 @@ def _run32(scene: Scene, **options: object):  # type: ignore[no-untyped-def]
     ids=repr,
 )
 def test_float32_runs_are_sound_and_self_consistent(scene: Scene) -> None:
-    # check_every compares with a float32 full recomputation: the row and graph kernels stay exact
+    # check_every compares with a float32 full recomputation: the square, band and graph kernels stay exact
     # with respect to their own precision.
-    for rows in (True, False):
-        trace, state = _run32(scene, check_every=1, rows=rows)
+    for update in ("square", "band", "graph"):
+        trace, state = _run32(scene, check_every=1, update=update)
         assert trace.stop_reason
         assert np.isfinite(trace.force).all() and np.isfinite(state.stress).all()
         totals = state.stress.reshape(state.graph.shape).sum(axis=1)

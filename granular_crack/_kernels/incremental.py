@@ -239,8 +239,8 @@ def _mark(c, dirty, seg_lo, seg_hi, bounds):
 
 @njit(cache=True, nogil=True)
 def recompute(
-    child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column,
-    f, share, stress, thresholds, cracked,
+    child_ptr, child_idx, parent_ptr, parent_idx, column,
+    f, in_share, stress, thresholds, cracked,
     scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates, drop,
 ):  # fmt: skip
     """Recompute the dirty grains in grain order; return how many candidates were found.
@@ -248,7 +248,9 @@ def recompute(
     Grain order is topological, so a grain is recomputed after all its
     dirty parents; dirty grains are kept as flags plus, per segment of
     ``2**SEG_SHIFT`` grains, the range that holds them, so the scan touches
-    little more than the dirty grains. Candidates (intact grains whose stress
+    little more than the dirty grains. ``in_share[j]`` is the share of
+    parent ``parent_idx[j]`` that goes to its child: ``share[parent_edge[j]]``
+    kept in parent-list order, one indirection less per parent. Candidates (intact grains whose stress
     rose to threshold) go to ``candidates`` in grain order; blocks of changed
     grains are appended to ``stale``. ``drop > 0`` (the approximate
     ``tolerance`` setting) keeps and propagates only changes larger than
@@ -262,35 +264,38 @@ def recompute(
     while s <= s_last:
         i = seg_lo[s]
         while i <= seg_hi[s]:
-            if dirty[i]:
-                dirty[i] = 0
-                a = parent_ptr[i]
-                b = parent_ptr[i + 1]
+            # Unsigned indices (u, j, e, uc): numba adds no wraparound selects for them.
+            u = np.uint64(i)
+            if dirty[u]:
+                dirty[u] = 0
+                a = np.uint64(parent_ptr[u])
+                b = np.uint64(parent_ptr[u + np.uint64(1)])
                 if a == b:
-                    new = f[column[i]]
+                    new = f[np.uint64(column[u])]
                 else:
                     total = 0.0
                     for j in range(a, b):
-                        total = total + share[parent_edge[j]] * stress[parent_idx[j]]
+                        total = total + in_share[j] * stress[np.uint64(parent_idx[j])]
                     new = total
                 count += 1
-                old = stress[i]
+                old = stress[u]
                 if drop > 0.0 and abs(new - old) <= drop:
                     new = old
-                stress[i] = new
+                stress[u] = new
                 if new != old:
                     blk = i >> BLOCK_SHIFT
                     if not bstale[blk]:
                         bstale[blk] = 1
                         stale[n_stale] = blk
                         n_stale += 1
-                    if new > old and not cracked[i] and scale * new >= thresholds[i] * limit_factor:
+                    if new > old and not cracked[u] and scale * new >= thresholds[u] * limit_factor:
                         candidates[m] = i
                         m += 1
-                    for e in range(child_ptr[i], child_ptr[i + 1]):
+                    for e in range(np.uint64(child_ptr[u]), np.uint64(child_ptr[u + np.uint64(1)])):
                         c = child_idx[e]
-                        if not dirty[c]:
-                            dirty[c] = 1
+                        uc = np.uint64(c)
+                        if not dirty[uc]:
+                            dirty[uc] = 1
                             cs = c >> SEG_SHIFT
                             if c < seg_lo[cs]:
                                 seg_lo[cs] = c
@@ -351,7 +356,7 @@ def mark_row(g, width, row_lo, row_n, bounds):
 def recompute_rows(
     width, f, q, stress, thresholds, cracked,
     scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, lim_u, drop,
-    one,
+    one, band, reach, parent_ptr, parent_idx, column, in_share,
 ):  # fmt: skip
     """:func:`recompute` for the rotated square lattice, a row's dirty cells as one arc.
 
@@ -368,6 +373,16 @@ def recompute_rows(
     ``thresholds[g] * limit_factor`` equals ``lim_u``. ``drop > 0`` (the
     approximate ``tolerance`` setting): the changed arc is bounded by changes
     larger than ``drop``, so smaller ones at its edges are not kept; 0 is exact.
+
+    ``band`` (the band kernel, for any other lattice of rows): grain
+    ``i * width + k`` is cell ``k`` of row ``i`` and its parents lie in row
+    ``i - 1``, but they are read from the graph (``parent_ptr``,
+    ``parent_idx``, ``column`` and ``in_share`` as in :func:`recompute`; the
+    expression of :func:`full.propagate`, not vectorised) and ``q`` and
+    ``one`` are unused. In both modes the children of cells
+    ``first .. last`` of a row of parity ``o`` lie within cells
+    ``first - reach[2 o] .. last + reach[2 o + 1]`` of the next row (for the
+    rotated square lattice 1, 0 and 0, 1).
     """
     m = 0
     n_stale = state_i[I_NSTALE]
@@ -398,7 +413,21 @@ def recompute_rows(
             # refcount updates per call. numba wraps negative indices, and where LLVM
             # cannot prove an index >= 0 it vectorises with gathers and scatters, or
             # not at all: offsets are checked >= 0 and loops run from 0.
-            if i == 0:
+            if band:
+                if a >= 0 and base >= 0:
+                    # Unsigned indices throughout: no wraparound selects, fewer live registers.
+                    for k in range(np.uint64(a), np.uint64(b)):
+                        g = np.uint64(base) + k
+                        pa = np.uint64(parent_ptr[g])
+                        pb = np.uint64(parent_ptr[g + np.uint64(1)])
+                        if pa == pb:
+                            tmp[k] = f[np.uint64(column[g])]
+                        else:
+                            total = 0.0
+                            for j in range(pa, pb):
+                                total = total + in_share[j] * stress[np.uint64(parent_idx[j])]
+                            tmp[k] = total
+            elif i == 0:
                 if a >= 0:
                     for k in range(b - a):
                         tmp[a + k] = f[a + k]
@@ -479,11 +508,14 @@ def recompute_rows(
                     stale[n_stale] = blk
                     n_stale += 1
             if i + 1 < n_rows:
-                c_lo = first - 1 + o
-                if c_lo < 0:
-                    c_lo += width
+                left = reach[2 * o]
+                c_lo = (first - left) % width
                 row_lo[i + 1], row_n[i + 1] = arc_union(
-                    row_lo[i + 1], row_n[i + 1], c_lo, min(last - first + 2, width), width
+                    row_lo[i + 1],
+                    row_n[i + 1],
+                    c_lo,
+                    min(last - first + 1 + left + reach[2 * o + 1], width),
+                    width,
                 )
                 if i + 1 > last_row:
                     last_row = i + 1
@@ -530,6 +562,7 @@ def run(
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
     candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
     width, q, row_lo, row_n, tmp, inv, one, renorm_below, renorm_by, stress_bits, peek, peek_bits,
+    band, reach, in_share, edge_pos,
 ):  # fmt: skip
     """Run avalanches (extremal loading, threshold crack rule) until a stop, a refill or a failed check.
 
@@ -538,10 +571,15 @@ def run(
     (``state_f[0]`` is the scale). On entry the field and the max structure
     must be current (see :func:`build_blocks`). ``top_ptr``/``top_idx`` list
     the parentless grains of each column (CSR over columns).
-    ``width > 0`` says the lattice is the rotated square one of that width
-    (grain ``i * width + k``): the row kernel :func:`recompute_rows` runs,
-    with ``q`` kept equal to each grain's share to its left child;
-    otherwise the generic :func:`recompute` with ``dirty``/``seg_lo``/``seg_hi``.
+    ``width > 0`` says the lattice is made of rows of that width (grain
+    ``i * width + k``, parents in the row above): the row kernel
+    :func:`recompute_rows` runs, for the rotated square lattice with ``q``
+    kept equal to each grain's share to its left child, for any other
+    (``band``) reading the graph, its children within ``reach`` (as in
+    :func:`recompute_rows`); otherwise the generic :func:`recompute` with
+    ``dirty``/``seg_lo``/``seg_hi``. The band and generic kernels read
+    ``in_share`` (see :func:`recompute`), kept equal to ``share`` through
+    ``edge_pos`` (``in_share[edge_pos[e]]`` is ``share[e]``).
     ``inv`` is as in :func:`block_max`; ``stress_bits``, ``peek`` and
     ``peek_bits`` as in :func:`refresh_blocks`.
     ``f`` is multiplied by ``renorm_by`` after an avalanche when its largest
@@ -689,10 +727,12 @@ def run(
             for j in range(parent_ptr[g], parent_ptr[g + 1]):
                 p = parent_idx[j]
                 pos = reroute(p, parent_edge[j], g, child_ptr, child_idx, share, cracked, variates, pos)
-                if width > 0:
+                if width > 0 and not band:
                     q[p] = share[child_ptr[p]]
                 for e in range(child_ptr[p], child_ptr[p + 1]):
                     c = child_idx[e]
+                    if width == 0 or band:
+                        in_share[edge_pos[e]] = share[e]
                     if width > 0:
                         mark_row(c, width, row_lo, row_n, bounds)
                     else:
@@ -707,12 +747,12 @@ def run(
             m = recompute_rows(
                 width, f, q, stress, thresholds, cracked,
                 scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
-                lim_u, drop, one,
+                lim_u, drop, one, band, reach, parent_ptr, parent_idx, column, in_share,
             )  # fmt: skip
         else:
             m = recompute(
-                child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column,
-                f, share, stress, thresholds, cracked,
+                child_ptr, child_idx, parent_ptr, parent_idx, column,
+                f, in_share, stress, thresholds, cracked,
                 scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates,
                 drop,
             )  # fmt: skip

@@ -22,6 +22,8 @@ from granular_crack.loading.base import LoadingProtocol
 
 KERNELS = ("incremental", "full")
 PRECISIONS = ("float64", "float32")
+#: How the incremental kernel updates the field: ``auto`` picks the first that applies.
+UPDATES = ("auto", "square", "band", "graph")
 
 
 def supports(crack: CrackRule, loading: LoadingProtocol) -> str:
@@ -65,6 +67,69 @@ def rotated_square_width(graph: LatticeGraph) -> int:
     return int(w) if same else 0
 
 
+def band_reach(graph: LatticeGraph) -> NDArray[np.int64] | None:
+    """How far the children of a row's cells reach, if ``graph`` is a lattice of rows; else None.
+
+    A lattice of rows has ``shape == (H, L)``, grain ``i * L + k`` is cell
+    ``k`` of row ``i``, and every edge goes from a grain to one in the next
+    row. Returns ``reach (4,)``: the children of cell ``k`` of a row of
+    parity ``o`` lie within cells ``k - reach[2 o] .. k + reach[2 o + 1]``
+    (modulo ``L``) of the next row. The rotated square lattice gives
+    ``[1, 0, 0, 1]``, hard side walls the same, three children ``[1, 1, 1, 1]``.
+    """
+    if len(graph.shape) != 2:
+        return None
+    h, w = graph.shape
+    if h * w != graph.n_grains or w < 1:
+        return None
+    parent = np.repeat(np.arange(graph.n_grains), np.diff(graph.child_ptr))
+    child = graph.child_idx
+    if not np.array_equal(child // w, parent // w + 1):
+        return None
+    # Offsets of children from their parent's cell, wrapped into [-L/2, L/2).
+    offset = (child % w - parent % w + w // 2) % w - w // 2
+    reach = np.zeros(4, dtype=np.int64)
+    for o in (0, 1):
+        mine = (parent // w) % 2 == o
+        if mine.any():
+            reach[2 * o] = max(0, -int(offset[mine].min()))
+            reach[2 * o + 1] = max(0, int(offset[mine].max()))
+    return reach
+
+
+def _choose_update(
+    update: str,
+    graph: LatticeGraph,
+    share: NDArray[np.floating],
+    left_edge: NDArray[np.int64],
+    one: np.floating,
+) -> tuple[int, bool, NDArray[np.int64]]:
+    """``(width, band, reach)`` for ``recompute_rows``; ``width = 0`` selects the graph kernel."""
+    square = reach = None
+    if update in ("auto", "square"):
+        square = rotated_square_width(graph) or None
+        # The square rows read one q per parent: every split must be (q, 1.0 - q) bit for bit.
+        if square and not np.array_equal(share[left_edge + 1], one - share[left_edge]):
+            square = None
+        if square:
+            return square, False, np.array([1, 0, 0, 1], dtype=np.int64)
+        if update == "square":
+            raise ValueError(
+                "update='square' needs the rotated square lattice with every split (q, 1 - q); "
+                "use update='auto'"
+            )
+    if update in ("auto", "band"):
+        reach = band_reach(graph)
+        if reach is not None:
+            return int(graph.shape[1]), True, reach
+        if update == "band":
+            raise ValueError(
+                "update='band' needs a lattice of rows (shape (H, L), grain i * L + k, every parent in "
+                "the row above); use update='auto'"
+            )
+    return 0, False, np.zeros(4, dtype=np.int64)
+
+
 def run(
     state: PileState,
     stream: VariateStream,
@@ -81,7 +146,7 @@ def run(
     force_step: float = 0.0,
     kernel: str = "incremental",
     counters: dict[str, int] | None = None,
-    rows: bool = True,
+    update: str = "auto",
 ) -> Trace:
     """Run avalanches in the compiled kernel until a stop rule fires.
 
@@ -110,8 +175,12 @@ def run(
             starts its steps afresh, and one with ``tolerance > 0`` starts
             from the exact field: neither resumes bit for bit.
         kernel: ``"incremental"`` (default) or ``"full"``.
-        rows: use the row kernel when the lattice is the rotated square one
-            (False forces the generic graph kernel; both give the same run).
+        update: how the incremental kernel finds and recomputes the changed
+            grains (all give the same run): ``"square"``, rows of the rotated
+            square lattice, vectorised; ``"band"``, rows of any lattice whose
+            grains are numbered row by row with every parent in the row above
+            (:func:`band_reach`), read from the graph; ``"graph"``, dirty flags
+            on any DAG; ``"auto"`` (default) the first of these that applies.
         counters: if given, receives ``recomputed`` (grains recomputed,
             initial field excluded) and ``sweeps``.
     """
@@ -120,6 +189,8 @@ def run(
         raise ValueError(f"backend='numba' cannot run this scene: {why}; use backend='reference'")
     if kernel not in KERNELS:
         raise ValueError(f"kernel={kernel!r} is not allowed: kernel must be one of {', '.join(KERNELS)}")
+    if update not in UPDATES:
+        raise ValueError(f"update={update!r} is not allowed: update must be one of {', '.join(UPDATES)}")
     if check_every is not None and (not isinstance(check_every, int) or check_every < 1):
         raise ValueError(f"check_every={check_every!r} is not allowed: check_every must be an integer >= 1")
     if not (isinstance(tolerance, int | float) and 0.0 <= tolerance < 1.0):
@@ -186,14 +257,18 @@ def run(
     bounds = np.array([incremental.NO_GRAIN, -1], dtype=np.int64)
     candidates = np.empty(n, dtype=np.int64)
     scratch = np.empty(n if check_every else 0, dtype=dtype)
-    width = rotated_square_width(g) if rows else 0
-    # Row kernel: q[p], the share of p's load to its left child; the right one
-    # gets 1.0 - q[p], which must be the stored share bit for bit.
-    if width and not np.array_equal(share[left_edge + 1], one - share[left_edge]):
-        width = 0  # a transfer rule with other splits: the generic kernel is exact for any
-    q = np.zeros(n if width else 0, dtype=dtype)
-    if width:
+    width, band, reach = _choose_update(update, g, share, left_edge, one)
+    # Square rows: q[p], the share of p's load to its left child; the right one
+    # gets 1.0 - q[p], which _choose_update checked is the stored share bit for bit.
+    q = np.zeros(n if width and not band else 0, dtype=dtype)
+    if width and not band:
         q[has] = share[left_edge]
+    # Band and graph kernels: each parent's share in parent-list order (one indirection less).
+    graph_kernels = not width or band
+    in_share = share[g.parent_edge] if graph_kernels else np.zeros(0, dtype=dtype)
+    edge_pos = np.zeros(g.parent_edge.shape[0] if graph_kernels else 0, dtype=np.int64)
+    if graph_kernels:
+        edge_pos[g.parent_edge] = np.arange(g.parent_edge.shape[0])
     n_rows = n // width if width else 0
     row_lo = np.zeros(n_rows, dtype=np.int64)
     row_n = np.zeros(n_rows, dtype=np.int64)
@@ -220,6 +295,7 @@ def run(
             trace.trigger,
             candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
             width, q, row_lo, row_n, tmp, inv, one, *renormalise, stress.view(bits), peek, peek.view(bits),
+            band, reach, in_share, edge_pos,
         )  # fmt: skip
         stream.pos = int(state_i[incremental.I_POS])
         if code == incremental.NEED_VARIATES:
