@@ -46,6 +46,7 @@ def ns_per_grain(width: int, band: bool, passes_per_grain: float = 2e8) -> tuple
     tmp = np.empty(width)
     limit = 1.0 - scene.tie_tol
     reach = numba_backend.band_reach(g)
+    in_share = state.share[g.parent_edge]  # each parent's share in parent-list order (band mode)
 
     def once(factor: float) -> None:
         f[:] *= factor  # every column changes, so every grain of every row does
@@ -56,7 +57,7 @@ def ns_per_grain(width: int, band: bool, passes_per_grain: float = 2e8) -> tuple
         incremental.recompute_rows(
             width, f, q, stress, state.thresholds, state.cracked, 1e-9, limit,
             row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, limit, 0.0, 1.0,
-            band, reach, g.parent_ptr, g.parent_idx, g.column, state.share[g.parent_edge],
+            band, reach, g.parent_ptr, g.parent_idx, g.column, in_share,
         )  # fmt: skip
 
     once(0.9)  # compile

@@ -509,7 +509,9 @@ def recompute_rows(
                     n_stale += 1
             if i + 1 < n_rows:
                 left = reach[2 * o]
-                c_lo = (first - left) % width
+                c_lo = first - left  # >= 1 - width: reach is below the width
+                if c_lo < 0:
+                    c_lo += width
                 row_lo[i + 1], row_n[i + 1] = arc_union(
                     row_lo[i + 1],
                     row_n[i + 1],
