@@ -11,6 +11,7 @@ from granular_crack._kernels import incremental
 from granular_crack.components import build
 from granular_crack.engine import initial_state, numba_backend, reference, simulate
 from granular_crack.engine.trace import Limits
+from granular_crack.lattice import LatticeGraph
 from granular_crack.scene import Scene
 
 
@@ -143,8 +144,9 @@ def test_row_kernel_is_used_for_the_rotated_square_lattice_only() -> None:
     assert numba_backend.rotated_square_width(chain) == 0
 
 
-def test_splits_other_than_q_and_one_minus_q_use_the_generic_kernel() -> None:
-    """The row kernel stores one q per grain; a split that is not exactly (q, 1 - q) must not use it."""
+def test_splits_other_than_q_and_one_minus_q_leave_the_square_rows() -> None:
+    """The square rows store one q per grain; a split that is not exactly (q, 1 - q) must not use them
+    (it runs on the band rows, which read every share), and ``update='square'`` is refused."""
     scene = Scene(width=20, height=20, alpha=0.8, beta=0.5, seed=12, max_avalanches=200)
     runs = []
     for backend in ("numba", "reference"):
@@ -156,6 +158,9 @@ def test_splits_other_than_q_and_one_minus_q_use_the_generic_kernel() -> None:
         trace = engine(state, stream, components.crack, components.loading, limits)
         runs.append((trace, state.crack_time.copy(), state.stress.copy()))
     _assert_same(scene, runs[0], runs[1])
+    state.share[1 : 2 * scene.width : 2] *= 1.0 + 1e-6
+    with pytest.raises(ValueError, match="update='square' needs"):
+        numba_backend.run(state, stream, components.crack, components.loading, limits, update="square")
 
 
 _BLOCK_VALUES = st.one_of(
@@ -202,3 +207,21 @@ def test_block_rescan_equals_a_plain_maximum(values, data, dtype, threshold) -> 
     for s in range(ns):
         blocks = bmax[s << incremental.SUPER_SHIFT : (s + 1) << incremental.SUPER_SHIFT]
         assert smax[s] == max(0.0, blocks.max())
+
+
+def test_update_modes_are_validated() -> None:
+    scene = Scene(width=10, height=10, alpha=0.5, beta=0.5, seed=1, max_avalanches=5)
+    components = build(scene)
+    state, stream = initial_state(scene, components)
+    limits = Limits(5, None)
+    with pytest.raises(ValueError, match="update='rows' is not allowed: update must be one of auto, square"):
+        numba_backend.run(state, stream, components.crack, components.loading, limits, update="rows")
+    assert numba_backend.band_reach(components.lattice.graph()).tolist() == [1, 0, 0, 1]
+
+
+def test_band_reach_refuses_graphs_that_are_not_rows_of_cells() -> None:
+    # Grain 0 loads grains 1 and 2 of the same "row" of a 1 x 3 shape: not a lattice of rows.
+    graph = LatticeGraph.from_children([[1, 2], [], []], column=[0, 0, 0], n_columns=1, shape=(1, 3))
+    assert numba_backend.band_reach(graph) is None
+    # No shape at all (a DAG).
+    assert numba_backend.band_reach(LatticeGraph.from_children([[1], []], column=[0, 0], n_columns=1)) is None

@@ -178,9 +178,9 @@ def refresh_blocks(
     field is never negative) order as their bits do; negative ones, -0.0
     included, have negative bits and lose to the starting 0 in both forms, so
     the two agree for every value but NaN. ``max(stress) * inv`` equals
-    ``max(stress * inv)`` because rounding a product is monotone. ``peek`` (one element, the
-    field's dtype) and ``peek_bits`` (its integer view) turn the bits back
-    into a float.
+    ``max(stress * inv)`` because rounding a product is monotone. ``peek``
+    (one element, the field's dtype) and ``peek_bits`` (its integer view)
+    turn the bits back into a float.
     """
     n = stress.shape[0]
     for i in range(n_stale):
@@ -250,9 +250,9 @@ def recompute(
     ``2**SEG_SHIFT`` grains, the range that holds them, so the scan touches
     little more than the dirty grains. ``in_share[j]`` is the share of
     parent ``parent_idx[j]`` that goes to its child: ``share[parent_edge[j]]``
-    kept in parent-list order, one indirection less per parent. Candidates (intact grains whose stress
-    rose to threshold) go to ``candidates`` in grain order; blocks of changed
-    grains are appended to ``stale``. ``drop > 0`` (the approximate
+    kept in parent-list order, one indirection less per parent. Candidates
+    (intact grains whose stress rose to threshold) go to ``candidates`` in
+    grain order; blocks of changed grains are appended to ``stale``. ``drop > 0`` (the approximate
     ``tolerance`` setting) keeps and propagates only changes larger than
     ``drop``; 0 is exact.
     """

@@ -105,13 +105,10 @@ def _choose_update(
     one: np.floating,
 ) -> tuple[int, bool, NDArray[np.int64]]:
     """``(width, band, reach)`` for ``recompute_rows``; ``width = 0`` selects the graph kernel."""
-    square = reach = None
     if update in ("auto", "square"):
-        square = rotated_square_width(graph) or None
+        square = rotated_square_width(graph)
         # The square rows read one q per parent: every split must be (q, 1.0 - q) bit for bit.
-        if square and not np.array_equal(share[left_edge + 1], one - share[left_edge]):
-            square = None
-        if square:
+        if square and np.array_equal(share[left_edge + 1], one - share[left_edge]):
             return square, False, np.array([1, 0, 0, 1], dtype=np.int64)
         if update == "square":
             raise ValueError(

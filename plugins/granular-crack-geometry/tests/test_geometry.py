@@ -168,3 +168,32 @@ def test_a_scene_with_each_component_runs_to_its_stop_rule(name: str) -> None:
     assert result.stop_reason == "max_cracked_fraction"
     assert result.cracked_fraction[-1] >= 0.3
     assert result.backend == ("reference" if name.startswith("uniform-additive") else "numba")
+
+
+@pytest.mark.parametrize(
+    ("lattice", "reach"), [("hard-walls", [1, 0, 0, 1]), ("three-children", [1, 1, 1, 1])]
+)
+def test_lattices_of_rows_run_on_the_band_kernel_exactly(lattice: str, reach: list[int]) -> None:
+    """Both lattices get the band update; it and the graph update equal the reference run."""
+    from granular_crack.components import build
+    from granular_crack.engine import initial_state, numba_backend
+    from granular_crack.engine.trace import Limits
+
+    scene = gc.Scene(width=16, height=20, alpha=0.8, beta=0.5, seed=3, max_cracked_fraction=0.5,
+                     lattice=lattice)  # fmt: skip
+    components = build(scene)
+    assert numba_backend.band_reach(components.lattice.graph()).tolist() == reach
+    expected = gc.simulate(scene, backend="reference")
+    for update in ("band", "graph"):
+        state, stream = initial_state(scene, components)
+        trace = numba_backend.run(
+            state, stream, components.crack, components.loading, Limits(None, 0.5),
+            check_every=1, update=update,
+        )  # fmt: skip
+        np.testing.assert_array_equal(trace.sizes, expected.sizes)
+        np.testing.assert_array_equal(state.crack_time, expected.crack_time.ravel())
+        np.testing.assert_allclose(trace.force, expected.force, rtol=1e-12)
+    state, stream = initial_state(scene, components)
+    with pytest.raises(ValueError, match="update='square' needs the rotated square lattice"):
+        numba_backend.run(state, stream, components.crack, components.loading, Limits(5, None),
+                          update="square")  # fmt: skip
