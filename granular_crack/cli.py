@@ -109,7 +109,7 @@ def run(
 
     from granular_crack import simulate
     from granular_crack.scene import Scene
-    from granular_crack.scenefile import load_scene
+    from granular_crack.scenefile import load_scene, locate
 
     values: dict[str, Any] = {
         "width": width, "height": height, "alpha": alpha, "beta": beta, "seed": seed,
@@ -138,8 +138,10 @@ def run(
                 result = simulate(scene, progress=progress)
             else:
                 result = _run_checkpointed(scene, f"{out}.ckpt", every, progress)
-        except (ValueError, MemoryError) as err:  # a component rejects its parameters, or too big
+        except MemoryError as err:  # too big for this machine
             raise click.UsageError(str(err)) from None
+        except ValueError as err:  # a component rejects its parameters: name the file's line
+            raise click.UsageError(str(err if scene_file is None else locate(err, scene_file))) from None
     if out is not None:
         from granular_crack.io import save
 
@@ -277,7 +279,7 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
     """Validate scene FILES without running them: keys, types, ranges and component names."""
     from granular_crack.components import build
     from granular_crack.recorder import build_recorders
-    from granular_crack.scenefile import load_scene, scene_to_toml
+    from granular_crack.scenefile import load_scene, locate, scene_to_toml
 
     failed = 0
     for path in files:
@@ -287,8 +289,7 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
             build_recorders((), s)
         except ValueError as err:
             failed += 1
-            message = str(err)
-            click.echo(message if message.startswith(path) else f"{path}: {message}", err=True)
+            click.echo(str(locate(err, path)), err=True)
             continue
         click.echo(f"{path}: ok ({s.width} x {s.height}, alpha={s.alpha}, beta={s.beta}, seed={s.seed})")
         if show:

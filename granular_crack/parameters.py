@@ -149,6 +149,8 @@ def construct(cls: type[Any], scene: Scene, params: Mapping[str, Any]) -> Any:
     try:
         return cls(**kwargs)
     except ValueError as err:
-        raise ValueError(f"{label}: {err}") from None
+        # Name the scene field the parameters came from, so that a scene file's error finds its line.
+        where = f"{cls.params_field}: {label}" if cls.params_field else label
+        raise ValueError(f"{where}: {err}") from None
     except TypeError as err:
         raise ValueError(f"{label} cannot be built from {field}={dict(params)!r}: {err}") from None

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -206,23 +206,42 @@ def scene_from_dict(data: Mapping[str, Any], *, text: str = "", source: str = ""
     try:
         return Scene(**kwargs)
     except (ValueError, TypeError) as exc:
-        message = str(exc)
-        named = [k for k in kwargs if re.search(rf"\b{re.escape(k)}\b", message)]
-        culprit = named[0] if named else None
-        if culprit is None:
-            message = f"scene: {message}"
-        elif not message.startswith(culprit):
-            message = f"{culprit}: {message}"
-        sub = (
-            re.search(rf"\b{re.escape(culprit)}(?:\.|\[[\"']?)([A-Za-z0-9_-]+)", message) if culprit else None
-        )
-        line_key, table = (sub.group(1), culprit) if sub else (culprit, None)
-        raise SceneFileError(
-            message,
-            key=culprit,
-            line=_line_of(text, line_key, table) if line_key else None,
-            source=source,
-        ) from None
+        raise _located(str(exc), kwargs, text, source) from None
+
+
+def _located(message: str, keys: Iterable[str], text: str, source: str) -> SceneFileError:
+    """``message`` as an error naming the first of ``keys`` it mentions, and that key's line in ``text``."""
+    named = [k for k in keys if re.search(rf"\b{re.escape(k)}\b", message)]
+    # The key the message starts with, else the first one it mentions.
+    culprit = next((k for k in named if message.startswith(k)), named[0] if named else None)
+    if culprit is None:
+        message = f"scene: {message}"
+    elif not message.startswith(culprit):
+        message = f"{culprit}: {message}"
+    sub = re.search(rf"\b{re.escape(culprit)}(?:\.|\[[\"']?)([A-Za-z0-9_-]+)", message) if culprit else None
+    line_key, table = (sub.group(1), culprit) if sub else (culprit, None)
+    return SceneFileError(
+        message, key=culprit, line=_line_of(text, line_key, table) if line_key else None, source=source
+    )
+
+
+def locate(error: Exception, path: str | Path) -> SceneFileError:
+    """An error raised by a scene read from ``path`` (a component rejecting its parameters, say),
+    as a :class:`SceneFileError` naming the file, the key and its line.
+
+    For errors found after the file was read, when the components are built:
+    ``q_params={'nope': 1} is not allowed: ...`` becomes
+    ``pile.toml:7: q_params={'nope': 1} is not allowed: ...``, the line of
+    ``q_params`` (its ``[q_params]`` header, or its key).
+    """
+    if isinstance(error, SceneFileError):
+        return error
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+        keys = list(tomllib.loads(text))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        text, keys = "", []
+    return _located(str(error), keys, text, str(path))
 
 
 def scene_from_toml(text: str, *, source: str = "") -> Scene:

@@ -137,7 +137,21 @@ def test_scene_check_accepts_and_rejects(tmp_path: Path) -> None:
     res = CliRunner().invoke(main, ["scene", "check", str(good), str(bad), str(unknown)])
     assert res.exit_code == 1
     assert f"{bad}:5: beta=-1.0 is not allowed" in res.output
-    assert "hexagonal" in res.output
+    assert f"{unknown}:8: lattice='hexagonal' is not a known lattice" in res.output
+
+
+def test_component_parameter_errors_name_the_line_of_their_table(tmp_path: Path) -> None:
+    """Found only when the components are built, after the file was read; still located."""
+    table = write(tmp_path, SCENE + "\n[q_params]\nnope = 1\n", "table.toml")
+    inline = write(tmp_path, SCENE + "q_params = {nope = 1}\n", "inline.toml")
+    message = "q_params={'nope': 1} is not allowed: q distribution 'uniform' has no parameter 'nope'"
+    res = CliRunner().invoke(main, ["scene", "check", str(table), str(inline)])
+    assert res.exit_code == 1
+    assert f"{table}:9: {message}" in res.output
+    assert f"{inline}:8: {message}" in res.output
+    res = CliRunner().invoke(main, ["run", str(table), "--quiet"])
+    assert res.exit_code == 2
+    assert f"{table}:9: {message}" in res.output
 
 
 def test_scene_check_print_is_a_valid_scene_file(tmp_path: Path) -> None:

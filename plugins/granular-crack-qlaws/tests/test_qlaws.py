@@ -90,3 +90,17 @@ def test_a_scene_with_each_law_runs_to_its_stop_rule_on_the_default_engine(name:
     assert result.backend == "numba"
     assert result.stop_reason == "max_avalanches"
     assert result.n_avalanches == 300
+
+
+def test_a_bad_law_parameter_in_a_scene_file_names_its_line(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The law rejects a = -1 only when it is built; the error still names q_params and its line."""
+    from click.testing import CliRunner
+
+    from granular_crack.cli import main
+
+    path = tmp_path / "pile.toml"
+    path.write_text('width = 10\nheight = 10\nalpha = 0.9\nbeta = 0.25\n'
+                    'q_distribution = "beta"\nq_params.a = -1\n')  # fmt: skip
+    res = CliRunner().invoke(main, ["scene", "check", str(path)])
+    assert res.exit_code == 1
+    assert f"{path}:6: q_params: q distribution 'beta': a=-1 is not allowed" in res.output
