@@ -276,22 +276,32 @@ def scene() -> None:
 @click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=str))
 @click.option("--print", "show", is_flag=True, help="Print each scene in full (every field).")
 def scene_check(files: tuple[str, ...], show: bool) -> None:
-    """Validate scene FILES without running them: keys, types, ranges and component names."""
+    """Validate scene FILES without running them: keys, types, ranges, components and their lattice."""
     from granular_crack.components import build
+    from granular_crack.engine.memory import check_memory
     from granular_crack.recorder import build_recorders
     from granular_crack.scenefile import load_scene, locate, scene_to_toml
 
     failed = 0
     for path in files:
+        note = ""
         try:
             s = load_scene(path)
-            build(s)
+            components = build(s)
             build_recorders((), s)
+            try:
+                check_memory(s)
+            except MemoryError as err:  # may be meant for a bigger machine: say so, do not fail
+                note = f"; its lattice was not built: {err}"
+            else:
+                components.lattice.graph()  # a lattice read from a file reads it here
         except ValueError as err:
             failed += 1
             click.echo(str(locate(err, path)), err=True)
             continue
-        click.echo(f"{path}: ok ({s.width} x {s.height}, alpha={s.alpha}, beta={s.beta}, seed={s.seed})")
+        click.echo(
+            f"{path}: ok ({s.width} x {s.height}, alpha={s.alpha}, beta={s.beta}, seed={s.seed}){note}"
+        )
         if show:
             click.echo(scene_to_toml(s))
     if failed:

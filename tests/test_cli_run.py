@@ -140,6 +140,15 @@ def test_scene_check_accepts_and_rejects(tmp_path: Path) -> None:
     assert f"{unknown}:8: lattice='hexagonal' is not a known lattice" in res.output
 
 
+def test_scene_check_passes_a_scene_too_big_for_this_machine_and_says_so(tmp_path: Path) -> None:
+    text = SCENE.replace("width = 30", "width = 1000000").replace("height = 20", "height = 1000000")
+    big = write(tmp_path, text)
+    res = CliRunner().invoke(main, ["scene", "check", str(big)])
+    assert res.exit_code == 0, res.output
+    assert ": ok (1000000 x 1000000" in res.output
+    assert "its lattice was not built" in res.output and "refused before allocating anything" in res.output
+
+
 def test_component_parameter_errors_name_the_line_of_their_table(tmp_path: Path) -> None:
     """Found only when the components are built, after the file was read; still located."""
     table = write(tmp_path, SCENE + "\n[q_params]\nnope = 1\n", "table.toml")

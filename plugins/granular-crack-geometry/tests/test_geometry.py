@@ -197,3 +197,20 @@ def test_lattices_of_rows_run_on_the_band_kernel_exactly(lattice: str, reach: li
     with pytest.raises(ValueError, match="update='square' needs the rotated square lattice"):
         numba_backend.run(state, stream, components.crack, components.loading, Limits(5, None),
                           update="square")  # fmt: skip
+
+
+def test_scene_check_reads_a_dag_lattice_file_and_names_the_line(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from click.testing import CliRunner
+
+    from granular_crack.cli import main
+
+    missing = tmp_path / "missing.graphml"
+    path = tmp_path / "pile.toml"
+    path.write_text(f'width = 3\nheight = 3\nalpha = 0.9\nbeta = 0.25\nlattice = "dag"\n'
+                    f'lattice_params = {{path = "{missing}"}}\n')  # fmt: skip
+    res = CliRunner().invoke(main, ["scene", "check", str(path)])
+    assert res.exit_code == 1
+    assert f"{path}:6: lattice_params path='{missing}' cannot be read" in res.output
+    nx.write_graphml(nx.DiGraph([("a", "b"), ("a", "c")]), missing)
+    res = CliRunner().invoke(main, ["scene", "check", str(path)])
+    assert res.exit_code == 0 and ": ok (" in res.output
