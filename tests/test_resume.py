@@ -257,7 +257,28 @@ def test_inconsistent_columns_or_crack_map_are_damage(tmp_path: Path) -> None:
         load_records(garbage)
 
 
-def test_snapshots_and_checkpoints_do_not_mix_yet(tmp_path: Path) -> None:
-    scene = gc.Scene(width=20, height=20, alpha=0.9, beta=0.3, snapshot_every=5)
-    with pytest.raises(CheckpointError, match="snapshot_every=5: snapshots are not kept in checkpoints yet"):
-        run_with_checkpoints(scene, tmp_path / "c.ckpt", every_avalanches=10)
+@pytest.mark.parametrize("every", [{"every_avalanches": 10}, {"every_seconds": 1e-9, "chunk": 4}], ids=str)
+def test_snapshots_survive_checkpoints(tmp_path: Path, every: dict) -> None:
+    """Saved every 10 avalanches (or after every chunk of 4) with a snapshot every 7: the same snapshots."""
+    scene = gc.Scene(width=20, height=20, alpha=0.9, beta=0.3, seed=2, snapshot_every=7, max_avalanches=60)
+    plain = gc.simulate(scene)
+    got = run_with_checkpoints(scene, tmp_path / "c.ckpt", **every)
+    assert_same_run(got, plain)
+    assert list(got.snapshots.avalanche) == [*range(7, 60, 7), 60]
+    np.testing.assert_array_equal(got.snapshots.avalanche, plain.snapshots.avalanche)
+    np.testing.assert_array_equal(got.snapshots.stress, plain.snapshots.stress)
+
+
+def test_snapshots_are_restored_from_a_checkpoint(tmp_path: Path) -> None:
+    """Saved and restored after every chunk of 11 (snapshots every 5): nothing is lost or repeated."""
+    scene = gc.Scene(width=24, height=18, alpha=0.8, beta=0.4, seed=6, snapshot_every=5)
+    plain = gc.simulate(scene)
+    run = Checkpointed(scene)
+    while not run.done:
+        run.advance_to_snapshot(11)
+        run.save(tmp_path / "c.ckpt")
+        run = Checkpointed.restore(tmp_path / "c.ckpt", scene)
+    got = run.result()
+    assert_same_run(got, plain)
+    np.testing.assert_array_equal(got.snapshots.avalanche, plain.snapshots.avalanche)
+    np.testing.assert_array_equal(got.snapshots.stress, plain.snapshots.stress)

@@ -187,9 +187,7 @@ def _simulate_with_snapshots(
         max_cracked_fraction=scene.max_cracked_fraction,
     ) as finish:
         while not run.done:
-            run.advance(every)
-            if run.t and (not run.snapshots or run.snapshots[-1][0] != run.t):
-                run.snapshot()
+            run.advance_to_snapshot(every)
         finish(run.t, float(run.trace.cracked_fraction[run.t - 1]) if run.t else 0.0)
     return run.result()
 

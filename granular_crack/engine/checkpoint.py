@@ -2,8 +2,9 @@
 
 A checkpoint holds everything the rest of a run depends on: the scene (as
 scene-file text), the avalanches done so far, the pile (``f``, shares,
-thresholds, cracked grains, crack times), and the random state: the
-generator's state and the variates drawn but not yet consumed. The stress
+thresholds, cracked grains, crack times), the stress snapshots taken so far
+(``Scene.snapshot_every``), and the random state: the generator's state and
+the variates drawn but not yet consumed. The stress
 field is not stored: it is recomputed on resume, and every backend's field
 equals a full recomputation bit for bit, so a resumed run continues exactly
 where the killed one was.
@@ -82,6 +83,21 @@ class Checkpointed:
         """True once the run's stop rule has fired."""
         return bool(self.stop_reason)
 
+    def advance_to_snapshot(self, avalanches: int) -> None:
+        """:meth:`advance` by at most ``avalanches``, stopping at the scene's next snapshot.
+
+        A snapshot is taken after every ``scene.snapshot_every`` avalanches and
+        after the last one, as :func:`~granular_crack.simulate` takes them,
+        however the run is cut into chunks (and saved and resumed between them).
+        """
+        every = self.scene.snapshot_every
+        if every is not None:
+            avalanches = min(avalanches, every - self.t % every)
+        self.advance(avalanches)
+        due = every is not None and self.t > 0 and (self.t % every == 0 or self.done)
+        if due and not (self.snapshots and self.snapshots[-1][0] == self.t):
+            self.snapshot()
+
     def snapshot(self) -> None:
         """Keep the true stress field now (after avalanche ``t``) for ``Result.snapshots``."""
         mean_f = float(self.state.f.mean())
@@ -145,6 +161,9 @@ class Checkpointed:
             h5.create_dataset("state/variates", data=self.stream.buffer[self.stream.pos :])
             for name in _TRACE:
                 h5.create_dataset(f"trace/{name}", data=getattr(self.trace, name)[: self.t])
+            if self.snapshots:
+                h5.create_dataset("snapshots/avalanche", data=[t for t, _ in self.snapshots])
+                h5.create_dataset("snapshots/stress", data=np.stack([w for _, w in self.snapshots]))
         return path
 
     @classmethod
@@ -189,6 +208,10 @@ class Checkpointed:
                 rng_state = json.loads(h5.attrs["rng_state"])
                 stop_reason = str(h5.attrs["stop_reason"])
                 elapsed = float(h5.attrs["elapsed"])
+                if "snapshots" in h5:
+                    stacked = np.asarray(h5["snapshots/stress"][()], dtype=np.float64)
+                    taken = [int(k) for k in h5["snapshots/avalanche"][()]]
+                    run.snapshots = list(zip(taken, stacked, strict=True))
             except (KeyError, ValueError, TypeError, OSError) as exc:
                 raise CheckpointError(f"{path}: damaged checkpoint: {exc}") from None
         run.t = t
@@ -229,17 +252,12 @@ def run_with_checkpoints(
     why = not_chunkable(scene)
     if why:
         raise CheckpointError(f"{why}: checkpoints resume bit for bit only for exact runs")
-    if scene.snapshot_every is not None:
-        raise CheckpointError(
-            f"snapshot_every={scene.snapshot_every!r}: snapshots are not kept in checkpoints yet; "
-            "run without checkpoints or without snapshots"
-        )
     path = Path(checkpoint)
     run = Checkpointed.restore(path, scene, backend) if path.exists() else Checkpointed(scene, backend)
     step = every_avalanches if every_avalanches is not None else chunk
     last_save_t, last_save_clock = run.t, time.monotonic()
     while not run.done:
-        run.advance(step)
+        run.advance_to_snapshot(step)
         if on_chunk:
             on_chunk(run)
         due = every_avalanches is not None and run.t - last_save_t >= every_avalanches
