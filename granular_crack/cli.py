@@ -297,7 +297,8 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
                 components.lattice.graph()  # a lattice read from a file reads it here
         except ValueError as err:
             failed += 1
-            click.echo(str(locate(err, path)), err=True)
+            message = str(locate(err, path))
+            click.echo(message if message.startswith(path) else f"{path}: {message}", err=True)
             continue
         click.echo(
             f"{path}: ok ({s.width} x {s.height}, alpha={s.alpha}, beta={s.beta}, seed={s.seed}){note}"

@@ -225,14 +225,15 @@ def _located(message: str, keys: Iterable[str], text: str, source: str) -> Scene
     )
 
 
-def locate(error: Exception, path: str | Path) -> SceneFileError:
+def locate(error: ValueError, path: str | Path) -> ValueError:
     """An error raised by a scene read from ``path`` (a component rejecting its parameters, say),
     as a :class:`SceneFileError` naming the file, the key and its line.
 
     For errors found after the file was read, when the components are built:
     ``q_params={'nope': 1} is not allowed: ...`` becomes
     ``pile.toml:7: q_params={'nope': 1} is not allowed: ...``, the line of
-    ``q_params`` (its ``[q_params]`` header, or its key).
+    ``q_params`` (its ``[q_params]`` header, or its key). An error that names
+    none of the file's keys (a damaged checkpoint, say) is returned as it is.
     """
     if isinstance(error, SceneFileError):
         return error
@@ -240,8 +241,11 @@ def locate(error: Exception, path: str | Path) -> SceneFileError:
         text = Path(path).read_text(encoding="utf-8")
         keys = list(tomllib.loads(text))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        text, keys = "", []
-    return _located(str(error), keys, text, str(path))
+        return error
+    message = str(error)
+    if not any(re.search(rf"\b{re.escape(k)}\b", message) for k in keys):
+        return error
+    return _located(message, keys, text, str(path))
 
 
 def scene_from_toml(text: str, *, source: str = "") -> Scene:

@@ -211,3 +211,17 @@ def test_scene_check_refuses_an_unknown_recorder(tmp_path: Path) -> None:
     res = CliRunner().invoke(main, ["scene", "check", str(write(tmp_path, SCENE + 'record = ["nope"]\n'))])
     assert res.exit_code == 1
     assert "'nope'" in res.output and "summary" in res.output
+
+
+def test_an_error_that_names_no_key_of_the_file_is_reported_as_it_is(tmp_path: Path) -> None:
+    """A checkpoint of another scene is not the scene file's fault: no file line is made up for it."""
+    other = write(tmp_path, SCENE.replace("seed = 4", "seed = 5"), "other.toml")
+    scene_file = write(tmp_path)
+    out = tmp_path / "run.h5"
+    res = CliRunner().invoke(main, ["run", str(other), "--out", str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    os.replace(out, f"{out}.ckpt")  # any HDF5 file that is not this scene's checkpoint
+    res = CliRunner().invoke(main, ["run", str(scene_file), "--out", str(out), "--checkpoint-every", "10"])
+    assert res.exit_code == 2
+    assert f"Error: {out}.ckpt: not a granular-crack checkpoint" in res.output
+    assert str(scene_file) not in res.output
