@@ -69,6 +69,23 @@ def close_avalanche(t, scale, f, n, state_i, out_sizes, out_sweeps, out_nu, out_
 
 
 @njit(cache=True, nogil=True)
+def open_avalanche(t, scale, trigger, f, state_i, state_f, out_force, out_trigger):
+    """Start avalanche ``t + 1`` at ``scale`` from ``trigger``: record its force; return ``t + 1``.
+
+    The twin of :func:`close_avalanche`; once per avalanche, so a call costs nothing that matters.
+    """
+    state_f[0] = scale
+    t += 1
+    state_i[I_T] = t
+    out_force[t - 1] = scale * column_mean(f)
+    out_trigger[t - 1] = trigger
+    state_i[I_TRIGGER] = trigger
+    state_i[I_SIZE] = 0
+    state_i[I_SWEEPS] = 0
+    return t
+
+
+@njit(cache=True, nogil=True)
 def column_mean(f):
     total = 0.0
     for k in range(f.shape[0]):
@@ -175,14 +192,7 @@ def run(
             scale = 1.0 / peak
             if not np.isfinite(scale):
                 return 3
-            state_f[0] = scale
-            t += 1
-            state_i[I_T] = t
-            out_force[t - 1] = scale * column_mean(f)
-            out_trigger[t - 1] = trigger
-            state_i[I_TRIGGER] = trigger
-            state_i[I_SIZE] = 0
-            state_i[I_SWEEPS] = 0
+            t = open_avalanche(t, scale, trigger, f, state_i, state_f, out_force, out_trigger)
             state_i[I_PHASE] = PH_FIRST
 
         scale = state_f[0]

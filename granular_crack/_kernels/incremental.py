@@ -34,7 +34,7 @@ from granular_crack._kernels import full
 from granular_crack._kernels.full import (
     RENORMALISE_BY,
     close_avalanche,
-    column_mean,
+    open_avalanche,
     propagate,
     reroute,
     stop_code,
@@ -69,9 +69,9 @@ N_STATE_I = 16
 N_STATE_F = 3
 # Phases: between avalanches; candidates of the next sweep collected, not yet cracked.
 PH_LOAD, PH_APPLY = 0, 1
-# full.close_avalanche and full.stop_code read this layout through full's names.
-assert (I_T, I_PHASE, I_CRACKED, I_SIZE, I_SWEEPS, PH_LOAD) == (
-    full.I_T, full.I_PHASE, full.I_CRACKED, full.I_SIZE, full.I_SWEEPS, full.PH_LOAD,
+# full.open_avalanche, close_avalanche and stop_code read this layout through full's names.
+assert (I_T, I_PHASE, I_TRIGGER, I_CRACKED, I_SIZE, I_SWEEPS, PH_LOAD) == (
+    full.I_T, full.I_PHASE, full.I_TRIGGER, full.I_CRACKED, full.I_SIZE, full.I_SWEEPS, full.PH_LOAD,
 )  # fmt: skip
 
 BLOCK_SHIFT = 5
@@ -643,14 +643,7 @@ def run(
                 if not cracked[g] and stress[g] / thresholds[g] == peak:
                     trigger = g
                     break
-            state_f[0] = scale
-            t += 1
-            state_i[I_T] = t
-            out_force[t - 1] = scale * column_mean(f)
-            out_trigger[t - 1] = trigger
-            state_i[I_TRIGGER] = trigger
-            state_i[I_SIZE] = 0
-            state_i[I_SWEEPS] = 0
+            t = open_avalanche(t, scale, trigger, f, state_i, state_f, out_force, out_trigger)
             # First sweep: every intact grain at threshold, found through the blocks.
             m = 0
             bound = peak * limit_factor * (1.0 - MARGIN)

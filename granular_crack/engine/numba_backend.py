@@ -213,13 +213,9 @@ def run(
         )
     if kernel == "full":
         return _run_full(state, stream, crack, limits, counters, start, trace)
-    params = crack.kernel_parameters()
-    assert params is not None
-    alpha, tie_tol = params
+    alpha, tie_tol, trace, max_av, max_frac = _kernel_inputs(state, crack, limits, trace)
     g = state.graph
     n = g.n_grains
-    trace = Trace.empty(limits.capacity(n)) if trace is None else trace
-    max_av, max_frac = limits.kernel_args(n)
     dtype = np.float32 if precision == "float32" else np.float64
     has = np.diff(g.child_ptr) > 0
     left_edge = g.child_ptr[:-1][has]
@@ -330,17 +326,26 @@ def _check_failed(code: int, state_i: NDArray[np.int64], state_f: NDArray[np.flo
     )
 
 
+def _kernel_inputs(
+    state: PileState, crack: CrackRule, limits: Limits, trace: Trace | None
+) -> tuple[float, float, Trace, int, float]:
+    """What both kernels take besides the pile: ``(alpha, tie_tol, trace, max_avalanches, max_fraction)``."""
+    params = crack.kernel_parameters()
+    assert params is not None
+    alpha, tie_tol = params
+    n = state.graph.n_grains
+    trace = Trace.empty(limits.capacity(n)) if trace is None else trace
+    max_av, max_frac = limits.kernel_args(n)
+    return alpha, tie_tol, trace, max_av, max_frac
+
+
 def _run_full(
     state: PileState, stream: VariateStream, crack: CrackRule, limits: Limits,
     counters: dict[str, int] | None, start: int, trace: Trace | None,
 ) -> Trace:  # fmt: skip
-    params = crack.kernel_parameters()
-    assert params is not None
-    alpha, tie_tol = params
+    alpha, tie_tol, trace, max_av, max_frac = _kernel_inputs(state, crack, limits, trace)
     g = state.graph
     n = g.n_grains
-    trace = Trace.empty(limits.capacity(n)) if trace is None else trace
-    max_av, max_frac = limits.kernel_args(n)
     initial_field(g, state.f, state.share, state.stress)
     state_i = np.zeros(full.N_STATE_I, dtype=np.int64)
     state_i[full.I_T] = start
