@@ -124,6 +124,15 @@ class Configurable:
         params = getattr(scene, cls.params_field) if cls.params_field else Params()
         return construct(cls, scene, params)
 
+    def _repr_html_(self) -> str:
+        """The component's interface, name and parameters (notebooks)."""
+        from granular_crack._repr import block, table
+
+        cls: Any = type(self)
+        values = [(a.name, getattr(self, a.name)) for a in attrs.fields(cls)] if attrs.has(cls) else []
+        title = f"{self.interface} {getattr(self, 'name', type(self).__name__)!r} ({type(self).__name__})"
+        return block(title, table(values))
+
 
 def construct(cls: type[Any], scene: Scene, params: Mapping[str, Any]) -> Any:
     """``cls(**scene_parameters, **params)``, with errors that name the component and parameter."""

@@ -11,6 +11,9 @@ from numpy.typing import NDArray
 from granular_crack.scene import Scene
 
 if TYPE_CHECKING:
+    import pandas as pd
+    import xarray as xr
+
     from granular_crack.engine.trace import Trace
 
 
@@ -26,6 +29,11 @@ class Snapshots:
 
     avalanche: NDArray[np.int64]
     stress: NDArray[np.float64]
+
+    def __repr__(self) -> str:
+        after = np.asarray(self.avalanche).tolist()
+        shown = ", ".join(map(str, after[:5])) + (", ..." if len(after) > 5 else "")
+        return f"Snapshots({len(after)} after avalanches [{shown}], stress {tuple(np.shape(self.stress))})"
 
 
 @attrs.frozen(eq=False)
@@ -91,6 +99,79 @@ class Result:
             version=__version__,
             snapshots=snapshots,
         )
+
+    def __repr__(self) -> str:
+        nu = float(self.cracked_fraction[-1]) if self.n_avalanches else 0.0
+        snaps = f", {len(self.snapshots.avalanche)} snapshots" if self.snapshots is not None else ""
+        return (
+            f"<Result: {self.n_avalanches} avalanches, nu={nu:.4f}, stop_reason={self.stop_reason!r}, "
+            f"backend={self.backend!r}, {self.wall_time:.2f} s{snaps}; {self.scene!r}>"
+        )
+
+    def _repr_html_(self) -> str:
+        """The scene, the headline numbers and the crack map coloured by crack time (notebooks)."""
+        from granular_crack import _repr
+
+        nu = float(self.cracked_fraction[-1]) if self.n_avalanches else 0.0
+        rows = [
+            ("avalanches", self.n_avalanches),
+            ("cracked fraction nu", f"{nu:.4f}"),
+            ("F(t) first, last", f"{self.force[0]:.4f}, {self.force[-1]:.4f}" if self.n_avalanches else "-"),
+            ("largest avalanche", int(self.sizes.max()) if self.n_avalanches else 0),
+            ("stop reason", self.stop_reason),
+            ("backend", self.backend),
+            ("wall time", f"{self.wall_time:.2f} s"),
+            ("version", self.version),
+        ]
+        if self.snapshots is not None:
+            rows.append(("snapshots", repr(self.snapshots)))
+        image = ""
+        crack_time = np.asarray(self.crack_time)
+        if crack_time.ndim == 2 and crack_time.size:
+            # Grains two pixels wide, odd rows shifted by one: the rotated lattice's geometry.
+            img = np.repeat(np.where(crack_time > 0, crack_time, np.nan), 2, axis=1).astype(float)
+            img[1::2] = np.roll(img[1::2], 1, axis=1)
+            image = "<div>crack map, coloured by crack time (white: intact)</div>" + _repr.png_image(
+                img, cmap="viridis", vmin=1, vmax=max(self.n_avalanches, 1)
+            )
+        return _repr.block("Result", _repr.table(rows) + image, self.scene._repr_html_())
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """The per-avalanche columns as a :class:`pandas.DataFrame`.
+
+        Returns:
+            One row per avalanche, indexed by ``t`` (the avalanche number,
+            ``1..T``), one column per per-avalanche quantity: ``force``,
+            ``force_after``, ``cracked_fraction`` (float64), ``sizes``,
+            ``sweeps``, ``trigger`` (int64), as described in :class:`Result`.
+
+        Raises:
+            ImportError: pandas is not installed (the ``data`` extra installs it).
+        """
+        from granular_crack.data import to_dataframe
+
+        return to_dataframe(self)
+
+    def to_xarray(self) -> xr.Dataset:
+        """The run as an :class:`xarray.Dataset`.
+
+        Returns:
+            The per-avalanche columns as variables on the dimension ``t``
+            (coordinate ``1..T``); ``crack_time`` on ``(row, col)`` (the
+            lattice shape; absent when the scene kept no crack map); with
+            snapshots, ``stress`` on ``(snapshot, row, col)`` (coordinate
+            ``snapshot``: the avalanche after which each was taken). The
+            attributes hold the scene (each number or string field, booleans
+            as 0 or 1, and ``scene_toml``, the whole scene as a scene file)
+            and the run's ``backend``, ``stop_reason``, ``wall_time`` and
+            ``version``.
+
+        Raises:
+            ImportError: xarray is not installed (the ``data`` extra installs it).
+        """
+        from granular_crack.data import to_xarray
+
+        return to_xarray(self)
 
     @property
     def n_avalanches(self) -> int:

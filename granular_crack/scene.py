@@ -20,6 +20,7 @@ from granular_crack.validation import (
 )
 
 BACKENDS = ("numba", "reference")
+_ALWAYS_SHOWN = ("width", "height", "alpha", "beta", "seed")
 
 
 def as_names(value: object) -> object:
@@ -177,6 +178,22 @@ class Scene:
         factory=Params, converter=to_params, validator=params_validator("loading_params")
     )
     record: tuple[str, ...] = attrs.field(default=(), converter=as_names, validator=names("record"))
+
+    def __repr__(self) -> str:
+        from granular_crack._repr import call_repr, changed_fields
+
+        # Only what differs from the defaults (the size, alpha, beta and seed always): still a valid call.
+        return call_repr("Scene", changed_fields(self, always=_ALWAYS_SHOWN))
+
+    def _repr_html_(self) -> str:
+        """The scene's values; those at their defaults collapsed (notebooks)."""
+        import attrs as _attrs
+
+        from granular_crack._repr import block, changed_fields, table
+
+        shown = changed_fields(self, always=_ALWAYS_SHOWN)
+        rest = [(f.name, getattr(self, f.name)) for f in _attrs.fields(Scene) if f.name not in shown]
+        return block("Scene", table(shown.items()), "defaults:" + table(rest) if rest else "")
 
     @property
     def n_grains(self) -> int:

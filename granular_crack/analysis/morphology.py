@@ -134,19 +134,40 @@ def mean_crack_depth(crack_time: ArrayLike) -> float:
     return float(rows.mean() / (c.shape[0] - 1))
 
 
-def morphology(result: Result, lattice: Lattice | None = None) -> dict[str, Any]:
+def morphology(run: Result | ArrayLike, lattice: Lattice | None = None) -> dict[str, Any]:
     """Headline morphology numbers of a run: clusters, their sizes, where cracks sit.
 
-    ``lattice`` defaults to the one the run's scene names (so a plugin
-    lattice's own contacts are used), built through the registry.
-    """
-    if np.size(result.crack_time) == 0:
-        raise ValueError("the run kept no crack map (its scene set crack_map = false): no morphology")
-    if lattice is None:
-        from granular_crack.components import build
+    Args:
+        run: a :class:`~granular_crack.Result`, or its crack map
+            (``crack_time``, ``(H, W)`` for the rotated square lattice; any
+            shape of the lattice's size with ``lattice``).
+        lattice: whose contacts join grains into clusters. For a result it
+            defaults to the lattice its scene names (so a plugin lattice's
+            own contacts are used), built alone through the registry: the
+            scene's other components (a plugin q law, say) need not be
+            installed. For an array it defaults to the rotated square lattice
+            of the array's shape.
 
-        lattice = build(result.scene).lattice
-    labels = cluster_labels(result.crack_time, lattice)
+    Returns:
+        ``cracked`` (grains), ``clusters``, ``largest`` (grains),
+        ``largest_fraction``, ``mean_size``, ``weighted_mean_size`` (the
+        size of the cluster a random cracked grain belongs to) and
+        ``mean_depth`` (:func:`mean_crack_depth`).
+    """
+    if hasattr(run, "crack_time") and hasattr(run, "scene"):
+        crack_time = np.asarray(run.crack_time)
+        if crack_time.size == 0:
+            raise ValueError("the run kept no crack map (its scene set crack_map = false): no morphology")
+        if lattice is None:
+            lattice = _scene_lattice(run.scene)
+    else:
+        crack_time = np.asarray(run)
+        if crack_time.dtype.kind not in "biuf" or crack_time.size == 0:
+            raise ValueError(
+                f"morphology: expected a Result or a non-empty numeric crack map, not an array of "
+                f"shape {crack_time.shape} and dtype {crack_time.dtype}"
+            )
+    labels = cluster_labels(crack_time, lattice)
     sizes = cluster_sizes(labels)
     cracked = int(sizes.sum())
     return {
@@ -157,5 +178,13 @@ def morphology(result: Result, lattice: Lattice | None = None) -> dict[str, Any]
         "mean_size": float(sizes.mean()) if sizes.size else float("nan"),
         # The size of the cluster a random cracked grain belongs to.
         "weighted_mean_size": float((sizes.astype(float) ** 2).sum() / cracked) if cracked else float("nan"),
-        "mean_depth": mean_crack_depth(result.crack_time),
+        "mean_depth": mean_crack_depth(crack_time),
     }
+
+
+def _scene_lattice(scene: Any) -> Lattice:
+    """The lattice a scene names, and only it: no other component is looked up."""
+    from granular_crack.registry import get_registry
+
+    registry = get_registry()
+    return registry.get("lattice", scene.lattice).from_scene(scene, registry)  # type: ignore[no-any-return]
