@@ -135,6 +135,42 @@ def reroute(parent, edge, grain, child_ptr, child_idx, share, cracked, variates,
     return pos
 
 
+# Update orders: indices of granular_crack.crack.threshold.SCHEDULES.
+PARALLEL, SEQUENTIAL, RANDOM = 0, 1, 2
+
+
+@njit(cache=True, nogil=True)
+def choice_index(key, counter, m):
+    """``splitmix64(key, counter) mod m``: the twin of ``crack.threshold.choice_index``.
+
+    ``key`` is a ``uint64``; every operand is unsigned so that numba wraps modulo 2**64.
+    """
+    z = key + (np.uint64(counter) + np.uint64(1)) * np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return np.int64((z ^ (z >> np.uint64(31))) % np.uint64(m))
+
+
+@njit(cache=True, nogil=True)
+def pick(candidates, m, schedule, stress, thresholds, key, n_cracked):
+    """Index in ``candidates[:m]`` (ascending, ``m >= 2``) of the one grain that cracks.
+
+    ``SEQUENTIAL``: the largest ``stress / threshold``, the first on a tie;
+    ``RANDOM``: :func:`choice_index` of the grains cracked so far (the twin of
+    ``ThresholdCrackRule.select``).
+    """
+    if schedule == RANDOM:
+        return choice_index(key, n_cracked, m)
+    best = 0
+    top = stress[candidates[0]] / thresholds[candidates[0]]
+    for c in range(1, m):
+        r = stress[candidates[c]] / thresholds[candidates[c]]
+        if r > top:
+            top = r
+            best = c
+    return best
+
+
 @njit(cache=True, nogil=True)
 def run(
     child_ptr,
@@ -163,8 +199,13 @@ def run(
     out_nu,
     out_trigger,
     candidates,
+    schedule,
+    key,
 ):
     """Run avalanches (extremal loading, threshold crack rule) until a stop or a refill.
+
+    ``schedule`` (``PARALLEL``, ``SEQUENTIAL`` or ``RANDOM``) and ``key``
+    (``uint64``, the random schedule's :func:`choice_index` key) are the update order.
 
     Resumable: all progress lives in the arrays and in ``state_i`` /
     ``state_f`` (``state_f[0]`` is the scale), so after ``NEED_VARIATES`` the
@@ -217,6 +258,14 @@ def run(
                     f[k] *= RENORMALISE_BY
                 propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)
             continue
+        if schedule != PARALLEL and m > 1:  # one grain cracks; the next scan finds the others again
+            g = candidates[pick(candidates, m, schedule, stress, thresholds, key, state_i[I_CRACKED])]
+            candidates[0] = g
+            m = 1
+            need = 0
+            for j in range(parent_ptr[g], parent_ptr[g + 1]):
+                p = parent_idx[j]
+                need += child_ptr[p + 1] - child_ptr[p] - 1
         pos = state_i[I_POS]
         if pos + need > variates.shape[0]:
             state_i[I_NEED] = need

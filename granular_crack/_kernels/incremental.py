@@ -17,7 +17,9 @@ Two update kernels: :func:`recompute_rows` for the rotated square lattice
 other lattice (dirty flags and per-segment ranges, in grain order).
 
 Thresholds are checked only on recomputed intact grains whose stress went
-up (an unchanged or lower grain was below threshold in the previous sweep).
+up (an unchanged or lower grain was below threshold in the previous sweep,
+unless a one-grain sweep of the ``sequential`` or ``random`` schedule left it
+at threshold: those are kept and tested again, :func:`keep_pending`).
 The loading step reads the largest intact ``stress / threshold`` from a
 two-level max structure (blocks of ``2**BLOCK_SHIFT`` grains, superblocks of
 ``2**SUPER_SHIFT`` blocks); blocks touched in an avalanche are marked stale
@@ -32,9 +34,11 @@ from numba import njit
 
 from granular_crack._kernels import full
 from granular_crack._kernels.full import (
+    PARALLEL,
     RENORMALISE_BY,
     close_avalanche,
     open_avalanche,
+    pick,
     propagate,
     reroute,
     stop_code,
@@ -496,7 +500,8 @@ def recompute_rows(
                     stress[at + k] = new
                     n_hit += scale * new >= thresholds[at + k] * limit_factor
             if n_hit:
-                # Unchanged intact grains are below threshold, so no test of "changed" is needed.
+                # Unchanged intact grains are below threshold, so no test of "changed" is needed
+                # (but for those a one-grain sweep left at threshold: keep_pending skips them).
                 for k in range(first, last + 1):
                     g = base + k
                     if scale * tmp[k] >= thresholds[g] * limit_factor and not cracked[g]:
@@ -533,6 +538,27 @@ def recompute_rows(
 
 
 @njit(cache=True, nogil=True)
+def keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale, limit_factor):
+    """Add to ``candidates[:m]`` the grains of ``pending[:n_pend]`` still at threshold; return the count.
+
+    ``pending`` holds the grains that were at threshold but did not crack in
+    the last sweep (``sequential`` and ``random`` schedules). A recomputation
+    finds only grains whose stress changed, so those that did not stay
+    candidates through here; ``flag`` (``(N,)``, all 0, left so) skips those found twice.
+    """
+    for c in range(m):
+        flag[candidates[c]] = 1
+    for c in range(n_pend):
+        g = pending[c]
+        if not flag[g] and scale * stress[g] >= thresholds[g] * limit_factor:
+            candidates[m] = g
+            m += 1
+    for c in range(m):
+        flag[candidates[c]] = 0
+    return m
+
+
+@njit(cache=True, nogil=True)
 def check_field(parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
                 bmax, bstale, scratch, state_i, state_f, inv):  # fmt: skip
     """Compare the kept field and block maxima with a fresh computation; 0 or a CHECK_ code."""
@@ -564,7 +590,7 @@ def run(
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
     candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
     width, q, row_lo, row_n, tmp, inv, one, renorm_below, renorm_by, stress_bits, peek, peek_bits,
-    band, reach, in_share, edge_pos,
+    band, reach, in_share, edge_pos, schedule, key, pending, flag,
 ):  # fmt: skip
     """Run avalanches (extremal loading, threshold crack rule) until a stop, a refill or a failed check.
 
@@ -596,6 +622,9 @@ def run(
     from the second avalanche on, the scale grows from its last value by
     factors ``1 + force_step`` until the most loaded grain reaches threshold,
     overshooting it, so that several grains start the avalanche together.
+    ``schedule`` and ``key`` are the update order, as in :func:`full.run`;
+    ``pending`` and ``flag`` (``(N,)`` each, empty for ``PARALLEL``) keep the
+    grains at threshold that a sweep of one grain leaves (:func:`keep_pending`).
     """
     n = stress.shape[0]
     keep_map = crack_time.shape[0] > 0
@@ -688,8 +717,13 @@ def run(
                 state_i[I_LAST_FULL] = state_i[I_ALL_SWEEPS]
             continue
         candidates[:m].sort()
+        # The grains candidates[lo:hi] crack in this sweep: all, or one (sequential, random).
+        lo, hi = 0, m
+        if schedule != PARALLEL and m > 1:
+            lo = pick(candidates, m, schedule, stress, thresholds, key, state_i[I_CRACKED])
+            hi = lo + 1
         need = 0
-        for c in range(m):
+        for c in range(lo, hi):
             g = candidates[c]
             for j in range(parent_ptr[g], parent_ptr[g + 1]):
                 p = parent_idx[j]
@@ -699,7 +733,7 @@ def run(
             state_i[I_NEED] = need
             return NEED_VARIATES
         n_stale = state_i[I_NSTALE]
-        for c in range(m):
+        for c in range(lo, hi):
             g = candidates[c]
             cracked[g] = True
             if keep_map:  # an empty crack_time: the scene keeps no crack map
@@ -710,7 +744,7 @@ def run(
                 stale[n_stale] = blk
                 n_stale += 1
         state_i[I_NSTALE] = n_stale
-        for c in range(m):
+        for c in range(lo, hi):
             g = candidates[c]
             k = column[g]
             f[k] *= alpha
@@ -733,9 +767,13 @@ def run(
                     else:
                         _mark(c, dirty, seg_lo, seg_hi, bounds)
         state_i[I_POS] = pos
-        state_i[I_CRACKED] += m
-        state_i[I_SIZE] += m
+        state_i[I_CRACKED] += hi - lo
+        state_i[I_SIZE] += hi - lo
         state_i[I_SWEEPS] += 1
+        n_pend = m - (hi - lo)  # the grains left at threshold, before recompute overwrites candidates
+        if n_pend:
+            pending[:lo] = candidates[:lo]
+            pending[lo:n_pend] = candidates[hi:m]
         state_i[I_ALL_SWEEPS] += 1
         drop = tolerance * thr_ref / scale if tolerance > 0.0 else 0.0
         if width > 0:
@@ -751,6 +789,8 @@ def run(
                 scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates,
                 drop,
             )  # fmt: skip
+        if n_pend:
+            m = keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale, limit_factor)
         state_i[I_M] = m
         if check_every > 0 and state_i[I_ALL_SWEEPS] % check_every == 0:
             code = check_field(

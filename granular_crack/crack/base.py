@@ -44,6 +44,14 @@ class CrackRule(Configurable, ABC):
     def at_threshold(self, state: PileState) -> NDArray[np.bool_]:
         """Mask ``(N,)`` of the intact grains that crack in the next sweep."""
 
+    def select(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> NDArray[np.int64]:
+        """The grains of ``grains`` (ascending, the intact ones at threshold) that crack now.
+
+        The update order (docs/model.md, "Update order"). Default: all of them,
+        in one sweep; the others stay intact and are tested again after the sweep.
+        """
+        return grains
+
     @abstractmethod
     def crack(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> None:
         """Apply the consequences of cracking ``grains`` (ascending, already marked cracked)."""

@@ -11,11 +11,17 @@ from numpy.typing import NDArray
 from granular_crack.crack.base import CrackRule
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.transfer.base import stick_breaking
-from granular_crack.validation import in_interval, positive_finite
+from granular_crack.validation import in_interval, one_of, positive_finite
 
 if TYPE_CHECKING:
     from granular_crack.engine.state import PileState
     from granular_crack.engine.stream import VariateStream
+
+#: Update orders of the threshold rule (docs/model.md, "Update order"); the
+#: kernels take a schedule as its index in this tuple.
+SCHEDULES = ("parallel", "sequential", "random")
+_MASK = (1 << 64) - 1
+_GOLDEN = 0x9E3779B97F4A7C15
 
 
 @attrs.frozen
@@ -36,6 +42,11 @@ class ThresholdCrackRule(CrackRule):
         threshold: ``w_thr``, finite and > 0 (stress units of the piston force).
         tie_tol: relative tolerance that makes grains within rounding of the
             threshold crack together, in [0, 1e-3].
+        schedule: the update order (docs/model.md, "Update order"):
+            ``"parallel"`` (default) cracks every grain at threshold in one
+            sweep; ``"sequential"`` only the most loaded one (largest
+            ``stress / threshold``, the lowest grain on a tie), then the
+            field is updated; ``"random"`` a uniformly chosen one of them.
     """
 
     name = "threshold"
@@ -44,6 +55,7 @@ class ThresholdCrackRule(CrackRule):
     alpha: float = attrs.field(validator=in_interval("alpha", 0.0, 1.0))
     threshold: float = attrs.field(default=1.0, validator=positive_finite("threshold"))
     tie_tol: float = attrs.field(default=1e-12, validator=in_interval("tie_tol", 0.0, 1e-3))
+    schedule: str = attrs.field(default="parallel", validator=one_of("schedule", SCHEDULES), kw_only=True)
 
     def thresholds(self, graph: LatticeGraph, rng: np.random.Generator) -> NDArray[np.float64]:
         return np.full(graph.n_grains, float(self.threshold))
@@ -51,6 +63,24 @@ class ThresholdCrackRule(CrackRule):
     def at_threshold(self, state: PileState) -> NDArray[np.bool_]:
         limit = state.thresholds * (1.0 - self.tie_tol)
         return ~state.cracked & (state.scale * state.stress >= limit)
+
+    def select(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> NDArray[np.int64]:
+        """The grains of ``grains`` (ascending, all at threshold) that crack in this sweep.
+
+        ``parallel``: all. ``sequential``: the one of largest ``stress /
+        threshold`` (the first, i.e. lowest, on a tie). ``random``: number
+        ``choice_index(key, c, m)`` of the ``m`` (ascending), where ``c`` is the
+        number of grains cracked so far in the run and ``key`` is
+        :func:`choice_key` of the run's generator; a single grain needs no draw.
+        """
+        if self.schedule == "parallel" or len(grains) < 2:
+            return grains
+        if self.schedule == "sequential":
+            j = int(np.argmax(state.stress[grains] / state.thresholds[grains]))
+            return grains[j : j + 1]
+        c = int(state.cracked.sum())
+        j = choice_index(choice_key(stream.rng), c, len(grains))
+        return grains[j : j + 1]
 
     def crack(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> None:
         g_ = state.graph
@@ -62,18 +92,49 @@ class ThresholdCrackRule(CrackRule):
     def kernel_parameters(self) -> tuple[float, float] | None:
         """``(alpha, tie_tol)`` for the compiled kernel, which implements this very rule.
 
-        None for a subclass that overrides :meth:`at_threshold` or
-        :meth:`crack`: the kernel would not run the override, so such a rule
+        None for a subclass that overrides :meth:`at_threshold`,
+        :meth:`select` or :meth:`crack`: the kernel would not run the override, so such a rule
         runs on the reference backend (a subclass that only changes
         :meth:`thresholds` keeps the compiled path).
         """
         cls = type(self)
         if (
             cls.at_threshold is not ThresholdCrackRule.at_threshold
+            or cls.select is not ThresholdCrackRule.select
             or cls.crack is not ThresholdCrackRule.crack
         ):
             return None
         return (float(self.alpha), float(self.tie_tol))
+
+
+def choice_key(rng: np.random.Generator) -> int:
+    """The 64-bit key of a run's random choices of the ``random`` schedule.
+
+    A child of the run's ``SeedSequence`` (spawn key ``(1,)`` appended): a
+    function of the scene's seed alone that draws nothing from ``rng``, so the
+    run's other random numbers are those of the other schedules, and a resumed
+    run (whose generator is rebuilt from the seed) has the same key.
+    """
+    seq = rng.bit_generator.seed_seq
+    if not isinstance(seq, np.random.SeedSequence):
+        raise ValueError("schedule='random' needs a generator seeded through numpy.random.SeedSequence")
+    child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, 1), pool_size=seq.pool_size)
+    return int(child.generate_state(1, np.uint64)[0])
+
+
+def choice_index(key: int, counter: int, m: int) -> int:
+    """Which of ``m`` grains at threshold cracks: ``splitmix64(key, counter) mod m``.
+
+    Output number ``counter + 1`` of Vigna's SplitMix64 generator started at
+    ``key``: a counter-based draw, so the choice needs no state beyond the
+    number of grains cracked so far, which every backend and every checkpoint
+    already keep. The modulo's bias is below ``m / 2**64``. The twin of
+    ``granular_crack._kernels.full.choice_index``.
+    """
+    z = (key + (counter + 1) * _GOLDEN) & _MASK
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
+    return (z ^ (z >> 31)) % m
 
 
 def reroute(state: PileState, parent: int, edge: int, grain: int, stream: VariateStream) -> None:

@@ -273,6 +273,10 @@ def run(
     # Integer views for the vectorised block maxima (see incremental.refresh_blocks).
     bits = np.int32 if dtype is np.float32 else np.int64
     peek = np.zeros(1, dtype=dtype)
+    schedule, key = _schedule(crack, stream)
+    one_by_one = n if schedule != full.PARALLEL else 0
+    pending = np.empty(one_by_one, dtype=np.int64)
+    flag = np.zeros(one_by_one, dtype=np.uint8)
     stream.ensure(1)
     while True:
         state_i[incremental.I_POS] = stream.pos
@@ -288,7 +292,7 @@ def run(
             trace.trigger,
             candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
             width, q, row_lo, row_n, tmp, inv, one, *renormalise, stress.view(bits), peek, peek.view(bits),
-            band, reach, in_share, edge_pos,
+            band, reach, in_share, edge_pos, schedule, key, pending, flag,
         )  # fmt: skip
         stream.pos = int(state_i[incremental.I_POS])
         if code == incremental.NEED_VARIATES:
@@ -326,6 +330,15 @@ def _check_failed(code: int, state_i: NDArray[np.int64], state_f: NDArray[np.flo
     )
 
 
+def _schedule(crack: CrackRule, stream: VariateStream) -> tuple[int, np.uint64]:
+    """``(schedule, key)`` of the kernels: the update order's index and the random choices' key."""
+    from granular_crack.crack.threshold import SCHEDULES, choice_key
+
+    schedule = SCHEDULES.index(getattr(crack, "schedule", "parallel"))
+    key = choice_key(stream.rng) if SCHEDULES[schedule] == "random" else 0
+    return schedule, np.uint64(key)
+
+
 def _kernel_inputs(
     state: PileState, crack: CrackRule, limits: Limits, trace: Trace | None
 ) -> tuple[float, float, Trace, int, float]:
@@ -361,7 +374,7 @@ def _run_full(
             alpha, tie_tol, max_av, max_frac,
             stream.buffer, state_i, state_f,
             trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
-            trace.trigger, candidates,
+            trace.trigger, candidates, *_schedule(crack, stream),
         )  # fmt: skip
         stream.pos = int(state_i[full.I_POS])
         if code != full.NEED_VARIATES:

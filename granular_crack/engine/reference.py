@@ -97,7 +97,7 @@ def run(
         at[trigger] = True  # the trigger is at threshold by construction, rounding aside
         size = sweeps = 0
         while at.any():
-            grains = np.flatnonzero(at)
+            grains = crack.select(state, np.flatnonzero(at), stream)
             state.cracked[grains] = True
             if state.crack_time.size:  # empty: the scene keeps no crack map
                 state.crack_time[grains] = t
