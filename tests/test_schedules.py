@@ -29,7 +29,7 @@ SPLITMIX_1234567 = [
     16408922859458223821,
 ]
 SPLITMIX_0 = [0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4, 0x06C45D188009454F]
-BIG = 2**63 + 29  # a modulus above every output's top bit: the output itself when it is smaller
+PRIME = 2**61 - 1  # a modulus the kernel's int64 takes
 
 
 def _scene(schedule: str, **fields: object) -> gc.Scene:
@@ -87,8 +87,8 @@ HAND_WORKED = {
 def test_the_random_choice_is_splitmix64() -> None:
     for key, outputs in ((1234567, SPLITMIX_1234567), (0, SPLITMIX_0)):
         for c, out in enumerate(outputs):
-            assert choice_index(key, c, BIG) == out % BIG
-            assert full.choice_index(np.uint64(key), c, BIG) == out % BIG
+            assert choice_index(key, c, 2**64) == out
+            assert full.choice_index(np.uint64(key), c, PRIME) == out % PRIME
     rng = np.random.default_rng(3)
     key = choice_key(rng)
     # The draws the hand-worked random pile assumes.
