@@ -10,12 +10,14 @@ Quick start::
 from granular_crack._version import __version__
 from granular_crack.data import load_ensemble
 from granular_crack.engine import simulate, stress_field
+from granular_crack.engine.progress import ProgressBar
 from granular_crack.hookspecs import hookimpl
 from granular_crack.io import load, save
 from granular_crack.result import Result
 from granular_crack.scene import Scene
 
 __all__ = [
+    "ProgressBar",
     "Result",
     "Scene",
     "__version__",

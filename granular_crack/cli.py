@@ -239,32 +239,19 @@ def _check_writable(out: str) -> None:
 
 @contextlib.contextmanager
 def _progress_bar(enabled: bool) -> Iterator[Callable[[Any], None] | None]:
-    """A tqdm bar on stderr fed by the engine's progress reports, or None when disabled."""
+    """A progress bar on stderr fed by the engine's progress reports, or None when disabled."""
     if not enabled:
         yield None
         return
-    from tqdm import tqdm
+    from granular_crack.engine.progress import ProgressBar
 
-    bar: Any = None
-
-    def update(p: Any) -> None:
-        nonlocal bar
-        if bar is None:
-            # A terminal that reports no size (0 x 0, e.g. a bare pty) would hide the bar.
-            size = shutil.get_terminal_size((100, 20))
-            bar = tqdm(
-                total=p.max_avalanches, unit="aval", file=sys.stderr, leave=True,
-                ncols=size.columns or 100, nrows=max(size.lines, 20),
-            )  # fmt: skip
-        bar.n = p.avalanches
-        bar.set_postfix_str(f"nu={p.cracked_fraction:.3f}", refresh=False)
-        bar.refresh()
-
+    # A terminal that reports no size (0 x 0, e.g. a bare pty) would hide the bar.
+    size = shutil.get_terminal_size((100, 20))
+    bar = ProgressBar(file=sys.stderr, ncols=size.columns or 100, nrows=max(size.lines, 20))
     try:
-        yield update
+        yield bar
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
 
 
 @main.group()
@@ -313,8 +300,9 @@ from granular_crack.cli_plugins import plugins_command  # noqa: E402
 
 main.add_command(plugins_command)
 
-from granular_crack.cli_figures import plot_command, reproduce_command  # noqa: E402
+from granular_crack.cli_figures import animate_command, plot_command, reproduce_command  # noqa: E402
 
+main.add_command(animate_command)
 main.add_command(plot_command)
 main.add_command(reproduce_command)
 

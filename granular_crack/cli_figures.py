@@ -33,6 +33,60 @@ def plot_command(run_file: Path, out: Path | None, dpi: int) -> None:
     click.echo(f"wrote {out}")
 
 
+@click.command("animate")
+@click.argument("run_file", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="MP4 (needs ffmpeg) or GIF to write (default: RUN_FILE with .mp4 if ffmpeg is found, else .gif).",
+)
+@click.option("--frames", default=60, show_default=True, help="Frames, evenly spread over the run.")
+@click.option("--fps", default=10, show_default=True, help="Frames per second.")
+@click.option("--dpi", default=100, show_default=True, help="Resolution of the frames.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def animate_command(run_file: Path, out: Path | None, frames: int, fps: int, dpi: int, quiet: bool) -> None:
+    """Animate a run (an HDF5 run file): the crack map growing, coloured by crack time, F(t) beside it.
+
+    A progress bar is drawn on stderr when it is a terminal. The file is
+    written atomically: it appears only once complete.
+    """
+    from matplotlib import animation
+
+    from granular_crack.cli import _check_writable
+    from granular_crack.figures import animate_run
+    from granular_crack.io import load
+
+    if out is None:
+        out = run_file.with_suffix(".mp4" if animation.writers.is_available("ffmpeg") else ".gif")
+    _check_writable(str(out))
+    try:
+        result = load(run_file)
+    except (OSError, ValueError, KeyError) as err:
+        raise click.UsageError(f"{run_file}: cannot read the run: {err}") from None
+    bar = None
+    if not quiet and sys.stderr.isatty():
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=None, unit="frame", file=sys.stderr)
+
+    def progress(frame: int, total: int) -> None:
+        if bar is not None:
+            bar.total = total
+            bar.n = frame + 1
+            bar.refresh()
+
+    try:
+        animate_run(result, out, frames=frames, fps=fps, dpi=dpi, progress=progress)
+    except ValueError as err:
+        raise click.UsageError(f"{run_file}: {err}") from None
+    finally:
+        if bar is not None:
+            bar.close()
+    click.echo(f"wrote {out}")
+
+
 def _figure_names() -> list[str]:
     from granular_crack.reproduce import FIGURES
 

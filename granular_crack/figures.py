@@ -251,3 +251,169 @@ def save_figure(fig: Figure, path: str | Path, *, dpi: int = 110) -> Path:
         fig.savefig(tmp, dpi=dpi, format="png")
     _plt().close(fig)
     return path
+
+
+#: The animation formats :func:`animate_run` writes, by file suffix.
+ANIMATION_FORMATS = {".gif": "pillow", ".mp4": "ffmpeg"}
+
+
+def growth_image(crack_time: np.ndarray, t: int) -> np.ndarray:
+    """The crack map after avalanche ``t`` in the lattice's geometry, for :func:`animate_run`.
+
+    Args:
+        crack_time: ``(H, W)``, the avalanche that cracked each grain (0 intact).
+        t: the avalanche after which to draw the pile.
+
+    Returns:
+        ``float64 (H, 2W)``: each grain two pixels wide, odd rows shifted by
+        one pixel (as :func:`brick_image`); the crack time of the grains
+        cracked by avalanche ``t``, NaN for the others (drawn blank).
+    """
+    c = np.asarray(crack_time)
+    img = np.where((c > 0) & (c <= t), c, np.nan).astype(np.float64)
+    img = np.repeat(img, 2, axis=1)
+    img[1::2] = np.roll(img[1::2], 1, axis=1)
+    return img
+
+
+def animation_times(n_avalanches: int, frames: int) -> np.ndarray:
+    """The avalanches after which the frames are drawn: ``frames`` (at most T) evenly from 1 to T."""
+    if n_avalanches < 1:
+        raise ValueError("the run has no avalanches: nothing to animate")
+    if not isinstance(frames, int | np.integer) or isinstance(frames, bool) or frames < 1:
+        raise ValueError(f"frames={frames!r} is not allowed: frames must be an integer >= 1")
+    return np.unique(np.linspace(1, n_avalanches, min(int(frames), n_avalanches)).round().astype(np.int64))
+
+
+def crack_animation(result: Result, *, frames: int = 60, fps: int = 10) -> Any:
+    """The crack map growing, coloured by crack time, with ``F(t)`` beside it.
+
+    Args:
+        result: a run with a crack map on a grid lattice (``crack_time`` of shape ``(H, W)``).
+        frames: how many frames (at most one per avalanche), evenly spread over the run.
+        fps: frames per second when played (an integer >= 1).
+
+    Returns:
+        A :class:`matplotlib.animation.FuncAnimation`; ``.save(...)`` writes
+        it, ``.to_jshtml()`` shows it in a notebook.
+
+    Raises:
+        ValueError: the run kept no crack map, its crack map is not a grid,
+            it has no avalanches, or ``frames`` / ``fps`` are out of range.
+    """
+    from matplotlib.animation import FuncAnimation
+
+    crack_time = np.asarray(result.crack_time)
+    if crack_time.size == 0:
+        raise ValueError("the run kept no crack map (its scene set crack_map = false): nothing to animate")
+    if crack_time.ndim != 2:
+        raise ValueError(f"the crack map has shape {crack_time.shape}, not a grid (H, W): nothing to animate")
+    if not (isinstance(fps, int | np.integer) and not isinstance(fps, bool) and fps >= 1):
+        raise ValueError(f"fps={fps!r} is not allowed: fps must be an integer >= 1")
+    times = animation_times(result.n_avalanches, frames)
+    n = result.n_avalanches
+    plt = _plt()
+    fig, (map_ax, force_ax) = plt.subplots(
+        1, 2, figsize=(11, 4.2), layout="constrained", gridspec_kw={"width_ratios": [1.7, 1]}
+    )
+    cmap = plt.get_cmap("viridis").with_extremes(bad="white")
+    image = map_ax.imshow(
+        growth_image(crack_time, int(times[0])), cmap=cmap, vmin=1, vmax=max(n, 2),
+        interpolation="nearest", aspect="equal",
+    )  # fmt: skip
+    map_ax.set_xticks([])
+    map_ax.set_yticks([])
+    fig.colorbar(image, ax=map_ax, shrink=0.8, label="crack time (avalanche)")
+    t_all = np.arange(1, n + 1)
+    force_ax.plot(t_all, result.force, lw=0.5, color="0.8")  # the whole run, for context
+    (done,) = force_ax.plot([], [], lw=0.7, color="k", label="F(t)")
+    (nu_line,) = force_ax.plot([], [], "--", lw=1.2, color="tab:blue", label="nu(t)")
+    (now,) = force_ax.plot([], [], "o", ms=4, color="tab:red")
+    force_ax.set_xlim(0, max(n, 1))
+    force_ax.set_ylim(0, 1.02)
+    force_ax.set_xlabel("t (avalanches)")
+    force_ax.set_ylabel("F, nu")
+    force_ax.legend(loc="lower right", fontsize=8)
+    title = fig.suptitle("", fontsize=10)
+
+    def draw(t: int) -> tuple[Any, ...]:
+        image.set_data(growth_image(crack_time, t))
+        done.set_data(t_all[:t], result.force[:t])
+        nu_line.set_data(t_all[:t], result.cracked_fraction[:t])
+        now.set_data([t], [result.force[t - 1]])
+        title.set_text(
+            f"{_label(result)}: after avalanche {t} of {n}, nu = {result.cracked_fraction[t - 1]:.3f}"
+        )
+        return image, done, nu_line, now, title
+
+    draw(int(times[-1]))
+    fig.canvas.draw()
+    # Lay the figure out once, at its fullest frame, and keep it: constrained layout costs
+    # more than the drawing itself, and a layout that moves between frames would jitter.
+    fig.set_layout_engine("none")
+    return FuncAnimation(fig, draw, frames=[int(t) for t in times], interval=1000.0 / fps, blit=False)
+
+
+def animate_run(
+    result: Result,
+    path: str | Path,
+    *,
+    frames: int = 60,
+    fps: int = 10,
+    dpi: int = 100,
+    progress: Any = None,
+) -> Path:
+    """Write :func:`crack_animation` to an MP4 (with ffmpeg) or GIF (with Pillow) file, atomically.
+
+    Args:
+        result: the run (see :func:`crack_animation`).
+        path: ``*.mp4`` (needs ``ffmpeg`` on the PATH) or ``*.gif``.
+        frames, fps: see :func:`crack_animation`.
+        dpi: resolution of the frames (the figure is 11 x 4.2 inches).
+        progress: called as ``progress(frame, total)`` after each frame is drawn.
+
+    Returns:
+        ``path``. It appears only once complete: an error or an interrupt
+        leaves no file (and no half file) under that name.
+
+    Raises:
+        ValueError: a suffix other than ``.mp4`` or ``.gif``, an MP4 without
+            ffmpeg, or a run :func:`crack_animation` refuses.
+        FileNotFoundError: the folder of ``path`` does not exist.
+    """
+    import os
+
+    from matplotlib import animation
+
+    from granular_crack.io import atomic_path
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in ANIMATION_FORMATS:
+        raise ValueError(
+            f"{str(path)!r}: the suffix {path.suffix!r} is not allowed: an animation is written as "
+            f"{' or '.join(ANIMATION_FORMATS)}"
+        )
+    writer_name = ANIMATION_FORMATS[suffix]
+    if not animation.writers.is_available(writer_name):
+        raise ValueError(
+            f"{str(path)!r}: writing MP4 needs ffmpeg on the PATH, and it is not found: install "
+            "ffmpeg (e.g. apt-get install ffmpeg), or write a GIF (a .gif file) with Pillow"
+        )
+    if not (isinstance(dpi, int) and not isinstance(dpi, bool) and dpi >= 10):
+        raise ValueError(f"dpi={dpi!r} is not allowed: dpi must be an integer >= 10")
+    anim = crack_animation(result, frames=frames, fps=fps)
+    writer = animation.writers[writer_name](fps=int(fps))
+    try:
+        with atomic_path(path) as tmp:
+            # The writers choose the format by the file's suffix: write under the temporary
+            # name plus the suffix, then move it onto the name that atomic_path renames.
+            named = tmp.with_name(tmp.name + suffix)
+            try:
+                anim.save(named, writer=writer, dpi=dpi, progress_callback=progress)
+                os.replace(named, tmp)
+            finally:
+                named.unlink(missing_ok=True)
+    finally:
+        _plt().close(anim._fig)
+    return path

@@ -128,7 +128,7 @@ def initial_state(scene: Scene, components: Components) -> tuple[PileState, Vari
 def simulate(
     scene: Scene,
     backend: str | None = None,
-    progress: ProgressCallback | None = None,
+    progress: ProgressCallback | bool | None = None,
     *,
     registry: Registry | None = None,
 ) -> Result:
@@ -145,7 +145,9 @@ def simulate(
         progress: called with a :class:`~granular_crack.engine.progress.Progress`
             at the start, a few times a second from a watcher thread while the
             run goes on, and once at the end (``done=True``). It only reads
-            the pile: the result is the same with or without it.
+            the pile: the result is the same with or without it. ``True``
+            draws a :class:`~granular_crack.engine.progress.ProgressBar`
+            (tqdm.auto: a widget in Jupyter, text elsewhere).
         registry: where component names are looked up (default: the
             process-wide :func:`granular_crack.registry.get_registry`).
     """
@@ -169,7 +171,7 @@ def simulate(
 
 
 def _simulate_with_snapshots(
-    scene: Scene, backend: str | None, progress: ProgressCallback | None, registry: Registry | None
+    scene: Scene, backend: str | None, progress: ProgressCallback | bool | None, registry: Registry | None
 ) -> Result:
     """``simulate`` in chunks of ``scene.snapshot_every`` avalanches, a snapshot after each."""
     from granular_crack.engine.checkpoint import Checkpointed, not_chunkable

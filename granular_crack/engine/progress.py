@@ -17,6 +17,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import Any
 
 import attrs
 import numpy as np
@@ -47,11 +48,62 @@ class Progress:
 ProgressCallback = Callable[[Progress], None]
 
 
+class ProgressBar:
+    """A progress callback that draws a :mod:`tqdm.auto` bar of the avalanches done.
+
+    In Jupyter the bar is a widget (with the ``notebook`` extra's
+    ipywidgets; plain text without), elsewhere text on stderr. Pass it, or
+    ``progress=True``, to :func:`granular_crack.simulate`::
+
+        result = gc.simulate(scene, progress=gc.ProgressBar())
+
+    The bar counts avalanches out of the scene's ``max_avalanches`` (just a
+    count without that limit), shows the cracked fraction ``nu``, and
+    closes itself on the run's last report. Keyword arguments go to
+    :class:`tqdm.auto.tqdm` (``file``, ``ncols``, ``leave``, ...).
+    """
+
+    def __init__(self, **tqdm_options: Any) -> None:
+        self._options = {"unit": "aval", "leave": True, **tqdm_options}
+        self._bar: Any = None
+
+    def __call__(self, report: Progress) -> None:
+        if self._bar is None:
+            from tqdm.auto import tqdm
+
+            self._bar = tqdm(total=report.max_avalanches, **self._options)
+        self._bar.n = report.avalanches
+        self._bar.set_postfix_str(f"nu={report.cracked_fraction:.3f}", refresh=False)
+        self._bar.refresh()
+        if report.done:
+            self.close()
+
+    def close(self) -> None:
+        """Close the bar (also done by the run's last report); a closed bar starts anew."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+def as_callback(progress: ProgressCallback | bool | None) -> ProgressCallback | None:
+    """``True`` as a new :class:`ProgressBar`, ``False`` or None as no callback, a callable as itself."""
+    if progress is True:
+        return ProgressBar()
+    if progress is False or progress is None:
+        return None
+    if not callable(progress):
+        raise ValueError(
+            f"progress={progress!r} is not allowed: progress must be True, False, None or a callable "
+            "taking a Progress"
+        )
+    return progress
+
+
 @contextmanager
 def watch(
     crack_time: NDArray[np.int64],
     cracked: NDArray[np.bool_],
-    callback: ProgressCallback | None,
+    callback: ProgressCallback | bool | None,
     *,
     max_avalanches: int | None = None,
     max_cracked_fraction: float | None = None,
@@ -60,8 +112,10 @@ def watch(
     """Report progress to ``callback`` every ``interval`` s while the block runs.
 
     Yields ``finish(avalanches, nu)``, which sends the final report (``done=True``)
-    once the run's true totals are known. Without a callback it does nothing.
+    once the run's true totals are known. Without a callback it does nothing;
+    ``callback=True`` draws a :class:`ProgressBar`.
     """
+    callback = as_callback(callback)
     start = time.perf_counter()
     n = max(int(cracked.size), 1)
     make = lambda t, nu, done=False: Progress(  # noqa: E731
