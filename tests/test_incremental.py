@@ -11,7 +11,7 @@ from granular_crack._kernels import incremental
 from granular_crack.components import build
 from granular_crack.engine import initial_state, numba_backend, reference, simulate
 from granular_crack.engine.trace import Limits
-from granular_crack.lattice import LatticeGraph
+from granular_crack.lattice import ROTATED_SQUARE, LatticeGraph, RotatedSquareLattice, RowStencil
 from granular_crack.scene import Scene
 
 
@@ -225,3 +225,25 @@ def test_band_reach_refuses_graphs_that_are_not_rows_of_cells() -> None:
     assert numba_backend.band_reach(graph) is None
     # No shape at all (a DAG).
     assert numba_backend.band_reach(LatticeGraph.from_children([[1], []], column=[0, 0], n_columns=1)) is None
+
+
+def test_row_updates_follow_the_declaration_not_the_arrays() -> None:
+    """The paper's arrays without the declared stencil run on the graph update; with it, on the rows."""
+    declared = RotatedSquareLattice(width=6, height=5).graph()
+    assert declared.stencil == ROTATED_SQUARE
+    assert numba_backend.rotated_square_width(declared) == 6
+    fields = ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", "column", "level")
+    plain = LatticeGraph(shape=declared.shape, n_columns=6, **{k: getattr(declared, k) for k in fields})
+    assert numba_backend.rotated_square_width(plain) == 0
+    assert numba_backend.band_reach(plain) is None
+    share = np.full(plain.n_edges, 0.5)
+    has = np.diff(plain.child_ptr) > 0
+    left = plain.child_ptr[:-1][has]
+    assert numba_backend._choose_update("auto", plain, share, left, np.float64(1.0))[0] == 0
+    assert numba_backend._choose_update("auto", declared, share, left, np.float64(1.0))[:2] == (6, False)
+    with pytest.raises(ValueError, match="update='band' needs a lattice of rows that declares its stencil"):
+        numba_backend._choose_update("band", plain, share, left, np.float64(1.0))
+    # Another stencil on the same rows is a band lattice, not the square one.
+    walls = LatticeGraph.from_rows(5, 6, RowStencil(even=(-1, 0), odd=(0, 1), periodic=False))
+    assert numba_backend.rotated_square_width(walls) == 0
+    assert numba_backend.band_reach(walls).tolist() == [1, 0, 0, 1]

@@ -1,9 +1,12 @@
 """The rotated square lattice against MODEL.md's neighbour rules, written out by hand."""
 
+import attrs
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from granular_crack.lattice import LatticeGraph, RotatedSquareLattice
+from granular_crack.lattice import ROTATED_SQUARE, LatticeGraph, RotatedSquareLattice, RowStencil
 
 
 def expected_children(i: int, k: int, width: int) -> tuple[tuple[int, int], tuple[int, int]]:
@@ -74,3 +77,97 @@ def test_networkx_view_has_every_contact() -> None:
 def test_bad_sizes_are_refused(width: object, height: object) -> None:
     with pytest.raises(ValueError, match="must be an integer"):
         RotatedSquareLattice(width=width, height=height)  # type: ignore[arg-type]
+
+
+# -- lattices of rows: a declared stencil ---------------------------------------------------------
+
+ARRAYS = ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", "column", "level")
+
+
+def plain_rows(height: int, width: int, stencil: RowStencil) -> LatticeGraph:
+    """The stencil's lattice written out cell by cell, through from_children (the oracle)."""
+    children: list[list[int]] = []
+    parents: list[list[int]] = []
+    for i in range(height):
+        ds = stencil.odd if i % 2 else stencil.even
+        ups = stencil.even if i % 2 else stencil.odd
+        for k in range(width):
+            kids = [k + d for d in ds]
+            above = [k - d for d in reversed(ups)]  # leftmost parent first
+            if stencil.periodic:
+                kids, above = [c % width for c in kids], [p % width for p in above]
+            else:
+                kids = [c for c in kids if 0 <= c < width]
+                above = [p for p in above if 0 <= p < width]
+            children.append([(i + 1) * width + c for c in kids] if i < height - 1 else [])
+            parents.append([(i - 1) * width + p for p in above] if i > 0 else [])
+    column = [k for _ in range(height) for k in range(width)]
+    return LatticeGraph.from_children(
+        children, column=column, n_columns=width, shape=(height, width), parent_order=parents
+    )
+
+
+_OFFSETS = st.lists(st.integers(-3, 3), min_size=1, max_size=4, unique=True).map(lambda x: tuple(sorted(x)))
+
+
+@settings(max_examples=80, deadline=None)
+@given(even=_OFFSETS, odd=_OFFSETS, periodic=st.booleans(), height=st.integers(1, 7), width=st.integers(1, 9))
+def test_from_rows_equals_the_stencil_written_out(
+    even: tuple[int, ...], odd: tuple[int, ...], periodic: bool, height: int, width: int
+) -> None:
+    stencil = RowStencil(even=even, odd=odd, periodic=periodic)
+    span = max(even[-1] - even[0], odd[-1] - odd[0])
+    if periodic and span >= width:
+        with pytest.raises(ValueError, match=f"width={width} is not allowed for the periodic stencil"):
+            LatticeGraph.from_rows(height, width, stencil)
+        return
+    g = LatticeGraph.from_rows(height, width, stencil)
+    expected = plain_rows(height, width, stencil)
+    assert g.stencil == stencil and g.shape == (height, width) and g.n_columns == width
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(g, name), getattr(expected, name), err_msg=name)
+
+
+def test_the_paper_lattice_declares_its_stencil() -> None:
+    g = RotatedSquareLattice(width=5, height=4).graph()
+    assert g.stencil == ROTATED_SQUARE
+    assert ROTATED_SQUARE.reach().tolist() == [1, 0, 0, 1]
+
+
+def test_a_declaration_that_lies_is_refused() -> None:
+    g = RotatedSquareLattice(width=5, height=4).graph()
+    arrays = {name: getattr(g, name) for name in ARRAYS}
+    # Every array agrees, but the stencil claims three children: refused, naming the array.
+    three = RowStencil(even=(-1, 0, 1), odd=(-1, 0, 1))
+    lie = r"declares stencil=.*child_ptr differs from the stencil.s at index 1 \(2, the stencil gives 3\)"
+    with pytest.raises(ValueError, match=lie):
+        LatticeGraph(shape=(4, 5), n_columns=5, stencil=three, **arrays)
+    # One child swapped (grain 0's two edges in the other order).
+    child_idx = g.child_idx.copy()
+    child_idx[[0, 1]] = child_idx[[1, 0]]
+    with pytest.raises(ValueError, match=r"child_idx differs from the stencil's at index 0 \(5, the stencil"):
+        LatticeGraph(shape=(4, 5), n_columns=5, stencil=ROTATED_SQUARE, **{**arrays, "child_idx": child_idx})
+    # Hard walls declared on periodic arrays.
+    walls = RowStencil(even=(-1, 0), odd=(0, 1), periodic=False)
+    with pytest.raises(ValueError, match="declares stencil"):
+        LatticeGraph(shape=(4, 5), n_columns=5, stencil=walls, **arrays)
+    with pytest.raises(ValueError, match="needs shape"):
+        LatticeGraph(shape=(20,), n_columns=5, stencil=ROTATED_SQUARE, **arrays)
+    with pytest.raises(ValueError, match="rows need H"):
+        LatticeGraph(shape=(4, 5), n_columns=4, stencil=ROTATED_SQUARE, **arrays)
+    # attrs.evolve re-checks: a graph cannot keep a declaration its new arrays break.
+    with pytest.raises(ValueError, match="parent_idx differs"):
+        attrs.evolve(g, parent_idx=g.parent_idx[::-1].copy())
+
+
+@pytest.mark.parametrize("bad", [(), (0, 0), (1, 0), (0.5,), ("a",), (True,), None])
+def test_bad_stencils_are_refused(bad: object) -> None:
+    with pytest.raises(ValueError, match=r"even=.* is not allowed: even must be a non-empty, strictly"):
+        RowStencil(even=bad, odd=(0, 1))  # type: ignore[arg-type]
+
+
+def test_from_rows_checks_its_sizes() -> None:
+    with pytest.raises(ValueError, match="height=0 is not allowed"):
+        LatticeGraph.from_rows(0, 5, ROTATED_SQUARE)
+    with pytest.raises(ValueError, match=r"width=2\.5 is not allowed"):
+        LatticeGraph.from_rows(3, 2.5, ROTATED_SQUARE)  # type: ignore[arg-type]

@@ -18,6 +18,7 @@ from granular_crack.engine.state import PileState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import STOP_REASONS, Limits, Trace
 from granular_crack.lattice.base import LatticeGraph
+from granular_crack.lattice.rows import ROTATED_SQUARE
 from granular_crack.loading.base import LoadingProtocol
 
 KERNELS = ("incremental", "full")
@@ -52,49 +53,31 @@ def top_grains(graph: LatticeGraph) -> tuple[NDArray[np.int64], NDArray[np.int64
 
 
 def rotated_square_width(graph: LatticeGraph) -> int:
-    """``L`` if ``graph`` is the rotated square lattice of :mod:`granular_crack.lattice.rotated_square`
-    (grain ``i * L + k``, the same arrays), else 0; such a graph gets the row kernel."""
-    from granular_crack.lattice.rotated_square import RotatedSquareLattice
+    """``L`` if ``graph`` declares the rotated square lattice's stencil (:data:`ROTATED_SQUARE`,
+    whatever lattice class built it) with ``L >= 3``, else 0; such a graph gets the square rows.
 
-    if len(graph.shape) != 2 or graph.shape[1] < 3:
+    The declaration is trusted here because :class:`LatticeGraph` refuses, when it is built, a
+    graph whose arrays do not follow its stencil.
+    """
+    if graph.stencil != ROTATED_SQUARE or graph.shape[1] < 3:
         return 0
-    h, w = graph.shape
-    ref = RotatedSquareLattice(width=w, height=h).graph()
-    same = graph.n_columns == ref.n_columns and all(
-        np.array_equal(getattr(graph, name), getattr(ref, name))
-        for name in ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", "column")
-    )
-    return int(w) if same else 0
+    return int(graph.shape[1])
 
 
 def band_reach(graph: LatticeGraph) -> NDArray[np.int64] | None:
-    """How far the children of a row's cells reach, if ``graph`` is a lattice of rows; else None.
+    """How far the children of a row's cells reach, if ``graph`` declares a stencil; else None.
 
-    A lattice of rows has ``shape == (H, L)``, grain ``i * L + k`` is cell
-    ``k`` of row ``i``, and every edge goes from a grain to one in the next
-    row. Returns ``reach (4,)``: the children of cell ``k`` of a row of
-    parity ``o`` lie within cells ``k - reach[2 o] .. k + reach[2 o + 1]``
-    (modulo ``L``) of the next row. The rotated square lattice gives
-    ``[1, 0, 0, 1]``, hard side walls the same, three children ``[1, 1, 1, 1]``.
+    A graph built with :meth:`LatticeGraph.from_rows` declares its
+    :class:`~granular_crack.lattice.rows.RowStencil`: ``shape == (H, L)``,
+    grain ``i * L + k`` is cell ``k`` of row ``i``, and every edge goes from
+    a grain to one in the next row. Returns ``reach (4,)``: the children of
+    cell ``k`` of a row of parity ``o`` lie within cells ``k - reach[2 o] ..
+    k + reach[2 o + 1]`` (modulo ``L``) of the next row. The rotated square
+    lattice gives ``[1, 0, 0, 1]``, hard side walls the same, three children
+    ``[1, 1, 1, 1]``. A graph that declares no stencil (any DAG, even one
+    whose arrays happen to be rows) gets None: nothing is guessed from arrays.
     """
-    if len(graph.shape) != 2:
-        return None
-    h, w = graph.shape
-    if h * w != graph.n_grains or w < 1:
-        return None
-    parent = np.repeat(np.arange(graph.n_grains), np.diff(graph.child_ptr))
-    child = graph.child_idx
-    if not np.array_equal(child // w, parent // w + 1):
-        return None
-    # Offsets of children from their parent's cell, wrapped into [-L/2, L/2).
-    offset = (child % w - parent % w + w // 2) % w - w // 2
-    reach = np.zeros(4, dtype=np.int64)
-    for o in (0, 1):
-        mine = (parent // w) % 2 == o
-        if mine.any():
-            reach[2 * o] = max(0, -int(offset[mine].min()))
-            reach[2 * o + 1] = max(0, int(offset[mine].max()))
-    return reach
+    return None if graph.stencil is None else graph.stencil.reach()
 
 
 def _choose_update(
@@ -112,8 +95,8 @@ def _choose_update(
             return square, False, np.array([1, 0, 0, 1], dtype=np.int64)
         if update == "square":
             raise ValueError(
-                "update='square' needs the rotated square lattice with every split (q, 1 - q); "
-                "use update='auto'"
+                "update='square' needs the rotated square lattice (a graph declaring the stencil "
+                "ROTATED_SQUARE, L >= 3) with every split (q, 1 - q); use update='auto'"
             )
     if update in ("auto", "band"):
         reach = band_reach(graph)
@@ -121,8 +104,8 @@ def _choose_update(
             return int(graph.shape[1]), True, reach
         if update == "band":
             raise ValueError(
-                "update='band' needs a lattice of rows (shape (H, L), grain i * L + k, every parent in "
-                "the row above); use update='auto'"
+                "update='band' needs a lattice of rows that declares its stencil (a graph built with "
+                "LatticeGraph.from_rows); use update='auto'"
             )
     return 0, False, np.zeros(4, dtype=np.int64)
 
@@ -175,8 +158,8 @@ def run(
         update: how the incremental kernel finds and recomputes the changed
             grains (all give the same run): ``"square"``, rows of the rotated
             square lattice, vectorised; ``"band"``, rows of any lattice whose
-            grains are numbered row by row with every parent in the row above
-            (:func:`band_reach`), read from the graph; ``"graph"``, dirty flags
+            grains are numbered row by row with every parent in the row above,
+            declared by its stencil (:func:`band_reach`), read from the graph; ``"graph"``, dirty flags
             on any DAG; ``"auto"`` (default) the first of these that applies.
         counters: if given, receives ``recomputed`` (grains recomputed,
             initial field excluded) and ``sweeps``.

@@ -18,6 +18,7 @@ import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
+from granular_crack.lattice.rows import RowStencil
 from granular_crack.parameters import Configurable
 
 IntArray = NDArray[np.int64]
@@ -54,6 +55,11 @@ class LatticeGraph:
             grain is loaded by ``f[column]``, a cracked grain lowers it.
         level: ``ndarray(int64, (N,))`` generation: top grains 0, every other
             grain one more than its deepest parent (rows, for a grid).
+        stencil: ``None``, or the :class:`~granular_crack.lattice.rows.RowStencil`
+            of a lattice of rows with ``shape == (H, L)`` (build such a graph
+            with :meth:`from_rows`). The compiled engine picks its row updates
+            from it; a graph whose arrays differ from what its stencil gives
+            raises ``ValueError``.
     """
 
     shape: tuple[int, ...]
@@ -65,6 +71,62 @@ class LatticeGraph:
     parent_edge: IntArray = attrs.field(converter=_frozen_array)
     column: IntArray = attrs.field(converter=_frozen_array)
     level: IntArray = attrs.field(converter=_frozen_array)
+    stencil: RowStencil | None = attrs.field(
+        default=None,
+        kw_only=True,
+        validator=attrs.validators.optional(attrs.validators.instance_of(RowStencil)),
+    )
+
+    def __attrs_post_init__(self) -> None:
+        if self.stencil is not None:
+            self._check_stencil(self.stencil)
+
+    def _check_stencil(self, stencil: RowStencil) -> None:
+        """Refuse a declared stencil that the arrays do not follow (a lie would corrupt the field)."""
+        claim = f"LatticeGraph declares stencil={stencil!r} with shape={self.shape!r}"
+        if len(self.shape) != 2:
+            raise ValueError(f"{claim}: a lattice of rows needs shape (H, L)")
+        h, w = (int(x) for x in self.shape)
+        if h < 1 or w < 1 or self.n_grains != h * w or self.n_columns != w:
+            raise ValueError(
+                f"{claim}, {self.n_grains} grains and n_columns={self.n_columns}: rows need H * L grains "
+                "and L columns"
+            )
+        expected = stencil.arrays(h, w)
+        for name, want in expected.items():
+            have = getattr(self, name)
+            if have is want:  # built by from_rows from these very arrays
+                continue
+            if have.shape != want.shape:
+                raise ValueError(
+                    f"{claim}, but its {name} has shape {have.shape}, the stencil's {want.shape}"
+                )
+            bad = np.flatnonzero(have != want)
+            if bad.size:
+                j = int(bad[0])
+                raise ValueError(
+                    f"{claim}, but its {name} differs from the stencil's at index {j} "
+                    f"({int(have[j])}, the stencil gives {int(want[j])})"
+                )
+
+    @classmethod
+    def from_rows(cls, height: int, width: int, stencil: RowStencil) -> LatticeGraph:
+        """The lattice of ``height x width`` rows in which cells load their neighbours by ``stencil``.
+
+        Vectorised (a 1000 x 1000 lattice in well under a second); the graph
+        carries ``stencil``, so the compiled engine runs its row updates on it.
+
+        Args:
+            height: rows ``H`` (>= 1).
+            width: cells per row ``L`` (>= 1; periodic stencils need more
+                cells than their children span).
+            stencil: who loads whom (:class:`~granular_crack.lattice.rows.RowStencil`).
+        """
+        for name, value in (("height", height), ("width", width)):
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"{name}={value!r} is not allowed: {name} must be an integer >= 1")
+        arrays = stencil.arrays(int(height), int(width))
+        return cls(shape=(int(height), int(width)), n_columns=int(width), stencil=stencil, **arrays)
 
     @property
     def n_grains(self) -> int:

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import attrs
 import numpy as np
 
-from granular_crack.lattice import Lattice, LatticeGraph
+from granular_crack.lattice import Lattice, LatticeGraph, RowStencil
 from granular_crack.validation import at_least
 
 
@@ -32,20 +32,12 @@ class HardWallLattice(Lattice):
     width: int = attrs.field(validator=at_least("width", 3))
     height: int = attrs.field(validator=at_least("height", 1))
 
+    #: The paper's children, dropped where they fall outside the walls.
+    stencil: ClassVar[RowStencil] = RowStencil(even=(-1, 0), odd=(0, 1), periodic=False)
+
     def graph(self) -> LatticeGraph:
-        h, w = self.height, self.width
-        children: list[list[int]] = []
-        for i in range(h):
-            odd = i % 2
-            for k in range(w):
-                if i == h - 1:
-                    children.append([])
-                    continue
-                ks = [k - 1 + odd, k + odd]
-                children.append([(i + 1) * w + c for c in ks if 0 <= c < w])
-        column = np.tile(np.arange(w), h)
-        # Ascending parent numbers are left-top first: there is no wrap-around.
-        return LatticeGraph.from_children(children, column=column, n_columns=w, shape=(h, w))
+        # Ascending offsets are left-top first: there is no wrap-around.
+        return LatticeGraph.from_rows(self.height, self.width, self.stencil)
 
 
 @attrs.frozen
@@ -66,20 +58,11 @@ class ThreeChildLattice(Lattice):
     width: int = attrs.field(validator=at_least("width", 3))
     height: int = attrs.field(validator=at_least("height", 1))
 
+    #: Three children below, periodic sides.
+    stencil: ClassVar[RowStencil] = RowStencil(even=(-1, 0, 1), odd=(-1, 0, 1), periodic=True)
+
     def graph(self) -> LatticeGraph:
-        h, w = self.height, self.width
-        children: list[list[int]] = []
-        parent_order: list[list[int]] = []
-        for i in range(h):
-            for k in range(w):
-                below = [(i + 1) * w + (k + d) % w for d in (-1, 0, 1)]
-                children.append(below if i < h - 1 else [])
-                above = [(i - 1) * w + (k + d) % w for d in (-1, 0, 1)]
-                parent_order.append(above if i >= 1 else [])
-        column = np.tile(np.arange(w), h)
-        return LatticeGraph.from_children(
-            children, column=column, n_columns=w, shape=(h, w), parent_order=parent_order
-        )
+        return LatticeGraph.from_rows(self.height, self.width, self.stencil)
 
 
 def _load_digraph(path: str) -> Any:

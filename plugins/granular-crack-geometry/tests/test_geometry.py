@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 import granular_crack as gc
 from granular_crack.engine import BackendFallbackWarning
+from granular_crack.lattice import LatticeGraph
 from granular_crack.registry import Registry
 from granular_crack.testing import check_scene, layered_children, level_totals, scenes
 
@@ -214,3 +215,45 @@ def test_scene_check_reads_a_dag_lattice_file_and_names_the_line(tmp_path) -> No
     nx.write_graphml(nx.DiGraph([("a", "b"), ("a", "c")]), missing)
     res = CliRunner().invoke(main, ["scene", "check", str(path)])
     assert res.exit_code == 0 and ": ok (" in res.output
+
+
+def _walls_written_out(h: int, w: int) -> LatticeGraph:
+    """Hard walls cell by cell (the plugin's definition before it declared a stencil)."""
+    children: list[list[int]] = []
+    for i in range(h):
+        odd = i % 2
+        for k in range(w):
+            ks = [k - 1 + odd, k + odd]
+            children.append([(i + 1) * w + c for c in ks if 0 <= c < w] if i < h - 1 else [])
+    return LatticeGraph.from_children(children, column=np.tile(np.arange(w), h), n_columns=w, shape=(h, w))
+
+
+def _three_written_out(h: int, w: int) -> LatticeGraph:
+    children: list[list[int]] = []
+    parent_order: list[list[int]] = []
+    for i in range(h):
+        for k in range(w):
+            children.append([(i + 1) * w + (k + d) % w for d in (-1, 0, 1)] if i < h - 1 else [])
+            parent_order.append([(i - 1) * w + (k + d) % w for d in (-1, 0, 1)] if i >= 1 else [])
+    return LatticeGraph.from_children(
+        children, column=np.tile(np.arange(w), h), n_columns=w, shape=(h, w), parent_order=parent_order
+    )
+
+
+@pytest.mark.parametrize(("cls", "written_out"), [(HardWallLattice, _walls_written_out),
+                                                  (ThreeChildLattice, _three_written_out)])  # fmt: skip
+@pytest.mark.parametrize(("h", "w"), [(1, 3), (2, 3), (5, 4), (6, 7), (9, 12)])
+def test_lattices_of_rows_declare_the_stencil_of_their_definition(cls, written_out, h: int, w: int) -> None:  # type: ignore[no-untyped-def]
+    g = cls(width=w, height=h).graph()
+    assert g.stencil is cls.stencil
+    expected = written_out(h, w)
+    for name in ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", "column", "level"):
+        np.testing.assert_array_equal(getattr(g, name), getattr(expected, name), err_msg=name)
+
+
+def test_a_dag_declares_no_stencil_and_runs_on_the_graph_update() -> None:
+    from granular_crack.engine import numba_backend
+
+    g = DagLattice.from_networkx(HardWallLattice(width=5, height=4).to_networkx()).graph()
+    assert g.stencil is None
+    assert numba_backend.band_reach(g) is None and numba_backend.rotated_square_width(g) == 0
