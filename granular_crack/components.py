@@ -13,6 +13,8 @@ from granular_crack.registry import INTERFACES, Registry, get_registry
 from granular_crack.scene import Scene
 from granular_crack.transfer import TransferRule
 
+__all__ = ["Components", "build"]
+
 
 @attrs.frozen
 class Components:

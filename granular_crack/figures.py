@@ -23,6 +23,24 @@ if TYPE_CHECKING:
 
     from granular_crack.result import Result
 
+__all__ = [
+    "ANIMATION_FORMATS",
+    "WINDOW_STYLES",
+    "animate_run",
+    "animation_times",
+    "avalanche_figure",
+    "brick_image",
+    "cluster_figure",
+    "crack_animation",
+    "depth_figure",
+    "force_changes_figure",
+    "force_figure",
+    "growth_image",
+    "morphology_figure",
+    "plot_run",
+    "save_figure",
+]
+
 #: Line styles of the paper's Fig. (avalanches): P_1 dash-dotted, P_2 dotted, P_3 dashed, P_4 solid.
 WINDOW_STYLES = ("-.", ":", "--", "-")
 

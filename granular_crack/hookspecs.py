@@ -30,6 +30,17 @@ if TYPE_CHECKING:
     from granular_crack.transfer.base import TransferRule
     from granular_crack.transfer.q_model import QDistribution
 
+__all__ = [
+    "hookimpl",
+    "hookspec",
+    "register_crack_rules",
+    "register_lattices",
+    "register_loading_protocols",
+    "register_q_distributions",
+    "register_recorders",
+    "register_transfer_rules",
+]
+
 PROJECT = "granular_crack"
 #: The entry-point group plugins are found in.
 ENTRY_POINT_GROUP = "granular_crack"

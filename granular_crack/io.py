@@ -37,6 +37,8 @@ from granular_crack._version import __version__
 from granular_crack.result import Result, Snapshots
 from granular_crack.scenefile import scene_from_toml, scene_to_toml
 
+__all__ = ["COLUMNS", "FORMAT", "FORMAT_VERSION", "atomic_path", "load", "load_records", "save"]
+
 FORMAT = "granular-crack-run"
 FORMAT_VERSION = 1
 

@@ -27,6 +27,16 @@ if TYPE_CHECKING:
     from granular_crack.registry import Registry
     from granular_crack.scene import Scene
 
+__all__ = [
+    "Configurable",
+    "Params",
+    "Scalar",
+    "accepted_parameters",
+    "construct",
+    "params_validator",
+    "to_params",
+]
+
 Scalar = str | int | float | bool | None
 _SCALARS = (str, int, float, bool, type(None))
 
@@ -99,8 +109,8 @@ def accepted_parameters(cls: type) -> tuple[str, ...]:
 class Configurable:
     """Mixin of every component base class: a registry name and construction from a scene.
 
-    Class attributes:
-        name: the unique name a scene uses for this component.
+    Attributes:
+        name: the unique name a scene uses for this component (a class attribute, as are the others).
         interface: the interface's name in messages ("lattice", "q distribution", ...).
         params_field: the scene field holding this interface's parameters.
         scene_parameters: scene fields passed to the constructor (for example

@@ -21,6 +21,8 @@ if TYPE_CHECKING:
     from granular_crack.result import Result
     from granular_crack.scene import Scene
 
+__all__ = ["AvalancheRecorder", "CrackMapRecorder", "Recorder", "SummaryRecorder", "build_recorders"]
+
 
 class Recorder(Configurable, ABC):
     """Base class of recorders. Override :meth:`record` and give the class a unique ``name``."""

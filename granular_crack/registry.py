@@ -31,6 +31,24 @@ from granular_crack import hookspecs
 from granular_crack._version import __version__
 from granular_crack.hookspecs import ENTRY_POINT_GROUP, PROJECT
 
+__all__ = [
+    "DISABLE_ENV",
+    "ENTRY_POINT_GROUP",
+    "INTERFACES",
+    "DuplicateComponentError",
+    "Entry",
+    "Interface",
+    "InvalidPluginError",
+    "PluginError",
+    "PluginLoadError",
+    "Registry",
+    "Source",
+    "UnknownComponentError",
+    "autoload_disabled",
+    "get_registry",
+    "reset_registry",
+]
+
 #: Set to ``1`` to load no plugin from entry points (the built-ins stay).
 DISABLE_ENV = "GRANULAR_CRACK_DISABLE_PLUGINS"
 

@@ -16,6 +16,8 @@ if TYPE_CHECKING:
 
     from granular_crack.engine.trace import Trace
 
+__all__ = ["Result", "Snapshots"]
+
 
 @attrs.frozen(eq=False)
 class Snapshots:

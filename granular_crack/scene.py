@@ -19,6 +19,8 @@ from granular_crack.validation import (
     positive_finite,
 )
 
+__all__ = ["BACKENDS", "Scene"]
+
 BACKENDS = ("numba", "reference")
 _ALWAYS_SHOWN = ("width", "height", "alpha", "beta", "seed")
 
@@ -109,8 +111,8 @@ class Scene:
         lattice, transfer, q_distribution, crack, loading: component names,
             resolved through the plugin registry (``granular-crack plugins``
             lists them).
-        lattice_params, transfer_params, q_params, crack_params,
-            loading_params: each component's own parameters, a mapping of
+        lattice_params, transfer_params, q_params, crack_params, loading_params: each
+            component's own parameters, a mapping of
             names to str, int, float, bool or None, stored as an immutable,
             hashable :class:`~granular_crack.parameters.Params` (a ``dict``).
             The component checks them when the scene is run, for example

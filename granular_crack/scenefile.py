@@ -25,6 +25,17 @@ import attrs
 
 from granular_crack.scene import Scene
 
+__all__ = [
+    "SceneFileError",
+    "fields",
+    "load_scene",
+    "locate",
+    "scene_from_dict",
+    "scene_from_toml",
+    "scene_to_toml",
+    "write_scene",
+]
+
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
 

@@ -50,6 +50,18 @@ import attrs
 from granular_crack.scene import Scene
 from granular_crack.scenefile import SceneFileError, fields, scene_from_dict, scene_to_toml
 
+__all__ = [
+    "Run",
+    "Sweep",
+    "SweepError",
+    "execute",
+    "pool_sweep",
+    "read_summary",
+    "run_one",
+    "scene_id",
+    "write_summary",
+]
+
 SWEEP_TABLES = ("scene", "grid", "seeds", "output")
 
 

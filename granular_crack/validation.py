@@ -9,6 +9,19 @@ from typing import Any
 
 import numpy as np
 
+__all__ = [
+    "Validator",
+    "as_bool",
+    "as_float",
+    "as_int",
+    "at_least",
+    "in_interval",
+    "is_bool",
+    "one_of",
+    "optional_at_least",
+    "positive_finite",
+]
+
 Validator = Callable[[Any, Any, Any], None]
 
 

@@ -18,6 +18,8 @@ import numpy as np
 from granular_crack.analysis.powerlaw import fit_power_law
 from granular_crack.analysis.stationary import stationary_window
 
+__all__ = ["pool", "run_statistics"]
+
 NAN = float("nan")
 
 

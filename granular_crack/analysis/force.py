@@ -23,6 +23,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import signal, stats
 
+__all__ = [
+    "ExponentialFit",
+    "ForceChanges",
+    "Oscillation",
+    "autocorrelation",
+    "fit_exponential",
+    "force_changes",
+    "oscillation",
+]
+
 
 @attrs.frozen
 class ExponentialFit:

@@ -27,6 +27,8 @@ if TYPE_CHECKING:
     from granular_crack.lattice.base import Lattice
     from granular_crack.result import Result
 
+__all__ = ["cluster_labels", "cluster_sizes", "depth_profile", "mean_crack_depth", "morphology"]
+
 
 def _canonical(labels: NDArray[np.int64]) -> NDArray[np.int64]:
     """Renumber cluster labels in order of each cluster's first (smallest-index) grain."""

@@ -28,6 +28,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import zeta
 
+__all__ = [
+    "PAPER_WINDOWS",
+    "PowerLawFit",
+    "TailComparison",
+    "compare_tail",
+    "fit_power_law",
+    "sample_power_law",
+    "size_distributions",
+    "survival",
+]
+
 _GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 
 #: The paper's time windows for P^>(s): (0, 100], (100, 300], (300, 1000], (1000, 5000].

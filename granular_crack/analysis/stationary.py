@@ -32,6 +32,8 @@ import attrs
 import numpy as np
 from numpy.typing import ArrayLike
 
+__all__ = ["StationaryWindow", "stationary_window"]
+
 
 @attrs.frozen
 class StationaryWindow:

@@ -13,13 +13,26 @@ from numpy.typing import NDArray
 from granular_crack.components import Components, build
 from granular_crack.engine import numba_backend, reference
 from granular_crack.engine.memory import check_memory
-from granular_crack.engine.progress import ProgressCallback, watch
+from granular_crack.engine.progress import Progress, ProgressBar, ProgressCallback, watch
 from granular_crack.engine.state import PileState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
+from granular_crack.lattice import LatticeGraph
 from granular_crack.registry import Registry
 from granular_crack.result import Result
 from granular_crack.scene import BACKENDS, Scene
+
+__all__ = [
+    "BackendFallbackWarning",
+    "PileState",
+    "Progress",
+    "ProgressBar",
+    "ProgressCallback",
+    "compiled_support",
+    "graph_stress",
+    "simulate",
+    "stress_field",
+]
 
 _BACKENDS = {"reference": reference.run, "numba": numba_backend.run}
 
@@ -202,3 +215,23 @@ def stress_field(scene: Scene, *, registry: Registry | None = None) -> NDArray[n
     components = build(scene, registry)
     state, _ = initial_state(scene, components)
     return reference.stress_field(state.graph, state.f, state.share).reshape(state.graph.shape)
+
+
+def graph_stress(
+    graph: LatticeGraph, f: NDArray[np.float64], share: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The stress of every grain, ``ndarray(float64, (N,))``, for any piston force and shares.
+
+    The propagation of ``docs/model.md`` ("Stress transfer"), level by
+    level: a grain of the top level carries its column's ``f``, and each
+    grain passes ``share[e]`` of its load down edge ``e`` (cracks are in the
+    shares: a crack reroutes them). For loading protocols and analyses that
+    need the field of another force, e.g. the stress per unit force added
+    to every column. Plain NumPy, the reference backend's propagation.
+
+    Args:
+        graph: the lattice (``Lattice.graph()`` or ``PileState.graph``).
+        f: ``(L,)`` force on each column's top grain (units of the threshold).
+        share: ``(E,)`` share of its parent's load per edge.
+    """
+    return reference.stress_field(graph, f, share)

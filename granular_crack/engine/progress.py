@@ -23,6 +23,8 @@ import attrs
 import numpy as np
 from numpy.typing import NDArray
 
+__all__ = ["Progress", "ProgressBar", "ProgressCallback"]
+
 
 @attrs.frozen
 class Progress:

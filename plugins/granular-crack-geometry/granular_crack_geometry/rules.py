@@ -9,13 +9,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from granular_crack.crack import ThresholdCrackRule
-from granular_crack.engine.reference import stress_field
+from granular_crack.engine import graph_stress
 from granular_crack.lattice import LatticeGraph
 from granular_crack.loading import LoadingProtocol
 from granular_crack.validation import in_interval
 
 if TYPE_CHECKING:
-    from granular_crack.engine.state import PileState
+    from granular_crack.engine import PileState
 
 
 @attrs.frozen
@@ -66,7 +66,7 @@ class UniformAdditiveLoading(LoadingProtocol):
             # Before the first avalanche the piston starts from zero force.
             state.f[:] = 0.0
             state.stress[:] = 0.0
-        unit = stress_field(g, np.ones(g.n_columns), state.share)  # stress per unit added force
+        unit = graph_stress(g, np.ones(g.n_columns), state.share)  # stress per unit added force
         true_stress = state.scale * state.stress
         intact = ~state.cracked & (unit > 0.0)
         if not intact.any():

@@ -1,0 +1,48 @@
+"""Sphinx configuration of the API reference and the guides.
+
+Build (the README's command; CI runs it with warnings as errors)::
+
+    .venv/bin/sphinx-build -W --keep-going -b html docs docs/_build/html
+"""
+
+from __future__ import annotations
+
+from granular_crack import __version__
+
+project = "granular-crack"
+author = "The granular-crack developers"
+copyright = "2026, the granular-crack developers"
+release = version = __version__
+
+extensions = [
+    "myst_parser",  # the guides stay Markdown
+    "sphinx.ext.autodoc",
+    "sphinx.ext.napoleon",  # numpydoc (and Google) sections in docstrings
+    "sphinx.ext.viewcode",
+]
+source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
+root_doc = "index"
+# Generated tables (benchmarks/*.py write them) are read where a guide names them, not as pages.
+exclude_patterns = ["_build", "examples", "*.ipynb", ".ipynb_checkpoints", "*.table.md"]
+
+# The guides link to files beside them (scene files, figures), which are not documents.
+myst_heading_anchors = 3
+myst_enable_extensions = ["dollarmath"]
+
+autodoc_default_options = {
+    "members": True,  # a module's __all__ decides what is public
+    "undoc-members": False,
+    "show-inheritance": True,
+}
+autodoc_member_order = "bysource"
+autodoc_typehints = "description"
+autodoc_class_signature = "separated"
+napoleon_numpy_docstring = True
+napoleon_google_docstring = True
+napoleon_use_rtype = False
+napoleon_attr_annotations = True
+# Attributes sections as fields of the class: autodoc documents the attrs fields themselves too.
+napoleon_use_ivar = True
+
+html_theme = "alabaster"
+html_title = f"granular-crack {version}"
