@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/row_kernel.py
 
 Both row modes: ``square`` (the rotated square lattice's vectorised loop)
-and ``band`` (any lattice of rows, parents read from the graph).
+and ``band`` (any lattice of rows that declares its stencil, a pass per parent slot).
 
 Calls ``incremental.recompute_rows`` on an L x L pile of the paper's scene
 with row 0 wholly dirty and every ``f`` scaled, so that the whole field is
@@ -45,8 +45,9 @@ def ns_per_grain(width: int, band: bool, passes_per_grain: float = 2e8) -> tuple
     candidates = np.empty(n, dtype=np.int64)
     tmp = np.empty(width)
     limit = 1.0 - scene.tie_tol
-    reach = numba_backend.band_reach(g)
-    in_share = state.share[g.parent_edge]  # each parent's share in parent-list order (band mode)
+    assert g.stencil is not None
+    reach = g.stencil.layout() if band else g.stencil.reach()
+    in_share, _ = numba_backend.band_shares(g, state.share)  # by parent slot (band mode)
 
     def once(factor: float) -> None:
         f[:] *= factor  # every column changes, so every grain of every row does

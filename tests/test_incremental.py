@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import attrs
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -11,7 +12,7 @@ from granular_crack._kernels import incremental
 from granular_crack.components import build
 from granular_crack.engine import initial_state, numba_backend, reference, simulate
 from granular_crack.engine.trace import Limits
-from granular_crack.lattice import ROTATED_SQUARE, LatticeGraph, RotatedSquareLattice, RowStencil
+from granular_crack.lattice import ROTATED_SQUARE, Lattice, LatticeGraph, RotatedSquareLattice, RowStencil
 from granular_crack.scene import Scene
 
 
@@ -247,3 +248,51 @@ def test_row_updates_follow_the_declaration_not_the_arrays() -> None:
     walls = LatticeGraph.from_rows(5, 6, RowStencil(even=(-1, 0), odd=(0, 1), periodic=False))
     assert numba_backend.rotated_square_width(walls) == 0
     assert numba_backend.band_reach(walls).tolist() == [1, 0, 0, 1]
+
+
+@attrs.frozen(eq=False)
+class _GivenGraph(Lattice):
+    """A lattice that is just the graph it was given (any DAG, no stencil)."""
+
+    name = "given-graph"
+    scene_parameters = ()
+    fixed: LatticeGraph
+
+    def graph(self) -> LatticeGraph:
+        return self.fixed
+
+
+@st.composite
+def _random_dag(draw: st.DrawFn) -> LatticeGraph:
+    """Any DAG in topological order: edges may skip levels, grains may have no children."""
+    n = draw(st.integers(2, 30))
+    children = [sorted(set(draw(st.lists(st.integers(g + 1, n - 1), max_size=3)))) if g < n - 1 else []
+                for g in range(n)]  # fmt: skip
+    n_columns = draw(st.integers(1, 4))
+    column = [draw(st.integers(0, n_columns - 1)) for _ in range(n)]
+    return LatticeGraph.from_children(children, column=column, n_columns=n_columns)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    graph=_random_dag(),
+    alpha=st.sampled_from([0.0, 0.5, 0.9, 1.0]),
+    beta=st.sampled_from([0.0, 0.25, 1.0]),
+    seed=st.integers(0, 2**31),
+)
+def test_graph_update_equals_reference_on_random_dags(graph: LatticeGraph, alpha: float, beta: float,
+                                                      seed: int) -> None:  # fmt: skip
+    scene = Scene(width=3, height=1, alpha=alpha, beta=beta, seed=seed, max_avalanches=60)
+    components = attrs.evolve(build(scene), lattice=_GivenGraph(graph))
+    runs = []
+    for backend, update in (("reference", None), ("numba", "auto"), ("numba", "graph")):
+        state, stream = initial_state(scene, components)
+        limits = Limits(scene.max_avalanches, None)
+        if backend == "reference":
+            trace = reference.run(state, stream, components.crack, components.loading, limits)
+        else:
+            trace = numba_backend.run(state, stream, components.crack, components.loading, limits,
+                                      update=update, check_every=1)  # fmt: skip
+        runs.append((trace, state.crack_time.copy(), state.stress.copy()))
+    _assert_same(scene, runs[1], runs[0])
+    _assert_same(scene, runs[2], runs[0])

@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from granular_crack.lattice import ROTATED_SQUARE, LatticeGraph, RotatedSquareLattice, RowStencil
+from granular_crack.testing import layered_children
 
 
 def expected_children(i: int, k: int, width: int) -> tuple[tuple[int, int], tuple[int, int]]:
@@ -171,3 +172,94 @@ def test_from_rows_checks_its_sizes() -> None:
         LatticeGraph.from_rows(0, 5, ROTATED_SQUARE)
     with pytest.raises(ValueError, match=r"width=2\.5 is not allowed"):
         LatticeGraph.from_rows(3, 2.5, ROTATED_SQUARE)  # type: ignore[arg-type]
+
+
+# -- from_children against the plain implementation it replaced -----------------------------------
+
+
+def plain_from_children(
+    children: list[list[int]],
+    column: list[int],
+    n_columns: int,
+    shape: tuple[int, ...] | None = None,
+    parent_order: list[list[int]] | None = None,
+) -> LatticeGraph:
+    """The loop-by-loop builder that from_children was before it was vectorised (the oracle)."""
+    n = len(children)
+    child_ptr = np.zeros(n + 1, dtype=np.int64)
+    child_ptr[1:] = np.cumsum([len(c) for c in children])
+    child_idx = np.array([c for cs in children for c in cs], dtype=np.int64)
+    parents: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+    for g, cs in enumerate(children):
+        for j, c in enumerate(cs):
+            if not g < c < n:
+                raise ValueError(f"children[{g}] contains {c}")
+            parents[c].append((g, int(child_ptr[g]) + j))
+    if parent_order is not None:
+        for g in range(n):
+            rank = {p: r for r, p in enumerate(parent_order[g])}
+            parents[g].sort(key=lambda pe: rank[pe[0]])
+    parent_ptr = np.zeros(n + 1, dtype=np.int64)
+    parent_ptr[1:] = np.cumsum([len(p) for p in parents])
+    level = np.zeros(n, dtype=np.int64)
+    for g in range(n):
+        if parents[g]:
+            level[g] = 1 + max(level[p] for p, _ in parents[g])
+    return LatticeGraph(
+        shape=shape or (n,),
+        n_columns=n_columns,
+        child_ptr=child_ptr,
+        child_idx=child_idx,
+        parent_ptr=parent_ptr,
+        parent_idx=np.array([p for ps in parents for p, _ in ps], dtype=np.int64),
+        parent_edge=np.array([e for ps in parents for _, e in ps], dtype=np.int64),
+        column=np.asarray(column, dtype=np.int64),
+        level=level,
+    )
+
+
+@st.composite
+def any_dag(draw: st.DrawFn) -> tuple[list[list[int]], list[int], int, list[list[int]] | None]:
+    """Random DAGs in topological order (repeated edges too) and, maybe, a parent order."""
+    n = draw(st.integers(1, 12))
+    children = [draw(st.lists(st.integers(g + 1, n - 1), max_size=4)) if g < n - 1 else [] for g in range(n)]
+    column = [draw(st.integers(0, 2)) for _ in range(n)]
+    if not draw(st.booleans()):
+        return children, column, 3, None
+    parents: list[list[int]] = [[] for _ in range(n)]
+    for g, cs in enumerate(children):
+        for c in cs:
+            parents[c].append(g)
+    # Every parent (once or twice), shuffled, plus grains that are not parents (ignored).
+    order = [draw(st.permutations(ps + draw(st.lists(st.sampled_from(ps), max_size=2)) if ps else []))
+             + draw(st.lists(st.integers(0, n - 1), max_size=2)) for ps in parents]  # fmt: skip
+    return children, column, 3, order
+
+
+@settings(max_examples=150, deadline=None)
+@given(dag=any_dag())
+def test_from_children_equals_the_plain_builder_on_random_dags(dag) -> None:  # type: ignore[no-untyped-def]
+    children, column, n_columns, order = dag
+    g = LatticeGraph.from_children(children, column, n_columns, parent_order=order)
+    expected = plain_from_children(children, column, n_columns, parent_order=order)
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(g, name), getattr(expected, name), err_msg=name)
+
+
+@settings(max_examples=60, deadline=None)
+@given(dag=layered_children(max_levels=6, max_width=6))
+def test_from_children_equals_the_plain_builder_on_layered_dags(dag) -> None:  # type: ignore[no-untyped-def]
+    children, column, n_columns = dag
+    g = LatticeGraph.from_children(children, column, n_columns)
+    expected = plain_from_children(children, column, n_columns)
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(g, name), getattr(expected, name), err_msg=name)
+
+
+def test_from_children_names_a_parent_missing_from_the_parent_order() -> None:
+    with pytest.raises(ValueError, match=r"parent_order\[2\] does not list parent 0"):
+        LatticeGraph.from_children([[2], [2], []], [0, 1, 0], 2, parent_order=[[], [], [1]])
+    with pytest.raises(ValueError, match="parent_order has 2 lists: it needs one per grain, N=3"):
+        LatticeGraph.from_children([[2], [2], []], [0, 1, 0], 2, parent_order=[[], []])
+    with pytest.raises(ValueError, match=r"children\[1\] contains 5: .* below N=3"):
+        LatticeGraph.from_children([[2], [5], []], [0, 1, 0], 2)

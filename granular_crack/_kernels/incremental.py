@@ -378,12 +378,19 @@ def recompute_rows(
     approximate ``tolerance`` setting): the changed arc is bounded by changes
     larger than ``drop``, so smaller ones at its edges are not kept; 0 is exact.
 
-    ``band`` (the band kernel, for any other lattice of rows): grain
-    ``i * width + k`` is cell ``k`` of row ``i`` and its parents lie in row
-    ``i - 1``, but they are read from the graph (``parent_ptr``,
-    ``parent_idx``, ``column`` and ``in_share`` as in :func:`recompute`; the
-    expression of :func:`full.propagate`, not vectorised) and ``q`` and
-    ``one`` are unused. In both modes the children of cells
+    ``band`` (the band kernel, for any other lattice of rows that declares
+    its stencil): grain ``i * width + k`` is cell ``k`` of row ``i`` and its
+    parents lie in row ``i - 1``; ``q`` and ``one`` are unused. ``reach`` is
+    then the stencil's layout (:meth:`RowStencil.layout`: ``reach[4]`` is
+    ``P``, ``reach[5 + o]`` how many parents a cell has below a row of parity
+    ``o``, ``reach[7 + P o + j]`` the offset of the ``j``-th). ``in_share[j *
+    N + g]`` is the share grain ``g`` gets from its ``j``-th parent
+    (``numba_backend.band_shares``). The cells whose parents all sit at those
+    offsets inside the row above are computed in vectorised passes, one per
+    parent, reading ``stress`` and ``in_share`` as contiguous runs; the cells
+    at the row's ends (and the top row) from the graph (``parent_ptr``,
+    ``parent_idx``, ``column``). Both use the expression of
+    :func:`full.propagate`. In both modes the children of cells
     ``first .. last`` of a row of parity ``o`` lie within cells
     ``first - reach[2 o] .. last + reach[2 o + 1]`` of the next row (for the
     rotated square lattice 1, 0 and 0, 1).
@@ -394,6 +401,8 @@ def recompute_rows(
     i = bounds[0]
     last_row = bounds[1]
     n_rows = row_n.shape[0]
+    n_all = np.uint64(stress.shape[0])
+    pm = reach[4] if band else 0
     while i <= last_row:
         n_arc = row_n[i]
         if n_arc == 0:
@@ -419,18 +428,47 @@ def recompute_rows(
             # not at all: offsets are checked >= 0 and loops run from 0.
             if band:
                 if a >= 0 and base >= 0:
-                    # Unsigned indices throughout: no wraparound selects, fewer live registers.
-                    for k in range(np.uint64(a), np.uint64(b)):
-                        g = np.uint64(base) + k
-                        pa = np.uint64(parent_ptr[g])
-                        pb = np.uint64(parent_ptr[g + np.uint64(1)])
-                        if pa == pb:
-                            tmp[k] = f[np.uint64(column[g])]
-                        else:
-                            total = 0.0
-                            for j in range(pa, pb):
-                                total = total + in_share[j] * stress[np.uint64(parent_idx[j])]
-                            tmp[k] = total
+                    # Cells whose parents all lie at the stencil's offsets without wrapping
+                    # (k_lo .. k_hi - 1) in vectorised passes, one per parent slot, in the
+                    # order of full.propagate's sum; the rest (the row's ends, row 0) cell by
+                    # cell from the parent lists.
+                    k_lo, k_hi = a, a
+                    po, off, n_par = 0, 7, 0
+                    if i > 0:
+                        po = (i - 1) & 1
+                        n_par = reach[5 + po]
+                        off = 7 + pm * po
+                        k_lo = min(max(a, -reach[off]), b)
+                        k_hi = max(min(b, width - reach[off + n_par - 1]), k_lo)
+                    for part_k in range(2):
+                        c_a, c_b = (a, k_lo) if part_k == 0 else (k_hi, b)
+                        if c_a < 0:
+                            continue
+                        # Unsigned indices throughout: no wraparound selects, fewer live registers.
+                        for k in range(np.uint64(c_a), np.uint64(c_b)):
+                            g = np.uint64(base) + k
+                            pa = np.uint64(parent_ptr[g])
+                            pb = np.uint64(parent_ptr[g + np.uint64(1)])
+                            if pa == pb:
+                                tmp[k] = f[np.uint64(column[g])]
+                            else:
+                                total = 0.0
+                                for j in range(pb - pa):
+                                    p = np.uint64(parent_idx[pa + j])
+                                    total = total + in_share[j * n_all + g] * stress[p]
+                                tmp[k] = total
+                    if k_hi > k_lo and k_lo >= 0:
+                        t0 = np.uint64(k_lo)
+                        for k in range(np.uint64(k_hi - k_lo)):
+                            tmp[t0 + k] = 0.0
+                        for j in range(n_par):
+                            up = base - width + k_lo + reach[off + j]  # >= row i-1's start
+                            s0 = j * n_all + base + k_lo
+                            if up >= 0 and s0 >= 0:
+                                u0 = np.uint64(up)
+                                v0 = np.uint64(s0)
+                                for k in range(np.uint64(k_hi - k_lo)):
+                                    tmp[t0 + k] = tmp[t0 + k] + in_share[v0 + k] * stress[u0 + k]
             elif i == 0:
                 if a >= 0:
                     for k in range(b - a):
@@ -603,11 +641,12 @@ def run(
     ``i * width + k``, parents in the row above): the row kernel
     :func:`recompute_rows` runs, for the rotated square lattice with ``q``
     kept equal to each grain's share to its left child, for any other
-    (``band``) reading the graph, its children within ``reach`` (as in
+    (``band``) from its declared stencil's layout ``reach`` (as in
     :func:`recompute_rows`); otherwise the generic :func:`recompute` with
     ``dirty``/``seg_lo``/``seg_hi``. The band and generic kernels read
-    ``in_share`` (see :func:`recompute`), kept equal to ``share`` through
-    ``edge_pos`` (``in_share[edge_pos[e]]`` is ``share[e]``).
+    ``in_share`` (by parent slot, see :func:`recompute_rows`, or in
+    parent-list order, see :func:`recompute`), kept equal to ``share``
+    through ``edge_pos`` (``in_share[edge_pos[e]]`` is ``share[e]``).
     ``inv`` is as in :func:`block_max`; ``stress_bits``, ``peek`` and
     ``peek_bits`` as in :func:`refresh_blocks`.
     ``f`` is multiplied by ``renorm_by`` after an avalanche when its largest

@@ -80,6 +80,28 @@ def band_reach(graph: LatticeGraph) -> NDArray[np.int64] | None:
     return None if graph.stencil is None else graph.stencil.reach()
 
 
+def band_shares(
+    graph: LatticeGraph, share: NDArray[np.floating]
+) -> tuple[NDArray[np.floating], NDArray[np.int64]]:
+    """``(in_share, edge_pos)`` for the band rows: each grain's parent shares by parent slot.
+
+    ``in_share[j * N + g]`` is the share that grain ``g`` gets from its
+    ``j``-th parent (``(P N,)``, ``P`` the stencil's most parents of a cell),
+    so that the band kernel reads the shares of one slot across a row as one
+    contiguous run; ``edge_pos[e]`` is where edge ``e``'s share sits in it.
+    """
+    assert graph.stencil is not None
+    n = graph.n_grains
+    pm = int(graph.stencil.layout()[4])
+    child = np.repeat(np.arange(n, dtype=np.int64), np.diff(graph.parent_ptr))
+    slot = np.arange(graph.parent_idx.shape[0], dtype=np.int64) - graph.parent_ptr[child]
+    edge_pos = np.zeros(graph.parent_edge.shape[0], dtype=np.int64)
+    edge_pos[graph.parent_edge] = slot * n + child
+    in_share = np.zeros(pm * n, dtype=share.dtype)
+    in_share[edge_pos] = share
+    return in_share, edge_pos
+
+
 def _choose_update(
     update: str,
     graph: LatticeGraph,
@@ -87,7 +109,10 @@ def _choose_update(
     left_edge: NDArray[np.int64],
     one: np.floating,
 ) -> tuple[int, bool, NDArray[np.int64]]:
-    """``(width, band, reach)`` for ``recompute_rows``; ``width = 0`` selects the graph kernel."""
+    """``(width, band, reach)`` for ``recompute_rows``; ``width = 0`` selects the graph kernel.
+
+    For the band rows ``reach`` is the stencil's whole layout (:meth:`RowStencil.layout`).
+    """
     if update in ("auto", "square"):
         square = rotated_square_width(graph)
         # The square rows read one q per parent: every split must be (q, 1.0 - q) bit for bit.
@@ -99,9 +124,8 @@ def _choose_update(
                 "ROTATED_SQUARE, L >= 3) with every split (q, 1 - q); use update='auto'"
             )
     if update in ("auto", "band"):
-        reach = band_reach(graph)
-        if reach is not None:
-            return int(graph.shape[1]), True, reach
+        if graph.stencil is not None:
+            return int(graph.shape[1]), True, graph.stencil.layout()
         if update == "band":
             raise ValueError(
                 "update='band' needs a lattice of rows that declares its stencil (a graph built with "
@@ -241,10 +265,14 @@ def run(
         q[has] = share[left_edge]
     # Band and graph kernels: each parent's share in parent-list order (one indirection less).
     graph_kernels = not width or band
-    in_share = share[g.parent_edge] if graph_kernels else np.zeros(0, dtype=dtype)
-    edge_pos = np.zeros(g.parent_edge.shape[0] if graph_kernels else 0, dtype=np.int64)
-    if graph_kernels:
-        edge_pos[g.parent_edge] = np.arange(g.parent_edge.shape[0])
+    # The band rows keep them by parent slot (band_shares), the graph kernel in parent-list order.
+    if band:
+        in_share, edge_pos = band_shares(g, share)
+    else:
+        in_share = share[g.parent_edge] if graph_kernels else np.zeros(0, dtype=dtype)
+        edge_pos = np.zeros(g.parent_edge.shape[0] if graph_kernels else 0, dtype=np.int64)
+        if graph_kernels:
+            edge_pos[g.parent_edge] = np.arange(g.parent_edge.shape[0])
     n_rows = n // width if width else 0
     row_lo = np.zeros(n_rows, dtype=np.int64)
     row_n = np.zeros(n_rows, dtype=np.int64)

@@ -10,6 +10,7 @@ works with every backend.
 
 from __future__ import annotations
 
+import itertools
 from abc import ABC, abstractmethod
 from typing import ClassVar
 
@@ -18,6 +19,7 @@ import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
+from granular_crack._kernels import graph as graph_kernels
 from granular_crack.lattice.rows import RowStencil
 from granular_crack.parameters import Configurable
 
@@ -28,6 +30,50 @@ def _frozen_array(value: object) -> IntArray:
     array = np.ascontiguousarray(value, dtype=np.int64)
     array.setflags(write=False)
     return array
+
+
+def _parent_order(parent_order: list[list[int]], n: int, parent: IntArray, child: IntArray) -> IntArray:
+    """Reorder edges sorted by ``(child, parent)`` into each child's ``parent_order``.
+
+    ``parent``, ``child``: ``(E,)`` each edge's ends, sorted by child and then
+    parent. Returns the permutation of those edges that lists each child's
+    parents in the order of its ``parent_order`` list (where a parent is
+    listed twice, its last place counts; edges to the same parent keep
+    their order).
+    """
+    if len(parent_order) != n:
+        raise ValueError(f"parent_order has {len(parent_order)} lists: it needs one per grain, N={n}")
+    lengths = np.fromiter(map(len, parent_order), dtype=np.int64, count=n)
+    flat = itertools.chain.from_iterable(parent_order)
+    listed = np.fromiter(flat, dtype=np.int64, count=int(lengths.sum()))
+    of = np.repeat(np.arange(n, dtype=np.int64), lengths)
+    place = np.arange(listed.shape[0], dtype=np.int64) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    inside = (listed >= 0) & (listed < n)
+    # Keys (child, parent); both sides come grouped by child, so the stable sorts (timsort)
+    # mostly find runs that are already in order.
+    keys = of[inside] * n + listed[inside]
+    place = place[inside]
+    order = np.argsort(keys, kind="stable")  # equal keys stay in place order: the last one counts
+    keys, place = keys[order], place[order]
+    last = np.ones(keys.shape[0], dtype=bool)
+    last[:-1] = keys[1:] != keys[:-1]
+    keys, place = keys[last], place[last]
+    wanted = child * n + parent  # sorted
+    if keys.shape[0]:
+        at = np.minimum(np.searchsorted(keys, wanted), keys.shape[0] - 1)
+        missing = np.flatnonzero(keys[at] != wanted)
+    else:  # nothing listed: every edge's parent is missing
+        at = np.zeros(wanted.shape[0], dtype=np.int64)
+        missing = np.arange(wanted.shape[0])
+    if missing.size:
+        e = int(missing[0])
+        raise ValueError(
+            f"parent_order[{int(child[e])}] does not list parent {int(parent[e])}: "
+            "it must list every parent of the grain"
+        )
+    rank = place[at]
+    top = int(rank.max()) + 1 if rank.shape[0] else 1
+    return np.argsort(child * top + rank, kind="stable")
 
 
 @attrs.frozen(eq=False)
@@ -151,7 +197,8 @@ class LatticeGraph:
         shape: tuple[int, ...] | None = None,
         parent_order: list[list[int]] | None = None,
     ) -> LatticeGraph:
-        """Build the arrays from a list of child lists (slow; for small or plugin lattices).
+        """Build the arrays from a list of child lists (vectorised; for a lattice of rows prefer
+        :meth:`from_rows`, which also declares its stencil).
 
         Args:
             children: ``children[g]`` lists the children of grain ``g``, all ``> g``.
@@ -160,32 +207,35 @@ class LatticeGraph:
             shape: output grid shape (default ``(N,)``).
             parent_order: optional ``parent_order[g]``, the parents of ``g`` in
                 the order the crack rule must visit them (default: ascending).
+                It must list every parent of ``g``; others are ignored, and
+                of a parent listed twice the last place counts.
         """
         n = len(children)
+        lengths = np.fromiter(map(len, children), dtype=np.int64, count=n)
         child_ptr = np.zeros(n + 1, dtype=np.int64)
-        child_ptr[1:] = np.cumsum([len(c) for c in children])
-        child_idx = np.array([c for cs in children for c in cs], dtype=np.int64)
-        parents: list[list[tuple[int, int]]] = [[] for _ in range(n)]
-        for g, cs in enumerate(children):
-            for j, c in enumerate(cs):
-                if not g < c < n:
-                    raise ValueError(
-                        f"children[{g}] contains {c}: children must be numbered above their parent "
-                        f"(topological order) and below N={n}"
-                    )
-                parents[c].append((g, int(child_ptr[g]) + j))
+        np.cumsum(lengths, out=child_ptr[1:])
+        n_edges = int(child_ptr[-1])
+        child_idx = np.fromiter(itertools.chain.from_iterable(children), dtype=np.int64, count=n_edges)
+        owner = np.repeat(np.arange(n, dtype=np.int64), lengths)  # the parent of each edge
+        bad = np.flatnonzero((child_idx <= owner) | (child_idx >= n))
+        if bad.size:
+            e = int(bad[0])
+            g, c = int(owner[e]), int(child_idx[e])
+            raise ValueError(
+                f"children[{g}] contains {c}: children must be numbered above their parent "
+                f"(topological order) and below N={n}"
+            )
+        # Edges grouped by child; a stable sort keeps each child's parents in edge order, which is
+        # ascending parent number (edges are numbered parent by parent).
+        by_child = np.argsort(child_idx, kind="stable")
         if parent_order is not None:
-            for g in range(n):
-                rank = {p: r for r, p in enumerate(parent_order[g])}
-                parents[g].sort(key=lambda pe: rank[pe[0]])
+            by_child = by_child[_parent_order(parent_order, n, owner[by_child], child_idx[by_child])]
         parent_ptr = np.zeros(n + 1, dtype=np.int64)
-        parent_ptr[1:] = np.cumsum([len(p) for p in parents])
-        parent_idx = np.array([p for ps in parents for p, _ in ps], dtype=np.int64)
-        parent_edge = np.array([e for ps in parents for _, e in ps], dtype=np.int64)
+        np.cumsum(np.bincount(child_idx, minlength=n), out=parent_ptr[1:])
+        parent_idx = owner[by_child]
+        parent_edge = by_child.astype(np.int64)
         level = np.zeros(n, dtype=np.int64)
-        for g in range(n):
-            if parents[g]:
-                level[g] = 1 + max(level[p] for p, _ in parents[g])
+        graph_kernels.levels(parent_ptr, parent_idx, level)
         return cls(
             shape=shape or (n,),
             n_columns=n_columns,

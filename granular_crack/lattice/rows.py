@@ -73,6 +73,30 @@ class RowStencil:
         out = [(max(0, -ds[0]), max(0, ds[-1])) for ds in (self.even, self.odd)]
         return np.array(out, dtype=np.int64).ravel()
 
+    def parent_offsets(self, parity: int) -> tuple[int, ...]:
+        """The cell offsets ``e`` of the parents ``(i - 1, k + e)`` of a cell whose row above has
+        ``parity``, leftmost first (the order its stress is summed in)."""
+        ds = self.odd if parity else self.even
+        return tuple(-d for d in reversed(ds))
+
+    def layout(self) -> IntArray:
+        """``ndarray(int64, (7 + 2 P,))``, the stencil as the band kernel reads it.
+
+        ``[0:4]`` is :meth:`reach`; ``[4]`` is ``P``, the most parents of a
+        cell; ``[5 + o]`` how many parents a cell has whose row above has
+        parity ``o``, and ``[7 + P o + j]`` the offset of its ``j``-th one
+        (:meth:`parent_offsets`).
+        """
+        pm = max(len(self.even), len(self.odd))
+        out = np.zeros(7 + 2 * pm, dtype=np.int64)
+        out[:4] = self.reach()
+        out[4] = pm
+        for o in (0, 1):
+            es = self.parent_offsets(o)
+            out[5 + o] = len(es)
+            out[7 + pm * o : 7 + pm * o + len(es)] = es
+        return out
+
     def check_width(self, width: int) -> None:
         """Raise ``ValueError`` if rows of ``width`` cells cannot hold this stencil."""
         for ds in (self.even, self.odd):

@@ -1,0 +1,53 @@
+"""How long ``LatticeGraph.from_children`` takes, against the plain builder it replaced, one process.
+
+    .venv/bin/python benchmarks/from_children.py [--size 1000] [--repeats 3]
+
+The input is the rotated square lattice of ``size x size`` as child lists
+with its parent order (the Python lists are built before the clock starts).
+Both builders must give the same arrays. The plain builder is the loop the
+tests keep as the oracle (``tests/test_lattice.py:plain_from_children``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from granular_crack.lattice import LatticeGraph, RotatedSquareLattice
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from test_lattice import ARRAYS, plain_from_children
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", type=int, default=1000)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    g = RotatedSquareLattice(width=args.size, height=args.size).graph()
+    children = [g.child_idx[g.child_ptr[n] : g.child_ptr[n + 1]].tolist() for n in range(g.n_grains)]
+    order = [g.parent_idx[g.parent_ptr[n] : g.parent_ptr[n + 1]].tolist() for n in range(g.n_grains)]
+    LatticeGraph.from_children([[1], []], [0, 0], 1)  # compile or load the level kernel
+    print(f"{args.size} x {args.size}: {g.n_grains} grains, {g.n_edges} edges\n")
+    print("| builder | parent_order | wall s |\n|---|---|---|")
+    for _ in range(args.repeats):
+        for po in (None, order):
+            start = time.perf_counter()
+            new = LatticeGraph.from_children(children, g.column, g.n_columns, shape=g.shape, parent_order=po)
+            t_new = time.perf_counter() - start
+            start = time.perf_counter()
+            old = plain_from_children(children, g.column, g.n_columns, shape=g.shape, parent_order=po)
+            t_old = time.perf_counter() - start
+            for name in ARRAYS:
+                assert np.array_equal(getattr(new, name), getattr(old, name)), name
+            given = "given" if po is not None else "none"
+            print(f"| from_children | {given} | {t_new:.3f} |\n| plain (before) | {given} | {t_old:.3f} |",
+                  flush=True)  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
