@@ -1,6 +1,6 @@
 """The plugin lattices against the paper's, each on its own update, alternating in one process.
 
-    .venv/bin/python benchmarks/lattices.py [--size 300] [--avalanches 3000] [--repeats 3]
+    .venv/bin/python benchmarks/lattices.py [--size 300] [--avalanches 3000] [--repeats 3] [--only A,B]
 
 Scenes: ``size x size``, alpha 0.9, beta 0.25, seed 1, ``--avalanches``
 avalanches (``--size 500 --avalanches 5000`` is ``paper-500``), on
@@ -54,6 +54,7 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=300)
     parser.add_argument("--avalanches", type=int, default=3000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--only", default="", help="comma-separated variants (default: all)")
     args = parser.parse_args()
     size = args.size
     base: dict = {"width": size, "height": size, "alpha": 0.9, "beta": 0.25, "seed": 1}
@@ -69,6 +70,9 @@ def main() -> None:
             "dag": (Scene(**base, lattice="dag", lattice_params=dag), "auto"),
             "rotated-square/graph": (Scene(**base), "graph"),
         }
+        if args.only:
+            variants = {name: variants[name] for name in args.only.split(",")}
+            assert "rotated-square" in variants, "the ratios need rotated-square"
         for scene, update in variants.values():  # compile or load the kernels
             small = Scene(width=20, height=20, alpha=0.9, beta=0.25, seed=1, max_avalanches=20,
                           lattice=scene.lattice)  # fmt: skip
@@ -84,7 +88,8 @@ def main() -> None:
                 work[name] = recomputed
                 crack_times[name] = crack_time
                 print(f"  {name}: {wall:.3f} s", flush=True)
-            assert np.array_equal(crack_times["rotated-square/graph"], crack_times["rotated-square"])
+            if "rotated-square/graph" in crack_times:
+                assert np.array_equal(crack_times["rotated-square/graph"], crack_times["rotated-square"])
     square = statistics.median(times["rotated-square"])
     print(f"\n{size} x {size}, alpha 0.9, beta 0.25, seed 1, {args.avalanches} avalanches, "
           f"{args.repeats} runs each\n")  # fmt: skip
