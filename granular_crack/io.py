@@ -7,9 +7,12 @@ attributes only, nothing pickled):
   version that made the run), ``seed``, ``backend``, ``stop_reason``,
   ``wall_time`` (s), ``n_avalanches``, ``scene_toml`` (the scene as a scene
   file: the run can be repeated from this text alone);
-- group ``avalanches``: one dataset per column, length ``T``: ``force``,
+- group ``avalanches``: one dataset per column of
+  :data:`granular_crack.columns.AVALANCHE_COLUMNS`, length ``T``: ``force``,
   ``force_after``, ``cracked_fraction`` (float64), ``sizes``, ``sweeps``,
-  ``trigger`` (int64); avalanche ``t`` is row ``t - 1``;
+  ``trigger`` (int64), each with attributes ``unit`` and ``description``
+  (informative; files without them read the same); avalanche ``t`` is row
+  ``t - 1``;
 - dataset ``crack_time``: int64, the lattice shape (``(H, W)``), the
   avalanche that cracked each grain, 0 if intact.
 - group ``snapshots`` (only with ``Scene.snapshot_every``): ``avalanche``
@@ -33,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from granular_crack import columns
 from granular_crack._version import __version__
 from granular_crack.result import Result, Snapshots
 from granular_crack.scenefile import scene_from_toml, scene_to_toml
@@ -42,15 +46,8 @@ __all__ = ["COLUMNS", "FORMAT", "FORMAT_VERSION", "atomic_path", "load", "load_r
 FORMAT = "granular-crack-run"
 FORMAT_VERSION = 1
 
-#: The per-avalanche columns: name -> dtype.
-COLUMNS: dict[str, type] = {
-    "force": np.float64,
-    "force_after": np.float64,
-    "sizes": np.int64,
-    "sweeps": np.int64,
-    "cracked_fraction": np.float64,
-    "trigger": np.int64,
-}
+#: The per-avalanche columns: name -> dtype (from :mod:`granular_crack.columns`).
+COLUMNS: dict[str, type] = dict(columns.DTYPES)
 
 
 @contextlib.contextmanager
@@ -109,9 +106,14 @@ def save(
         h5.attrs["n_avalanches"] = result.n_avalanches
         h5.attrs["scene_toml"] = scene_to_toml(result.scene)
         group = h5.create_group("avalanches")
-        for name, dtype in COLUMNS.items():
-            data: np.ndarray = np.asarray(getattr(result, name), dtype=dtype)
-            group.create_dataset(name, data=data, compression=compression if data.size else None)
+        for column in columns.AVALANCHE_COLUMNS:
+            data: np.ndarray = np.asarray(getattr(result, column.name), dtype=column.dtype)
+            dataset = group.create_dataset(
+                column.name, data=data, compression=compression if data.size else None
+            )
+            # Self-describing files; readers need neither (format version 1 files lack them).
+            dataset.attrs["unit"] = column.unit
+            dataset.attrs["description"] = column.description
         h5.create_dataset(
             "crack_time", data=np.asarray(result.crack_time, dtype=np.int64), compression=compression
         )
@@ -202,9 +204,7 @@ def load(path: str | Path) -> Result:
                     f"{_text(h5.attrs.get('version', '?'))}, this is {__version__}: upgrade granular-crack"
                 )
             scene = scene_from_toml(_text(h5.attrs["scene_toml"]), source=f"{path}:scene_toml")
-            columns: dict[str, np.ndarray] = {
-                name: np.asarray(h5["avalanches"][name][()], dtype=dtype) for name, dtype in COLUMNS.items()
-            }
+            table = columns.coerce({name: h5["avalanches"][name][()] for name in columns.NAMES})
             crack_time = np.asarray(h5["crack_time"][()], dtype=np.int64)
             backend = _text(h5.attrs["backend"])
             stop_reason = _text(h5.attrs["stop_reason"])
@@ -219,12 +219,12 @@ def load(path: str | Path) -> Result:
             n = int(h5.attrs["n_avalanches"])
         except (KeyError, OSError, TypeError) as exc:
             raise ValueError(f"{path}: damaged run file: {exc!r}") from None
-    lengths = {name: len(col) for name, col in columns.items()}
+    lengths = {name: len(col) for name, col in table.items()}
     if set(lengths.values()) != {n} and lengths:
         raise ValueError(f"{path}: damaged run file: n_avalanches={n} but the columns have lengths {lengths}")
     if not crack_time.size and not scene.crack_map:
         pass  # the scene kept no crack map
-    elif np.count_nonzero(crack_time) != columns["sizes"].sum() or (n and crack_time.max() > n):
+    elif np.count_nonzero(crack_time) != table["sizes"].sum() or (n and crack_time.max() > n):
         raise ValueError(f"{path}: damaged run file: the crack map does not match the avalanche sizes")
     return Result(
         scene=scene,
@@ -233,11 +233,6 @@ def load(path: str | Path) -> Result:
         wall_time=wall_time,
         version=made_by,
         crack_time=crack_time,
-        force=columns["force"],
-        force_after=columns["force_after"],
-        sizes=columns["sizes"],
-        sweeps=columns["sweeps"],
-        cracked_fraction=columns["cracked_fraction"],
-        trigger=columns["trigger"],
+        **table,
         snapshots=snapshots,
     )

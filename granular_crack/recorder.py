@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import attrs
 
+from granular_crack import columns
 from granular_crack.parameters import Configurable
 
 if TYPE_CHECKING:
@@ -47,19 +48,12 @@ class SummaryRecorder(Recorder):
 
 @attrs.frozen
 class AvalancheRecorder(Recorder):
-    """The per-avalanche columns: ``force``, ``force_after``, ``sizes``, ``sweeps``, ``cracked_fraction``."""
+    """The per-avalanche columns (:data:`granular_crack.columns.AVALANCHE_COLUMNS`), by name."""
 
     name = "avalanches"
 
     def record(self, result: Result) -> dict[str, Any]:
-        return {
-            "force": result.force,
-            "force_after": result.force_after,
-            "sizes": result.sizes,
-            "sweeps": result.sweeps,
-            "cracked_fraction": result.cracked_fraction,
-            "trigger": result.trigger,
-        }
+        return columns.of(result)
 
 
 @attrs.frozen

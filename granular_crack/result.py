@@ -8,6 +8,7 @@ import attrs
 import numpy as np
 from numpy.typing import NDArray
 
+from granular_crack import columns
 from granular_crack.scene import Scene
 
 if TYPE_CHECKING:
@@ -42,15 +43,13 @@ class Snapshots:
 class Result:
     """What a run produced. Avalanches are numbered from 1; index ``t-1`` is avalanche ``t``.
 
+    The per-avalanche columns are those of
+    :data:`granular_crack.columns.AVALANCHE_COLUMNS`.
+
     Attributes:
         scene: the scene that was run (its ``seed`` reproduces the run).
         backend: the backend that ran it.
-        force: ``ndarray(float64, (T,))``, ``F(t) = mean_k f_k`` when avalanche ``t`` starts.
-        force_after: ``ndarray(float64, (T,))``, ``F`` after avalanche ``t``.
-        sizes: ``ndarray(int64, (T,))``, grains cracked in avalanche ``t``.
-        sweeps: ``ndarray(int64, (T,))``, sweeps in avalanche ``t``.
-        cracked_fraction: ``ndarray(float64, (T,))``, ``nu`` after avalanche ``t``.
-        trigger: ``ndarray(int64, (T,))``, grain number that started avalanche ``t``.
+        {columns}
         crack_time: ``ndarray(int64, lattice shape)``, e.g. ``(H, W)``: the
             avalanche that cracked each grain, 0 if intact.
         stop_reason: ``all_cracked``, ``max_cracked_fraction``, ``max_avalanches`` or ``no_load``.
@@ -89,12 +88,7 @@ class Result:
         return cls(
             scene=scene,
             backend=backend,
-            force=trace.force,
-            force_after=trace.force_after,
-            sizes=trace.sizes,
-            sweeps=trace.sweeps,
-            cracked_fraction=trace.cracked_fraction,
-            trigger=trace.trigger,
+            **columns.of(trace),
             crack_time=crack_time,
             stop_reason=trace.stop_reason,
             wall_time=wall_time,
@@ -215,3 +209,8 @@ class Result:
             "stop_reason": self.stop_reason,
             "wall_time": self.wall_time,
         }
+
+
+# The columns' documentation comes from the schema, and the declared attributes must match it.
+Result.__doc__ = (Result.__doc__ or "").replace("        {columns}", columns.docstring(indent=8))
+columns.check_fields(Result, tuple(f.name for f in attrs.fields(Result) if f.name in columns.NAMES))

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from granular_crack import columns
 from granular_crack._version import __version__
 from granular_crack.components import Components, build
 from granular_crack.engine.trace import Limits, Trace
@@ -34,7 +35,6 @@ from granular_crack.scene import Scene
 FORMAT = "granular-crack-checkpoint"
 FORMAT_VERSION = 1
 _STATE = ("f", "share", "thresholds", "cracked", "crack_time")
-_TRACE = ("force", "force_after", "sizes", "sweeps", "cracked_fraction", "trigger")
 
 
 def not_chunkable(scene: Scene) -> str:
@@ -159,7 +159,7 @@ class Checkpointed:
             for name in _STATE:
                 h5.create_dataset(f"state/{name}", data=getattr(self.state, name))
             h5.create_dataset("state/variates", data=self.stream.buffer[self.stream.pos :])
-            for name in _TRACE:
+            for name in columns.NAMES:
                 h5.create_dataset(f"trace/{name}", data=getattr(self.trace, name)[: self.t])
             if self.snapshots:
                 h5.create_dataset("snapshots/avalanche", data=[t for t, _ in self.snapshots])
@@ -202,7 +202,7 @@ class Checkpointed:
                 for name in _STATE:
                     getattr(run.state, name)[...] = h5[f"state/{name}"][()]
                 t = int(h5.attrs["avalanches"])
-                for name in _TRACE:
+                for name in columns.NAMES:
                     getattr(run.trace, name)[:t] = h5[f"trace/{name}"][()]
                 variates = np.asarray(h5["state/variates"][()], dtype=np.float64)
                 rng_state = json.loads(h5.attrs["rng_state"])

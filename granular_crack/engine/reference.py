@@ -107,7 +107,10 @@ def run(
             state.stress = plan.propagate(state.f, state.share)
             at = crack.at_threshold(state)
         force_after = state.scale * float(np.mean(state.f))
-        trace.record(t, force, force_after, size, sweeps, state.cracked.sum() / n, trigger)
+        trace.record(
+            t, force=force, force_after=force_after, sizes=size, sweeps=sweeps,
+            cracked_fraction=state.cracked.sum() / n, trigger=trigger,
+        )  # fmt: skip
         peak = state.f.max()
         if 0.0 < peak < RENORMALISE_BELOW:
             state.f *= RENORMALISE_BY

@@ -6,6 +6,8 @@ import attrs
 import numpy as np
 from numpy.typing import NDArray
 
+from granular_crack import columns
+
 #: Stop reasons, in the order they are checked before each avalanche; the
 #: integer codes are what the compiled kernels return.
 STOP_REASONS = ("all_cracked", "max_cracked_fraction", "max_avalanches", "no_load")
@@ -43,10 +45,11 @@ class Limits:
 
 @attrs.define
 class Trace:
-    """Per-avalanche columns, preallocated to the run's capacity.
+    """Per-avalanche columns (:data:`granular_crack.columns.AVALANCHE_COLUMNS`),
+    preallocated to the run's capacity; each ``ndarray(dtype, (T,))``.
 
-    ``force``, ``force_after``, ``cracked_fraction``: ``float64 (T,)``;
-    ``sizes``, ``sweeps``, ``trigger``: ``int64 (T,)``.
+    The attributes are the schema's columns, declared here for the kernels
+    and type checkers; ``check_fields`` keeps them equal to the schema.
     """
 
     force: NDArray[np.float64]
@@ -59,30 +62,19 @@ class Trace:
 
     @classmethod
     def empty(cls, capacity: int) -> Trace:
-        f = lambda: np.zeros(capacity, dtype=np.float64)  # noqa: E731
-        i = lambda: np.zeros(capacity, dtype=np.int64)  # noqa: E731
-        return cls(f(), f(), i(), i(), f(), i())
+        return cls(**columns.empty(capacity))  # type: ignore[arg-type]
 
-    def record(
-        self, t: int, force: float, force_after: float, size: int, sweeps: int, nu: float, trigger: int
-    ) -> None:
-        """Store avalanche ``t`` (numbered from 1)."""
-        j = t - 1
-        self.force[j] = force
-        self.force_after[j] = force_after
-        self.sizes[j] = size
-        self.sweeps[j] = sweeps
-        self.cracked_fraction[j] = nu
-        self.trigger[j] = trigger
+    def record(self, t: int, **values: float) -> None:
+        """Store avalanche ``t`` (numbered from 1): one value per column, by name."""
+        if values.keys() != set(columns.NAMES):
+            raise TypeError(f"Trace.record needs exactly the columns {columns.NAMES}, got {tuple(values)}")
+        for name, value in values.items():
+            getattr(self, name)[t - 1] = value
 
     def finish(self, t: int, reason: str) -> Trace:
         """Truncate to the ``t`` avalanches that ran and set the stop reason."""
-        return Trace(
-            self.force[:t].copy(),
-            self.force_after[:t].copy(),
-            self.sizes[:t].copy(),
-            self.sweeps[:t].copy(),
-            self.cracked_fraction[:t].copy(),
-            self.trigger[:t].copy(),
-            reason,
-        )
+        kept = {name: column[:t].copy() for name, column in columns.of(self).items()}
+        return Trace(**kept, stop_reason=reason)
+
+
+columns.check_fields(Trace, tuple(f.name for f in attrs.fields(Trace) if f.name != "stop_reason"))

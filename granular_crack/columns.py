@@ -1,0 +1,90 @@
+"""The per-avalanche columns: one definition for the whole package.
+
+Every run records one row per avalanche. The engine's
+:class:`~granular_crack.engine.trace.Trace`, :class:`~granular_crack.Result`,
+run files (:mod:`granular_crack.io`), checkpoints
+(:mod:`granular_crack.engine.checkpoint`) and the ``avalanches`` recorder all
+take their columns (names, order, dtypes) from :data:`AVALANCHE_COLUMNS`;
+the tests check that the typed attributes of ``Trace`` and ``Result`` are
+exactly these. Avalanches are numbered from 1; row ``t - 1`` is avalanche
+``t``. The quantities are those of ``docs/model.md`` ("Driving").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import attrs
+import numpy as np
+from numpy.typing import NDArray
+
+
+@attrs.frozen
+class Column:
+    """One per-avalanche quantity.
+
+    Attributes:
+        name: attribute of ``Trace`` and ``Result``, dataset in a run file.
+        dtype: ``numpy.float64`` or ``numpy.int64``.
+        unit: the unit of the values (``w_thr``: the crack threshold's); ``"1"`` for
+            a pure number, ``""`` for an index.
+        description: what the value of row ``t - 1`` is.
+    """
+
+    name: str
+    dtype: type[np.float64] | type[np.int64]
+    unit: str
+    description: str
+
+
+#: The per-avalanche columns, in the order runs record and files store them.
+AVALANCHE_COLUMNS: tuple[Column, ...] = (
+    Column("force", np.float64, "w_thr", "piston force per column F(t) = mean_k f_k when avalanche t starts"),
+    Column("force_after", np.float64, "w_thr", "piston force per column F after avalanche t"),
+    Column("sizes", np.int64, "grains", "grains cracked in avalanche t, s(t)"),
+    Column("sweeps", np.int64, "sweeps", "sweeps in avalanche t"),
+    Column("cracked_fraction", np.float64, "1", "fraction of grains cracked after avalanche t, nu(t)"),
+    Column("trigger", np.int64, "", "number of the grain that started avalanche t"),
+)
+
+#: The column names, in order.
+NAMES: tuple[str, ...] = tuple(c.name for c in AVALANCHE_COLUMNS)
+
+#: Name -> dtype.
+DTYPES: dict[str, type[np.float64] | type[np.int64]] = {c.name: c.dtype for c in AVALANCHE_COLUMNS}
+
+
+def empty(capacity: int) -> dict[str, NDArray[Any]]:
+    """Zeroed columns of length ``capacity``, name -> ``ndarray(dtype, (capacity,))``."""
+    return {c.name: np.zeros(capacity, dtype=c.dtype) for c in AVALANCHE_COLUMNS}
+
+
+def of(obj: object) -> dict[str, NDArray[Any]]:
+    """The columns of ``obj`` (a ``Trace`` or a ``Result``), name -> array, in order."""
+    return {name: getattr(obj, name) for name in NAMES}
+
+
+def coerce(columns: Mapping[str, object]) -> dict[str, NDArray[Any]]:
+    """``columns`` as arrays of the schema's dtypes; a missing column is a ``KeyError`` naming it."""
+    return {c.name: np.asarray(columns[c.name], dtype=c.dtype) for c in AVALANCHE_COLUMNS}
+
+
+def docstring(indent: int = 8) -> str:
+    """The columns as ``name: ndarray(dtype, (T,)), description [unit]`` lines, for docstrings."""
+    pad = " " * indent
+    return "\n".join(
+        f"{pad}{c.name}: ``ndarray({np.dtype(c.dtype).name}, (T,))``, {c.description}"
+        + (f" [{c.unit}]." if c.unit else ".")
+        for c in AVALANCHE_COLUMNS
+    )
+
+
+def check_fields(cls: type, names: tuple[str, ...]) -> None:
+    """Raise ``TypeError`` unless ``names`` (a class's column attributes) are exactly :data:`NAMES`.
+
+    ``Trace`` and ``Result`` declare their columns as typed attributes (for
+    readers and type checkers); this keeps them from drifting from the schema.
+    """
+    if names != NAMES:
+        raise TypeError(f"{cls.__qualname__}: columns {names} differ from the schema's {NAMES}")
