@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING, Any
 import attrs
 import numpy as np
 
+from granular_crack import columns
+
 if TYPE_CHECKING:
     import pandas as pd
     import xarray as xr
@@ -39,10 +41,8 @@ def require(module: str, what: str) -> Any:
 
 
 def avalanche_columns() -> dict[str, Any]:
-    """The per-avalanche columns of a run, name to dtype, in the run file's order."""
-    from granular_crack.io import COLUMNS
-
-    return dict(COLUMNS)
+    """The per-avalanche columns of a run, name to dtype (:mod:`granular_crack.columns`), in order."""
+    return dict(columns.DTYPES)
 
 
 def to_dataframe(result: Result) -> pd.DataFrame:
@@ -99,12 +99,13 @@ def to_xarray(result: Result) -> xr.Dataset:
     """A run as an :class:`xarray.Dataset`. See :meth:`granular_crack.Result.to_xarray`."""
     xr = require("xarray", "Result.to_xarray()")
     t = np.arange(1, result.n_avalanches + 1, dtype=np.int64)
-    units = {"force": "threshold", "force_after": "threshold", "sizes": "grains", "trigger": "grain number"}
     data: dict[str, Any] = {
-        name: xr.Variable(
-            ("t",), np.asarray(getattr(result, name), dtype=dtype), attrs={"units": units.get(name, "1")}
+        c.name: xr.Variable(
+            ("t",),
+            np.asarray(getattr(result, c.name), dtype=c.dtype),
+            attrs={"units": c.unit or "1", "long_name": c.description},
         )
-        for name, dtype in avalanche_columns().items()
+        for c in columns.AVALANCHE_COLUMNS
     }
     coords: dict[str, Any] = {"t": xr.Variable(("t",), t, attrs={"long_name": "avalanche number"})}
     crack_time = np.asarray(result.crack_time)
