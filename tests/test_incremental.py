@@ -124,9 +124,15 @@ def test_check_every_catches_a_corrupted_field(monkeypatch: pytest.MonkeyPatch, 
         numba_backend.run(
             state, stream, components.crack, components.loading, limits, check_every=1, update=update
         )
-    # Without the check the corruption goes unnoticed.
+    # Without the check nothing compares: the corrupted run goes to its end, unnoticed (the
+    # ulp changes none of its avalanches; measured), so the error above is the check's doing.
     state, stream = initial_state(scene, components)
-    numba_backend.run(state, stream, components.crack, components.loading, limits, update=update)
+    trace = numba_backend.run(state, stream, components.crack, components.loading, limits, update=update)
+    monkeypatch.setattr(numba_backend, "initial_field", exact_field)
+    state, stream = initial_state(scene, components)
+    clean = numba_backend.run(state, stream, components.crack, components.loading, limits, update=update)
+    assert trace.stop_reason == "max_avalanches" and trace.force.shape == (scene.max_avalanches,)
+    np.testing.assert_array_equal(trace.sizes, clean.sizes)
 
 
 def test_check_every_is_validated() -> None:

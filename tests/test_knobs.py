@@ -21,37 +21,47 @@ def test_recompute_every_without_tolerance_changes_nothing() -> None:
     np.testing.assert_array_equal(exact.force, again.force)
 
 
-def test_small_tolerance_stays_close_and_recomputes_less() -> None:
-    exact_counters: dict[str, int] = {}
-    approx_counters: dict[str, int] = {}
-    runs = []
-    for tol, counters in ((0.0, exact_counters), (1e-8, approx_counters)):
-        components = build(BASE)
-        state, stream = initial_state(BASE, components)
-        trace = numba_backend.run(
-            state, stream, components.crack, components.loading, Limits(600, None),
-            tolerance=tol, counters=counters,
-        )  # fmt: skip
-        runs.append(trace)
-    assert approx_counters["recomputed"] < exact_counters["recomputed"]
-    exact, approx = runs
-    n = min(len(exact.force), len(approx.force))
-    assert abs(exact.force[100:n].mean() - approx.force[100:n].mean()) < 1e-3 * exact.force[100:n].mean()
+def _approximate(tolerance: float, recompute_every: int | None = None):  # type: ignore[no-untyped-def]
+    """BASE run with these knobs: the trace, the counters, and the field's worst error at the end.
 
-
-def test_tolerance_with_recompute_every_keeps_the_field_close() -> None:
-    scene = attrs.evolve(BASE, tolerance=1e-4, recompute_every=5)
-    components = build(scene)
-    state, stream = initial_state(scene, components)
-    numba_backend.run(
+    The error is the largest difference, in units of the threshold, between the kept field and a
+    full recomputation from the final ``f`` and shares.
+    """
+    counters: dict[str, int] = {}
+    components = build(BASE)
+    state, stream = initial_state(BASE, components)
+    trace = numba_backend.run(
         state, stream, components.crack, components.loading, Limits(600, None),
-        tolerance=1e-4, recompute_every=5,
+        tolerance=tolerance, recompute_every=recompute_every, counters=counters,
     )  # fmt: skip
     kept = state.stress.copy()
     numba_backend.initial_field(state.graph, state.f, state.share, state.stress)
-    error = np.abs(kept - state.stress).max() * state.scale / state.thresholds.max()
-    assert error < 1e-2  # at most a few dropped changes of 1e-4 each since the last recomputation
-    assert np.isfinite(kept).all()
+    error = float(np.abs(kept - state.stress).max() * state.scale / state.thresholds.max())
+    return trace, counters, error
+
+
+def test_small_tolerance_stays_close_and_recomputes_less() -> None:
+    exact, exact_counters, exact_error = _approximate(0.0)
+    approx, approx_counters, error = _approximate(1e-8)
+    assert exact_error == 0.0
+    assert approx_counters["recomputed"] < exact_counters["recomputed"]  # measured: 2.38e6 < 2.87e6
+    # Measured on BASE (600 avalanches): the same sizes and triggers throughout, F_av within
+    # 4.3e-9 (relative), the field within 3.5e-8 of the threshold. Bounds: 10 x those.
+    np.testing.assert_array_equal(approx.sizes, exact.sizes)
+    np.testing.assert_array_equal(approx.trigger, exact.trigger)
+    f_exact, f_approx = exact.force[100:].mean(), approx.force[100:].mean()
+    assert abs(f_approx - f_exact) < 4e-8 * f_exact
+    assert 0.0 < error < 3.5e-7
+
+
+def test_recompute_every_bounds_the_drift_of_the_field() -> None:
+    # recompute_every=1 recomputes the whole field after every avalanche, so the field the run
+    # ends with is exactly a full recomputation; without it the dropped changes accumulate
+    # (measured on BASE with tolerance 1e-4: 6.5e-4 of the threshold).
+    _, _, drifted = _approximate(1e-4)
+    _, _, recomputed = _approximate(1e-4, recompute_every=1)
+    assert drifted > 1e-4
+    assert recomputed == 0.0
 
 
 def test_knobs_are_validated() -> None:
@@ -109,8 +119,13 @@ def test_float32_stays_close_to_float64() -> None:
     exact = simulate(BASE)
     single = simulate(attrs.evolve(BASE, precision="float32"))
     assert single.backend == "numba"
-    window = slice(100, min(exact.n_avalanches, single.n_avalanches))
-    assert abs(single.force[window].mean() - exact.force[window].mean()) < 0.02 * exact.force[window].mean()
+    # Measured on BASE: the same 600 avalanche sizes, each F(t) within 2.9e-7 (relative) of the
+    # float64 run, F_av within 1.7e-9. Bounds: 10 x those; and the runs must differ (float32 ran).
+    np.testing.assert_array_equal(single.sizes, exact.sizes)
+    assert not np.array_equal(single.force, exact.force)
+    assert np.abs(single.force / exact.force - 1.0).max() < 3e-6
+    window = slice(100, None)
+    assert abs(single.force[window].mean() - exact.force[window].mean()) < 2e-8 * exact.force[window].mean()
 
 
 def test_float32_ties_crack_together() -> None:
