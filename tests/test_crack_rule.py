@@ -1,4 +1,4 @@
-"""The crack rule and one whole avalanche worked out by hand (MODEL.md, "Cracking").
+"""The crack rule and one whole avalanche worked out by hand (docs/model.md, "Cracking").
 
 Variates come from a counting stream (0.01, 0.02, ...), so each redraw is
 recognisable by its value. Every case runs on the oracle's Python rule and on

@@ -1,4 +1,4 @@
-"""The rotated square lattice against MODEL.md's neighbour rules, written out by hand."""
+"""The rotated square lattice against docs/model.md's neighbour rules ("Geometry"), written out by hand."""
 
 import attrs
 import numpy as np

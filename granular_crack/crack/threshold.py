@@ -26,7 +26,7 @@ _GOLDEN = 0x9E3779B97F4A7C15
 
 @attrs.frozen
 class ThresholdCrackRule(CrackRule):
-    """Slanina's rule (MODEL.md, "Cracking").
+    """Slanina's rule (docs/model.md, "Cracking").
 
     An intact grain whose stress reaches ``threshold * (1 - tie_tol)`` cracks.
     Cracking grain ``g`` multiplies the piston force of its column by

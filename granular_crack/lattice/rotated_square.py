@@ -1,7 +1,7 @@
 """The paper's lattice: a square lattice rotated by 45 degrees, periodic sides.
 
 Rows ``i = 0 .. H-1`` from the top, ``k = 0 .. L-1`` across, periodic in
-``k``; rows alternate a half-grain offset ("brick" indexing, see MODEL.md):
+``k``; rows alternate a half-grain offset ("brick" indexing, see docs/model.md, "Geometry"):
 
 - ``i`` even: children ``(i+1, k-1)`` (left-bottom) and ``(i+1, k)`` (right-bottom)
 - ``i`` odd:  children ``(i+1, k)`` (left-bottom) and ``(i+1, k+1)`` (right-bottom)

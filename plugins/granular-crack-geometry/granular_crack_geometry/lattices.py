@@ -15,7 +15,7 @@ from granular_crack.validation import at_least
 class HardWallLattice(Lattice):
     """The paper's rotated square lattice with hard side walls instead of periodic sides.
 
-    Grain ``(i, k)`` has the children of MODEL.md's brick indexing that lie
+    Grain ``(i, k)`` has the children of the brick indexing of docs/model.md that lie
     inside the pile: an even-row grain at ``k = 0`` keeps only its
     right-bottom child ``(i+1, 0)``, an odd-row grain at ``k = L-1`` only its
     left-bottom child ``(i+1, L-1)``; a grain with one child passes it all
