@@ -171,14 +171,16 @@ def simulate(
     backend, run, options = choose_backend(scene, components, backend)
     state, stream = initial_state(scene, components)
     limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
+    # The trace is made here so that the progress watcher can read its sizes as they fill in.
+    trace = Trace.empty(limits.capacity(state.graph.n_grains))
     with watch(
-        state.crack_time,
+        trace.sizes,
         state.cracked,
         progress,
         max_avalanches=scene.max_avalanches,
         max_cracked_fraction=scene.max_cracked_fraction,
     ) as finish:
-        trace = run(state, stream, components.crack, components.loading, limits, **options)
+        trace = run(state, stream, components.crack, components.loading, limits, trace=trace, **options)
         finish(trace.force.shape[0], float(trace.cracked_fraction[-1]) if trace.force.shape[0] else 0.0)
     return Result.from_trace(scene, backend, trace, state.crack_map(), time.perf_counter() - start)
 
@@ -195,7 +197,7 @@ def _simulate_with_snapshots(
     every = int(scene.snapshot_every)  # type: ignore[arg-type]
     run = Checkpointed(scene, backend, registry=registry)
     with watch(
-        run.state.crack_time,
+        run.trace.sizes,
         run.state.cracked,
         progress,
         max_avalanches=scene.max_avalanches,

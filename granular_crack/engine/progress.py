@@ -1,9 +1,9 @@
 """Progress reports of a running simulation, read from the pile without touching the run.
 
 The compiled backend runs many avalanches inside one kernel call, which
-cannot call back into Python. Instead a daemon thread *reads* the pile's
-``crack_time`` and ``cracked`` arrays (which every backend updates in
-place) a few times a second and reports what it sees; the kernels release
+cannot call back into Python. Instead a daemon thread *reads* the run's
+``sizes`` column and the pile's ``cracked`` flags (which every backend
+updates in place) a few times a second and reports what it sees; the kernels release
 the GIL (``nogil=True``), so the thread gets to run while they work. The
 thread only reads, so a run gives the same result with or without a
 progress callback; a reading taken mid-sweep may be a few grains stale,
@@ -31,7 +31,7 @@ class Progress:
     """One progress report.
 
     Attributes:
-        avalanches: avalanches done so far (the largest crack time seen).
+        avalanches: avalanches done so far (the rows of ``sizes`` filled in).
         cracked_fraction: fraction ``nu`` of grains cracked so far.
         elapsed: seconds since the run started.
         max_avalanches: the scene's avalanche limit, or None.
@@ -103,7 +103,7 @@ def as_callback(progress: ProgressCallback | bool | None) -> ProgressCallback | 
 
 @contextmanager
 def watch(
-    crack_time: NDArray[np.int64],
+    sizes: NDArray[np.int64],
     cracked: NDArray[np.bool_],
     callback: ProgressCallback | bool | None,
     *,
@@ -113,9 +113,13 @@ def watch(
 ) -> Iterator[Callable[[int, float], None]]:
     """Report progress to ``callback`` every ``interval`` s while the block runs.
 
-    Yields ``finish(avalanches, nu)``, which sends the final report (``done=True``)
-    once the run's true totals are known. Without a callback it does nothing;
-    ``callback=True`` draws a :class:`ProgressBar`.
+    ``sizes`` is the run's per-avalanche size column, preallocated with
+    zeros and filled in order as avalanches end (each cracks at least one
+    grain), so its nonzero entries count the avalanches done, whether or not
+    the scene keeps a crack map. Yields ``finish(avalanches, nu)``, which
+    sends the final report (``done=True``) once the run's true totals are
+    known. Without a callback it does nothing; ``callback=True`` draws a
+    :class:`ProgressBar`.
     """
     callback = as_callback(callback)
     start = time.perf_counter()
@@ -135,9 +139,9 @@ def watch(
 
     def poll() -> None:
         while not stop.wait(interval):
-            callback(make(crack_time.max(initial=0), np.count_nonzero(cracked) / n))
+            callback(make(np.count_nonzero(sizes), np.count_nonzero(cracked) / n))
 
-    callback(make(0, np.count_nonzero(cracked) / n))
+    callback(make(np.count_nonzero(sizes), np.count_nonzero(cracked) / n))
     thread = threading.Thread(target=poll, name="granular-crack-progress", daemon=True)
     thread.start()
     finished: list[tuple[int, float]] = []
