@@ -132,7 +132,10 @@ def run(
         _check_writable(out)
     recorders = _recorders(records, scene, out)
     every = _checkpoint_every(checkpoint_every, out)
-    with _progress_bar(enabled=not quiet and sys.stderr.isatty()) as progress:
+    with (
+        _progress_bar(enabled=not quiet and sys.stderr.isatty()) as progress,
+        _kernel_clock(scene.backend == "numba") as kernels,
+    ):
         try:
             if every is None:
                 result = simulate(scene, progress=progress)
@@ -150,6 +153,10 @@ def run(
             # Only once the output is safely written: a kill before this resumes again.
             os.remove(f"{out}.ckpt")
     summary = result.summary()
+    # The run's own time and the kernels' compilation (or cache loads), told apart.
+    kernel_seconds = kernels.seconds if kernels else 0.0
+    summary["kernel_time"] = kernel_seconds
+    summary["run_time"] = max(0.0, result.wall_time - kernel_seconds)
     summary["seed"] = scene.seed
     summary["backend"] = result.backend
     if out is not None:
@@ -166,9 +173,43 @@ def run(
     click.echo(f"cracked nu   : {summary['cracked_fraction']:.4f}")
     click.echo(f"mean force   : {summary['mean_force']:.4f} (stationary window: avalanches {lo}..{hi})")
     click.echo(f"stop reason  : {summary['stop_reason']}")
-    click.echo(f"wall time    : {summary['wall_time']:.2f} s")
+    click.echo(f"wall time    : {summary['run_time']:.2f} s{_kernel_note(kernels)}")
     if out is not None:
         click.echo(f"written      : {out}")
+
+
+@contextlib.contextmanager
+def _kernel_clock(compiled: bool) -> Iterator[Any]:
+    """Time the kernels' compilation or cache loads; say on stderr, once, when they compile."""
+    if not compiled:
+        yield None
+        return
+    from granular_crack._kernels.compilation import kernel_time
+
+    def announce() -> None:
+        from tqdm import tqdm
+
+        # tqdm.write keeps a progress bar, if one is drawn, intact below the line.
+        tqdm.write(
+            "granular-crack: compiling the numba kernels this run needs (numba's cache has no "
+            "current copy); later runs load them from the cache",
+            file=sys.stderr,
+        )
+
+    with kernel_time(announce) as clock:
+        yield clock
+
+
+def _kernel_note(kernels: Any) -> str:
+    """`` + N s compiling ...`` for the summary's wall-time line; empty without compiled kernels."""
+    if kernels is None:
+        return ""
+    what = (
+        "compiling the kernels (cached for later runs)"
+        if kernels.compiled
+        else "loading the compiled kernels"
+    )
+    return f" (+ {kernels.seconds:.2f} s {what})"
 
 
 def _recorders(names: tuple[str, ...], scene: Any, out: str | None) -> dict[str, Any]:

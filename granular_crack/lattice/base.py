@@ -12,16 +12,18 @@ from __future__ import annotations
 
 import itertools
 from abc import ABC, abstractmethod
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import attrs
-import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
 from granular_crack._kernels import graph as graph_kernels
 from granular_crack.lattice.rows import RowStencil
 from granular_crack.parameters import Configurable
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 IntArray = NDArray[np.int64]
 
@@ -277,6 +279,8 @@ class Lattice(Configurable, ABC):
 
     def to_networkx(self) -> nx.DiGraph:
         """The lattice as a ``networkx.DiGraph`` (parent -> child edges, with ``column``)."""
+        import networkx as nx  # imported here: a run does not need it, and it is slow to import
+
         g = self.graph()
         dg = nx.DiGraph()
         dg.add_nodes_from((int(i), {"column": int(c)}) for i, c in enumerate(g.column))
