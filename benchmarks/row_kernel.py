@@ -1,6 +1,6 @@
 """Cost per grain of the row update alone, on whole rows where every grain changes.
 
-    .venv/bin/python benchmarks/row_kernel.py
+    .venv/bin/python benchmarks/row_kernel.py [--widths 200 500 1000]
 
 Both row modes: ``square`` (the rotated square lattice's vectorised loop)
 and ``band`` (any lattice of rows that declares its stencil, a pass per parent slot).
@@ -14,6 +14,7 @@ compares it with the time per grain of a real run.
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import numpy as np
@@ -70,8 +71,14 @@ def ns_per_grain(width: int, band: bool, passes_per_grain: float = 2e8) -> tuple
 
 
 def main() -> None:
+    raw = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=raw)
+    parser.add_argument(
+        "--widths", type=int, nargs="+", default=[200, 500, 1000], help="pile sides L (L x L piles)"
+    )
+    args = parser.parse_args()
     for band in (False, True):
-        for width in (200, 500, 1000):
+        for width in args.widths:
             ns, passes = ns_per_grain(width, band)
             mode = "band" if band else "square"
             print(f"{mode:6} L = {width}: {ns:.2f} ns per grain ({passes} passes over the whole field)")

@@ -1,7 +1,11 @@
 """Speed of the engine: the scenes of issue 4, each kernel side by side, and a size series.
 
-    .venv/bin/python benchmarks/run.py            # the full table (about 10 min on 2 cores)
+    .venv/bin/python benchmarks/run.py            # the full table (about 4 min on 2 idle cores)
     .venv/bin/python benchmarks/run.py --quick    # small versions of every scene (about 1 min)
+
+The durations are those of docs/performance.md's run (the sum of its timed
+parts, most of it the reference backend's 85 s); the script ends by printing
+how long it took, and the JSON report keeps it (``elapsed_s``).
     .venv/bin/python benchmarks/run.py --json out.json
 
 Prints Markdown tables:
@@ -222,6 +226,7 @@ def main() -> None:
     parser.add_argument("--reference-avalanches", type=int, default=None, help="default 300, quick 50")
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers here")
     args = parser.parse_args()
+    started = time.perf_counter()
     repeats = args.repeats or (3 if args.quick else 5)
     ref_av = args.reference_avalanches or (50 if args.quick else 300)
     report: dict[str, Any] = {
@@ -369,6 +374,8 @@ def main() -> None:
         per = r["wall"] / r["recomputed"] * 1e9
         line = f"| {alpha:g} | {r['avalanches']} | {r['wall']:.3f} | {r['recomputed']} | {per:.2f} |"
         print(line, flush=True)
+    report["elapsed_s"] = time.perf_counter() - started
+    print(f"\n(this benchmark took {report['elapsed_s']:.0f} s)")
     if args.json:
         for section in ("scenes", "series", "small_alpha"):
             for r in report[section].values():

@@ -98,7 +98,7 @@ def _figure_names() -> list[str]:
 @click.option(
     "--out",
     "out_dir",
-    default="docs/figures",
+    default="out/figures",
     show_default=True,
     type=click.Path(file_okay=False, path_type=Path),
     help="Folder of the PNG files.",
@@ -142,8 +142,10 @@ def reproduce_command(
 ) -> None:
     """Regenerate the paper's FIGURES (default: all) as PNG files, and with --doc its numbers.
 
-    `granular-crack reproduce --doc docs/reproduction.md` makes every figure and
-    the document that sets the measured numbers beside the paper's claims.
+    `granular-crack reproduce --doc out/reproduction.md` makes every figure (in
+    out/figures) and the document that sets the measured numbers beside the
+    paper's claims. `granular-crack reproduce --out docs/figures --doc
+    docs/reproduction.md --fresh` refreshes the repository's copy.
     """
     from granular_crack.reproduce import FIGURES, reproduce
 

@@ -817,7 +817,7 @@ def render(
 def reproduce(
     figures: Iterable[str] | None = None,
     *,
-    out_dir: str | Path = "docs/figures",
+    out_dir: str | Path = "out/figures",
     runs_dir: str | Path = "out/runs",
     doc: str | Path | None = None,
     size_scale: float = 1.0,
