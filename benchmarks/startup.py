@@ -6,7 +6,9 @@ Usage::
         [--before PATH] [--json OUT.json]
 
 Each measurement is a fresh interpreter (this one's executable), timed from
-here wall clock, start to exit; the figures are medians over the repeats.
+here, start to exit: wall clock, and the CPU time (user + system) the child
+used, which other processes loading the machine inflate far less; the
+figures are medians over the repeats.
 
 - ``bare``: ``python -c "import numpy, numba"``, the floor every run pays;
 - ``import``: ``python -c "import granular_crack"``;
@@ -20,8 +22,8 @@ The package measured is the checkout this script lies in; with ``--before
 PATH`` (a checkout of another commit, e.g. made by ``git worktree add --detach
 /tmp/before COMMIT``) that one is measured too, interleaved with this one in
 the same process, and put side by side. Each is put first on ``PYTHONPATH``
-and run from an empty folder, so the installed copy does not interfere;
-both use the installed plugins. The run's stderr is kept: whether it said
+with its own plugin packages, and run from an empty folder, so the
+installed copy does not interfere. The run's stderr is kept: whether it said
 it was compiling, and which scipy modules the run imported.
 
 Targets (the start-up issue): warm run at most 2.5 x bare, cold run at most
@@ -40,82 +42,109 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 HERE = Path(__file__).resolve().parent.parent
 RUN = ["run", "--width", "20", "--height", "20", "--avalanches", "100", "--quiet"]
 # The CLI as `python -m granular_crack.cli`, reporting at exit which scipy modules got imported.
 CLI = (
     "import atexit, sys\n"
-    "atexit.register(lambda: print('SCIPY', sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'),"
-    " file=sys.stderr))\n"
+    "atexit.register(lambda: print('scipy modules imported:',"
+    " sum(m.split('.')[0] == 'scipy' for m in sys.modules),"
+    " '(scipy.signal among them)' if 'scipy.signal' in sys.modules else '', file=sys.stderr))\n"
     "from granular_crack.cli import main\n"
     "main(sys.argv[1:], prog_name='granular-crack')\n"
 )
 
 
-def timed(code: str, args: list[str], tree: Path | None, cache: str | None, cwd: str) -> tuple[float, str]:
-    """Seconds one fresh interpreter takes to run ``code`` with ``args``, and its stderr."""
+def timed(
+    code: str, args: list[str], tree: Path | None, cache: str | None, cwd: str
+) -> tuple[float, float, str]:
+    """Wall and CPU seconds (user + system) of one fresh interpreter running ``code``; its stderr."""
     env = dict(os.environ)
     if tree is not None:
-        env["PYTHONPATH"] = str(tree)
+        # The tree's package and its own plugin packages (the installed entry points name them).
+        plugins = sorted(str(p) for p in (tree / "plugins").glob("*") if p.is_dir())
+        env["PYTHONPATH"] = os.pathsep.join([str(tree), *plugins])
     if cache is not None:
         env["NUMBA_CACHE_DIR"] = cache
-    start = time.perf_counter()
-    out = subprocess.run(
-        [sys.executable, "-c", code, *args], env=env, cwd=cwd, capture_output=True, text=True, check=False
-    )
-    seconds = time.perf_counter() - start
-    if out.returncode:
-        raise RuntimeError(f"{code!r} {args} failed ({tree}):\n{out.stderr}")
-    return seconds, out.stderr
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        start = time.perf_counter()
+        child = subprocess.Popen(
+            [sys.executable, "-c", code, *args], env=env, cwd=cwd, stdout=out, stderr=err
+        )
+        _, status, usage = os.wait4(child.pid, 0)
+        seconds = time.perf_counter() - start
+        child.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        text = err.read().decode(errors="replace")
+    if child.returncode:
+        raise RuntimeError(f"{code!r} {args} failed ({tree}):\n{text}")
+    return seconds, usage.ru_utime + usage.ru_stime, text
 
 
-def measure(trees: dict[str, Path], repeat: int, cold_repeat: int) -> dict[str, dict[str, object]]:
-    """Medians (s) of bare, import, warm and cold runs for each tree, interleaved."""
+KEYS = ("bare", "import", "warm run", "cold run")
+
+
+def measure(trees: dict[str, Path], repeat: int, cold_repeat: int) -> dict[str, dict[str, Any]]:
+    """Wall and CPU seconds of bare, import, warm and cold runs for each tree, interleaved."""
     work = tempfile.mkdtemp(prefix="startup-")
     caches = {label: tempfile.mkdtemp(prefix=f"numba-{label}-", dir=work) for label in trees}
     for label, tree in trees.items():  # fill each tree's cache once
         timed(CLI, RUN, tree, caches[label], work)
-    times: dict[str, dict[str, list[float]]] = {
-        label: {"bare": [], "import": [], "warm run": [], "cold run": []} for label in trees
-    }
+    wall: dict[str, dict[str, list[float]]] = {label: {k: [] for k in KEYS} for label in trees}
+    cpu: dict[str, dict[str, list[float]]] = {label: {k: [] for k in KEYS} for label in trees}
     notes: dict[str, dict[str, str]] = {label: {} for label in trees}
+
+    def one(label: str, key: str, code: str, args: list[str], cache: str) -> None:
+        seconds, cpu_seconds, err = timed(code, args, trees[label], cache, work)
+        wall[label][key].append(seconds)
+        cpu[label][key].append(cpu_seconds)
+        if args:
+            notes[label][f"{key} stderr"] = err.strip()
+
     for i in range(max(repeat, cold_repeat)):
-        for label, tree in trees.items():
-            t = times[label]
+        for label in trees:
             if i < repeat:
-                t["bare"].append(timed("import numpy, numba", [], tree, caches[label], work)[0])
-                t["import"].append(timed("import granular_crack", [], tree, caches[label], work)[0])
-                seconds, err = timed(CLI, RUN, tree, caches[label], work)
-                t["warm run"].append(seconds)
-                notes[label]["warm stderr"] = err.strip()
+                one(label, "bare", "import numpy, numba", [], caches[label])
+                one(label, "import", "import granular_crack", [], caches[label])
+                one(label, "warm run", CLI, RUN, caches[label])
             if i < cold_repeat:
-                seconds, err = timed(CLI, RUN, tree, tempfile.mkdtemp(prefix="cold-", dir=work), work)
-                t["cold run"].append(seconds)
-                notes[label]["cold stderr"] = err.strip()
-    out: dict[str, dict[str, object]] = {}
+                one(label, "cold run", CLI, RUN, tempfile.mkdtemp(prefix="cold-", dir=work))
+    out: dict[str, dict[str, Any]] = {}
     for label in trees:
-        medians = {key: statistics.median(values) for key, values in times[label].items()}
+        med = {k: statistics.median(v) for k, v in wall[label].items() if v}
+        med_cpu = {k: statistics.median(v) for k, v in cpu[label].items() if v}
         out[label] = {
-            "median_s": medians,
-            "all_s": times[label],
-            "warm_over_bare": medians["warm run"] / medians["bare"],
+            "median_wall_s": med,
+            "median_cpu_s": med_cpu,
+            "wall_s": wall[label],
+            "cpu_s": cpu[label],
+            "warm_over_bare_wall": med["warm run"] / med["bare"],
+            "warm_over_bare_cpu": med_cpu["warm run"] / med_cpu["bare"],
             **notes[label],
         }
     return out
 
 
-def table(results: dict[str, dict[str, object]]) -> str:
+def table(results: dict[str, dict[str, Any]]) -> str:
     labels = list(results)
-    rows = ["| | " + " | ".join(labels) + " |", "| --- |" + " --- |" * len(labels)]
-    for key in ("bare", "import", "warm run", "cold run"):
+    head = " | ".join(f"{label}: wall | {label}: cpu" for label in labels)
+    rows = [f"| | {head} |", "| --- |" + " --- | --- |" * len(labels)]
+    for key in KEYS:
+        if not all(key in results[label]["median_wall_s"] for label in labels):
+            continue
         cells = []
         for label in labels:
-            med = results[label]["median_s"][key]  # type: ignore[index]
-            runs = results[label]["all_s"][key]  # type: ignore[index]
-            cells.append(f"{med:.2f} s ({min(runs):.2f}-{max(runs):.2f}, n={len(runs)})")
+            for kind in ("wall", "cpu"):
+                runs = results[label][f"{kind}_s"][key]
+                med = results[label][f"median_{kind}_s"][key]
+                cells.append(f"{med:.2f} s ({min(runs):.2f}-{max(runs):.2f}, n={len(runs)})")
         rows.append(f"| {key} | " + " | ".join(cells) + " |")
-    ratios = " | ".join(f"{results[label]['warm_over_bare']:.2f}" for label in labels)
+    ratios = " | ".join(
+        f"{results[label]['warm_over_bare_wall']:.2f} | {results[label]['warm_over_bare_cpu']:.2f}"
+        for label in labels
+    )
     rows.append(f"| warm run / bare | {ratios} |")
     return "\n".join(rows)
 
@@ -123,7 +152,7 @@ def table(results: dict[str, dict[str, object]]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=7, help="warm measurements per tree (default 7)")
-    parser.add_argument("--cold-repeat", type=int, default=3, help="cold runs per tree (default 3)")
+    parser.add_argument("--cold-repeat", type=int, default=3, help="cold runs per tree (default 3; 0: none)")
     parser.add_argument("--before", type=Path, help="another checkout to measure side by side")
     parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args()
@@ -134,8 +163,8 @@ def main() -> None:
     print(f"Python {sys.version.split()[0]}, {os.cpu_count()} CPUs, load average {os.getloadavg()}")
     print(table(results))
     for label, res in results.items():
-        print(f"\n{label}: cold run stderr:\n{res.get('cold stderr', '')}")
-        print(f"{label}: warm run stderr:\n{res.get('warm stderr', '')}")
+        print(f"\n{label}: cold run stderr:\n{res.get('cold run stderr', '')}")
+        print(f"{label}: warm run stderr:\n{res.get('warm run stderr', '')}")
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
 
