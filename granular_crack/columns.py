@@ -19,6 +19,18 @@ import attrs
 import numpy as np
 from numpy.typing import NDArray
 
+__all__ = [
+    "AVALANCHE_COLUMNS",
+    "DTYPES",
+    "NAMES",
+    "Column",
+    "check_fields",
+    "coerce",
+    "docstring",
+    "empty",
+    "of",
+]
+
 
 @attrs.frozen
 class Column:
