@@ -353,3 +353,7 @@ main.add_command(sweep_command)
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
+
+from granular_crack.cli_study import study_command  # noqa: E402
+
+main.add_command(study_command)

@@ -1,0 +1,188 @@
+"""Every estimate the studies make, in one place.
+
+The studies call only these functions, so that when the project's ensemble
+estimators change (issue 12: nu windows, blocking errors, Vuong comparisons
+against more alternatives) a study changes here and nowhere else.
+
+Uncertainties are ensemble ones: the runs of a grid point are independent
+(one seed each), so the spread of per-seed values, or a bootstrap over seeds,
+contains both the time correlation within a run and the disorder between runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import attrs
+import numpy as np
+from numpy.typing import NDArray
+
+from granular_crack.analysis.force import oscillation
+from granular_crack.analysis.powerlaw import compare_tail, fit_power_law
+from granular_crack.result import Result
+
+#: The nu window of the stationary regime the studies compare (issue 12: the
+#: transient ends near nu 0.1-0.15 at every size; the final rise starts above 0.6).
+NU_WINDOW = (0.15, 0.5)
+
+
+@attrs.frozen
+class Estimate:
+    """A value with its standard error and the number of independent runs it comes from."""
+
+    value: float
+    error: float
+    n_runs: int
+
+    def __str__(self) -> str:
+        return f"{self.value:.4g} ± {self.error:.2g}"
+
+
+def window(result: Result, nu: tuple[float, float] = NU_WINDOW) -> NDArray[np.bool_]:
+    """Avalanches whose ``nu`` after them lies in ``nu`` (inclusive), ``(T,)``."""
+    f = result.cracked_fraction
+    return (f >= nu[0]) & (f <= nu[1])
+
+
+def seed_mean(values: Sequence[float]) -> Estimate:
+    """Mean over independent runs and its standard error (sample sd / sqrt(n))."""
+    v = np.asarray([x for x in values if np.isfinite(x)], dtype=np.float64)
+    if v.size == 0:
+        return Estimate(float("nan"), float("nan"), 0)
+    err = float(v.std(ddof=1) / np.sqrt(v.size)) if v.size > 1 else float("nan")
+    return Estimate(float(v.mean()), err, int(v.size))
+
+
+def force_average(results: Sequence[Result], nu: tuple[float, float] = NU_WINDOW) -> Estimate:
+    """``F_av``: the mean force at avalanche starts with ``nu`` in ``nu``, averaged over runs."""
+    per_run = [float(r.force[window(r, nu)].mean()) if window(r, nu).any() else float("nan") for r in results]
+    return seed_mean(per_run)
+
+
+def sizes_in(results: Sequence[Result], nu: tuple[float, float] = NU_WINDOW) -> list[NDArray[np.int64]]:
+    """The avalanche sizes of each run with ``nu`` in ``nu``."""
+    return [r.sizes[window(r, nu)] for r in results]
+
+
+@attrs.frozen
+class TauFit:
+    """``tau`` of the pooled sizes, its error from a bootstrap over runs, and its tail tests.
+
+    Attributes:
+        tau: discrete maximum-likelihood exponent above ``x_min`` (KS-chosen).
+        error: sd of ``tau`` over bootstrap resamples of the runs (``x_min`` kept).
+        x_min: start of the fitted tail.
+        n_tail: sizes in the tail.
+        tau_half, tau_double: ``tau`` with ``x_min`` halved and doubled (its sensitivity).
+        vs_exponential: Vuong's log-likelihood ratio, power law against
+            exponential on the tail (> 0 favours the power law), and its p-value.
+    """
+
+    tau: float
+    error: float
+    x_min: int
+    n_tail: int
+    n_runs: int
+    tau_half: float
+    tau_double: float
+    ratio: float
+    p_value: float
+
+    @property
+    def favours(self) -> str:
+        """``"power law"``, ``"exponential"`` or ``"neither"`` (p >= 0.1)."""
+        if not self.p_value < 0.1:
+            return "neither"
+        return "power law" if self.ratio > 0 else "exponential"
+
+
+#: A fit at the upper end of fit_power_law's search interval found no power law.
+TAU_BOUND = 7.99
+
+
+def _tau_at(x: NDArray[np.int64], x_min: int) -> float:
+    try:
+        tau = float(fit_power_law(x, x_min=max(1, x_min), n_boot=0).tau)
+    except ValueError:
+        return float("nan")
+    return tau if tau < TAU_BOUND else float("nan")
+
+
+def fit_tau(
+    per_run: Sequence[NDArray[np.int64]], *, x_min: int | None = None, n_boot: int = 100, seed: int = 0
+) -> TauFit:
+    """Fit ``tau`` to the sizes of several runs pooled; the error resamples whole runs.
+
+    ``x_min``: fix the tail's start instead of choosing it by the KS distance.
+    """
+    runs = [np.asarray(s, dtype=np.int64) for s in per_run if len(s)]
+    nan = float("nan")
+    if not runs:
+        return TauFit(nan, nan, 0, 0, 0, nan, nan, nan, nan)
+    x = np.concatenate(runs)
+    try:
+        fit = fit_power_law(x, x_min=x_min, n_boot=0, min_tail=30)
+    except ValueError:
+        return TauFit(nan, nan, 0, 0, len(runs), nan, nan, nan, nan)
+    if not fit.tau < TAU_BOUND:  # no power law in the range searched
+        return TauFit(nan, nan, int(fit.x_min), int(fit.n_tail), len(runs), nan, nan, nan, nan)
+    rng = np.random.default_rng(seed)
+    boots = []
+    for _ in range(n_boot if len(runs) > 1 else 0):
+        pick = rng.integers(0, len(runs), len(runs))
+        boots.append(_tau_at(np.concatenate([runs[i] for i in pick]), fit.x_min))
+    good = np.asarray([b for b in boots if np.isfinite(b)])
+    error = float(good.std(ddof=1)) if good.size > 1 else nan
+    cmp = compare_tail(x, fit.x_min, fit.tau)
+    return TauFit(
+        tau=float(fit.tau),
+        error=error,
+        x_min=int(fit.x_min),
+        n_tail=int(fit.n_tail),
+        n_runs=len(runs),
+        tau_half=_tau_at(x, fit.x_min // 2),
+        tau_double=_tau_at(x, 2 * fit.x_min),
+        ratio=float(cmp.ratio),
+        p_value=float(cmp.p_value),
+    )
+
+
+def oscillation_period(
+    results: Sequence[Result], nu: tuple[float, float] = (0.0, 0.3)
+) -> dict[str, Estimate]:
+    """Period (avalanches), strength and significance of the early force oscillations, over runs.
+
+    Per run, :func:`granular_crack.analysis.force.oscillation` on ``nu`` in
+    ``nu``; the period is averaged over the runs whose peak is significant.
+    """
+    periods, strengths, significant = [], [], []
+    for r in results:
+        try:
+            osc = oscillation(r.force, r.cracked_fraction, nu_range=nu)
+        except ValueError:
+            continue
+        strengths.append(osc.strength)
+        significant.append(1.0 if osc.significant else 0.0)
+        if osc.significant:
+            periods.append(float(osc.period))
+    return {
+        "period": seed_mean(periods),
+        "strength": seed_mean(strengths),
+        "significant": seed_mean(significant),
+    }
+
+
+def consistent(values: Sequence[float], errors: Sequence[float]) -> tuple[float, float, int]:
+    """``(chi2, p, dof)`` of the hypothesis that all ``values`` are one number (weighted mean)."""
+    from scipy import stats
+
+    v, e = np.asarray(values, dtype=np.float64), np.asarray(errors, dtype=np.float64)
+    ok = np.isfinite(v) & np.isfinite(e) & (e > 0)
+    v, e = v[ok], e[ok]
+    if v.size < 2:
+        return float("nan"), float("nan"), 0
+    w = 1 / e**2
+    mean = float((w * v).sum() / w.sum())
+    chi2 = float((((v - mean) / e) ** 2).sum())
+    dof = int(v.size - 1)
+    return chi2, float(stats.chi2.sf(chi2, dof)), dof

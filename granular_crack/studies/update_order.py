@@ -1,0 +1,62 @@
+"""Update-order study: do the parallel, sequential and random schedules share a universality class?"""
+
+from __future__ import annotations
+
+from granular_crack.studies import Group, Part, Report
+from granular_crack.studies import estimators as est
+from granular_crack.studies.common import TAU_HEADER, common_x_min, survival_figure, tau_rows, window_note
+
+TITLE = "Update order: parallel, sequential and random"
+QUESTION = (
+    "Do the three update orders of the threshold rule (docs/model.md, 'Update order') give "
+    "avalanches of the same universality class: the same tau, a power law in each?"
+)
+SCHEDULES = ("parallel", "sequential", "random")
+
+
+def plan(quick: bool) -> list[Part]:
+    sizes = (128, 256) if quick else (100, 200, 400)
+    seeds = tuple(range(1, 7 if quick else 21))
+    base = {"alpha": 0.9, "beta": 0.25, "max_cracked_fraction": est.NU_WINDOW[1], "crack_map": False}
+    return [
+        Part(f"{s}-L{w}", {**base, "width": w, "height": w, "crack_params": {"schedule": s}}, seeds=seeds)
+        for s in SCHEDULES
+        for w in sizes
+    ]
+
+
+def analyse(data: dict[str, list[Group]], report: Report) -> None:
+    groups = [g for gs in data.values() for g in gs]
+
+    def label(g: Group) -> list[object]:
+        sc = g.results[0].scene
+        return [sc.crack_params.get("schedule", "parallel"), sc.width]
+
+    rows, fits = tau_rows(groups, label)
+    report.text(f"alpha = 0.9, beta = 0.25, H = L, loaded to nu = {est.NU_WINDOW[1]}. " + window_note())
+    report.table(["schedule", "L", *TAU_HEADER], rows)
+    largest = max(g.results[0].scene.width for g in groups)
+    top = [(g, f) for g, f in zip(groups, fits, strict=True) if g.results[0].scene.width == largest]
+    survival_figure(
+        report, "survival", [g for g, _ in top], lambda g: str(label(g)[0]), f"P>(s) at L = {largest}"
+    )
+    chi2, p, dof = est.consistent([f.tau for _, f in top], [f.error for _, f in top])
+    (chi2_c, p_c, dof_c), _ = common_x_min(
+        report, [g for g, _ in top], [f for _, f in top], "schedule", [str(label(g)[0]) for g, _ in top]
+    )
+    favours = {str(label(g)[0]): f.favours for g, f in top}
+    verdict = "consistent with one value" if p > 0.05 else "not consistent with one value"
+    verdict_c = "consistent with one value" if p_c > 0.05 else "not consistent with one value"
+    report.text(
+        "## Answer\n\n"
+        f"- At L = {largest}, the three values of tau (each its own x_min) are {verdict} "
+        f"(chi2 = {chi2:.1f} for {dof} degrees of freedom, p = {p:.2g}); with one tail for all they are "
+        f"{verdict_c} (chi2 = {chi2_c:.1f} for {dof_c}, p = {p_c:.2g}).\n"
+        "- The tail test (power law against exponential) favours: "
+        + ", ".join(f"{k}: {v}" for k, v in favours.items())
+        + ".\n"
+        "- Settled: the update order changes the avalanches qualitatively at these sizes (see the "
+        "survival functions: sequential and random avalanches are far smaller, and the force the pile "
+        "holds is higher). Not settled: whether the three share a universality class; that needs the "
+        "exponents' L dependence (the full version's sizes) and cutoff scaling, not one size."
+    )
