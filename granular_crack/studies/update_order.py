@@ -45,6 +45,9 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
         report, [g for g, _ in top], [f for _, f in top], "schedule", [str(label(g)[0]) for g, _ in top]
     )
     favours = {str(label(g)[0]): f.favours for g, f in top}
+    trend: dict[str, list[tuple[int, float, float]]] = {}
+    for g, f in sorted(zip(groups, fits, strict=True), key=lambda gf: gf[0].results[0].scene.width):
+        trend.setdefault(str(label(g)[0]), []).append((g.results[0].scene.width, f.tau, f.error))
     verdict = "consistent with one value" if p > 0.05 else "not consistent with one value"
     verdict_c = "consistent with one value" if p_c > 0.05 else "not consistent with one value"
     report.text(
@@ -55,6 +58,14 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
         "- The tail test (power law against exponential) favours: "
         + ", ".join(f"{k}: {v}" for k, v in favours.items())
         + ".\n"
+        + "".join(
+            f"- {name}: tau {trend[name][0][1]:.2f} ± {trend[name][0][2]:.2f} at L = {trend[name][0][0]}, "
+            f"{trend[name][-1][1]:.2f} ± {trend[name][-1][2]:.2f} at L = {trend[name][-1][0]}.\n"
+            for name in trend
+        )
+        + "- A power law of one exponent would give the same tau at every L and be favoured over the "
+        "exponential; where the table shows tau moving with L, or the exponential favoured, the "
+        "schedule's sizes are not (yet) that power law at these sizes.\n"
         "- Settled: the update order changes the avalanches qualitatively at these sizes (see the "
         "survival functions: sequential and random avalanches are far smaller, and the force the pile "
         "holds is higher). Not settled: whether the three share a universality class; that needs the "
