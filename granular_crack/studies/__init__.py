@@ -20,6 +20,8 @@ import attrs
 
 from granular_crack.result import Result
 
+__all__ = ["STUDIES", "Group", "Part", "Report", "run_study", "study_module"]
+
 #: Study name -> module (granular_crack.studies.<module>).
 STUDIES = {
     "finite-size": "finite_size",

@@ -21,6 +21,11 @@ from granular_crack.analysis.force import oscillation
 from granular_crack.analysis.powerlaw import compare_tail, fit_power_law
 from granular_crack.result import Result
 
+__all__ = [
+    "NU_WINDOW", "TAU_BOUND", "Estimate", "TauFit", "consistent", "fit_tau", "force_average",
+    "oscillation_period", "seed_mean", "sizes_in", "window",
+]  # fmt: skip
+
 #: The nu window of the stationary regime the studies compare (issue 12: the
 #: transient ends near nu 0.1-0.15 at every size; the final rise starts above 0.6).
 NU_WINDOW = (0.15, 0.5)
