@@ -22,10 +22,10 @@ from granular_crack.studies import STUDIES
 )
 @click.option(
     "--docs",
-    default="docs/studies",
+    default="out/studies",
     show_default=True,
     type=click.Path(file_okay=False, path_type=str),
-    help="Folder of the page NAME.md and its figures.",
+    help="Folder of the page NAME.md and its figures; --docs docs/studies refreshes the tracked pages.",
 )
 @click.option(
     "--workers",
@@ -60,7 +60,7 @@ def study_command(
             bar.n = n
             bar.refresh()
 
-    command = " ".join(["granular-crack study", name, *(["--quick"] if quick else [])])
+    command = " ".join(["granular-crack study", name, *(["--quick"] if quick else []), "--docs", docs])
     try:
         page = run_study(
             name, quick=quick, workers=workers, scheduler=scheduler, out=Path(out) if out else None,

@@ -56,7 +56,7 @@ def test_study_quick_writes_its_page_and_resumes(
     page = tmp_path / "docs" / f"{name}.md"
     text = page.read_text()
     assert text.startswith(f"# {module.TITLE}")
-    assert f"`granular-crack study {name} --quick`" in text and "## Answer" in text
+    assert f"`granular-crack study {name} --quick --docs {tmp_path / 'docs'}`" in text and "## Answer" in text
     figures = re.findall(r"\]\(([^)]+\.png)\)", text)
     assert figures
     for name_ in figures:

@@ -5,7 +5,8 @@ A study is a module with ``TITLE``, ``QUESTION``, ``plan(quick) -> [Part]``
 :mod:`granular_crack.sweep`, so a study started again skips the runs already
 done) and ``analyse(data, report)`` (the tables, figures and the answer).
 Every estimate goes through :mod:`granular_crack.studies.estimators`.
-The page goes to ``docs/studies/NAME.md``, its figures beside it.
+The page goes to ``out/studies/NAME.md`` (``--docs docs/studies`` for the
+tracked pages), its figures beside it.
 """
 
 from __future__ import annotations
@@ -104,7 +105,7 @@ def run_study(
     workers: int | None = None,
     scheduler: str | None = None,
     out: Path | None = None,
-    docs: Path = Path("docs/studies"),
+    docs: Path = Path("out/studies"),
     command: str = "",
     on_done: Callable[[int, int], None] | None = None,
 ) -> Path:
@@ -115,7 +116,7 @@ def run_study(
         workers, scheduler: as for :func:`granular_crack.sweep.execute`.
         out: where the runs go (default ``study-runs/NAME`` or ``study-runs/NAME-quick``);
             a study started again skips the runs found there.
-        docs: folder of the page ``NAME.md`` and its figures.
+        docs: folder of the page ``NAME.md`` and its figures (``docs/studies`` for the tracked pages).
         command: the command line to print on the page.
     """
     from granular_crack.io import atomic_path, load
