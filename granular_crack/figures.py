@@ -48,7 +48,9 @@ WINDOW_STYLES = ("-.", ":", "--", "-")
 def _plt() -> Any:
     import matplotlib
 
-    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo"):
+    backend = matplotlib.get_backend().lower()
+    # A notebook's inline backend (module://...) draws without a display: keep it.
+    if backend not in ("agg", "pdf", "svg", "ps", "cairo") and not backend.startswith("module://"):
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

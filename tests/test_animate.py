@@ -187,3 +187,18 @@ def test_bad_numbers(run_file: Path, tmp_path: Path, option: str, value: str) ->
     )
     assert res.exit_code == 2 and f"{option[2:]}={value}" in res.output
     assert not list(tmp_path.iterdir())
+
+
+def test_figures_keep_a_notebooks_inline_backend() -> None:
+    import matplotlib
+
+    pytest.importorskip("matplotlib_inline")
+    from granular_crack.figures import _plt
+
+    before = matplotlib.get_backend()
+    try:
+        matplotlib.use("module://matplotlib_inline.backend_inline")
+        _plt()
+        assert matplotlib.get_backend() == "module://matplotlib_inline.backend_inline"
+    finally:
+        matplotlib.use(before)
