@@ -167,7 +167,8 @@ class Figure:
 
 
 def _window(r: Result) -> an.StationaryWindow:
-    return an.stationary_window(r.force, r.cracked_fraction)
+    # A reduced run may have no window free of drift: take the band's and let the verdicts say so.
+    return an.stationary_window(r.force, r.cracked_fraction, check=False)
 
 
 def _paper_edges(time_scale: float) -> list[int]:

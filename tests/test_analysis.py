@@ -49,7 +49,11 @@ def test_bootstrap_interval_has_the_right_width_and_coverage() -> None:
     # The 95 % interval is about 4 asymptotic standard errors wide.
     assert 2 * fit.sigma < hi - lo < 8 * fit.sigma
     assert fit.boot_std == pytest.approx(fit.sigma, rel=0.5)
-    # Coverage over repeated samples (x_min fixed, so that this is quick): about 95 %.
+
+
+@pytest.mark.slow
+def test_bootstrap_interval_covers_tau_95_percent_of_the_time() -> None:
+    # Coverage over repeated samples (x_min fixed, so that this is quicker): about 95 %.
     covered = 0
     for rep in range(40):
         x = an.sample_power_law(2.4, 3, 1_000, np.random.default_rng(100 + rep))
@@ -122,13 +126,13 @@ def test_stationary_window_needs_enough_blocks() -> None:
 
 def test_exponential_fit_of_upward_changes() -> None:
     rng = np.random.default_rng(4)
-    steps = np.where(rng.random(20_000) < 0.5, rng.exponential(0.01, 20_000), -rng.uniform(0, 0.05, 20_000))
+    steps = np.where(rng.random(6000) < 0.5, rng.exponential(0.01, 6000), -rng.uniform(0, 0.05, 6000))
     force = 0.5 + np.cumsum(steps)
-    ch = an.force_changes(force)
+    ch = an.force_changes(force, n_mc=99)
     assert ch.up_fit.scale == pytest.approx(0.01, rel=0.05)
     assert ch.up_fit.p_value > 0.01
-    assert ch.down_fit.p_value < 1e-6  # uniform, not exponential
-    assert ch.up.size + ch.down.size == 19_999
+    assert ch.down_fit.p_value <= 1 / (ch.down_fit.n_mc + 1)  # uniform, not exponential
+    assert ch.up.size + ch.down.size == 5999
 
 
 def test_oscillation_measure_tells_a_periodic_force_from_noise() -> None:
@@ -242,3 +246,241 @@ def test_fit_power_law_refuses_what_is_not_a_size() -> None:
             fit_power_law(bad, n_boot=0)
     with pytest.raises(ValueError, match="ci_level=2"):
         fit_power_law([1, 2, 3], ci_level=2)
+
+
+# --- honest errors: blocking, ensembles, drift -------------------------------------
+
+
+def _ar1(phi: float, n: int, rng: np.random.Generator, burn: int = 1000) -> np.ndarray:
+    """An AR(1) series ``x_t = phi x_{t-1} + e_t`` with unit innovations, mean 0."""
+    from scipy.signal import lfilter
+
+    return lfilter([1.0], [1.0, -phi], rng.normal(size=n + burn))[burn:]
+
+
+def test_blocking_error_of_an_ar1_series_covers_the_mean_68_percent_of_the_time() -> None:
+    rng = np.random.default_rng(12)
+    reps, covered, ratios, tau = 400, 0, [], []
+    for _ in range(reps):
+        b = an.blocking(_ar1(0.9, 8192, rng))
+        covered += abs(b.mean) < b.err  # the true mean is 0
+        ratios.append(b.err / b.naive_err)
+        tau.append(b.tau_int)
+    p = 0.6827
+    assert abs(covered / reps - p) < 3 * np.sqrt(p * (1 - p) / reps)  # within binomial error
+    # The error grows over the naive one by sqrt(g), g = (1 + phi) / (1 - phi) = 19.
+    assert np.mean(ratios) == pytest.approx(np.sqrt(19), rel=0.1)
+    # tau_int = g / 2 = 9.5 avalanches (~ -1 / ln 0.9 = 9.49).
+    assert np.median(tau) == pytest.approx(9.5, rel=0.2)
+
+
+def test_blocking_of_independent_values_is_the_naive_error() -> None:
+    rng = np.random.default_rng(13)
+    b = an.blocking(rng.normal(size=4096))
+    assert b.converged and b.err == pytest.approx(b.naive_err, rel=0.25)
+    assert b.naive_err == pytest.approx(1 / 64, rel=0.05)
+
+
+def test_blocking_refuses_what_is_not_a_series() -> None:
+    with pytest.raises(ValueError, match="at least 2"):
+        an.blocking([1.0])
+    with pytest.raises(ValueError, match="NaN"):
+        an.blocking([1.0, np.nan, 2.0])
+    b = an.blocking(np.ones(100))
+    assert b.err == 0.0
+
+
+def test_a_too_short_series_says_its_error_is_not_converged() -> None:
+    b = an.blocking(_ar1(0.999, 256, np.random.default_rng(14)))
+    assert not b.converged
+
+
+def test_ensemble_error_combines_time_noise_and_disorder() -> None:
+    rng = np.random.default_rng(15)
+    # 40 runs whose true means differ by a disorder sd of 0.01; each run's time noise is 0.002.
+    reps, covered = 200, 0
+    for _ in range(reps):
+        true = 0.55 + rng.normal(0, 0.01, 8)
+        values = true + rng.normal(0, 0.002, 8)
+        e = an.ensemble_mean(values, np.full(8, 0.002))
+        covered += abs(e.mean - 0.55) < e.err
+    assert abs(covered / reps - 0.6827) < 0.12  # t with 7 degrees of freedom: a little below 68 %
+    e = an.ensemble_mean([0.5, 0.6, np.nan], [0.01, 0.01, 0.01])
+    assert e.runs == 2 and e.seed_sd == pytest.approx(np.std([0.5, 0.6], ddof=1))
+    assert e.disorder_sd == pytest.approx(np.sqrt(e.seed_sd**2 - 0.01**2))
+    # Seeds closer together than the runs' own errors allow: the errors win.
+    e = an.ensemble_mean([0.5, 0.5, 0.5, 0.5], [0.02] * 4)
+    assert e.err == pytest.approx(0.02 / 2)
+    one = an.ensemble_mean([0.5], [0.01])
+    assert one.err == 0.01 and np.isnan(one.seed_sd)
+    with pytest.raises(ValueError, match="one error per value"):
+        an.ensemble_mean([1.0, 2.0], [0.1])
+
+
+def test_drift_test_refuses_a_drifting_series_and_accepts_a_stationary_ar1() -> None:
+    rng = np.random.default_rng(16)
+    false_alarms = sum(an.linear_drift(_ar1(0.9, 4000, rng)).significant(0.01) for _ in range(200))
+    assert false_alarms <= 8  # about 2 expected at the 1 % level
+    drifting = 0.5 + 0.01 * _ar1(0.9, 4000, rng) + np.linspace(0, 0.03, 4000)
+    d = an.linear_drift(drifting)
+    assert d.significant(0.01) and d.change == pytest.approx(0.03, abs=4 * d.err)
+
+
+# --- windows by nu and nu_max -----------------------------------------------------------
+
+
+def _synthetic_run(
+    rng: np.random.Generator, onset: float = 0.6, n: int = 6000
+) -> tuple[np.ndarray, np.ndarray]:
+    """A force that relaxes, stays flat and rises after ``onset``; nu grows linearly to 0.99."""
+    nu = np.linspace(0.99 / n, 0.99, n)
+    force = 0.55 - 0.1 * np.exp(-nu / 0.03) + 0.8 * np.maximum(nu - onset, 0.0)
+    return force + 0.01 * _ar1(0.9, n, rng), nu
+
+
+def test_nu_window_gives_f_av_with_its_blocking_error() -> None:
+    force, nu = _synthetic_run(np.random.default_rng(17))
+    w = an.nu_window(force, nu, (0.15, 0.5))
+    assert w.nu_start >= 0.15 and w.nu_end <= 0.5 and w.stationary
+    assert w.force_mean == pytest.approx(0.55, abs=3 * w.force_err)
+    assert w.force_err == pytest.approx(an.blocking(force[w.start - 1 : w.stop]).err)
+    assert 5 < w.tau_int < 15
+
+
+def test_nu_window_refuses_a_window_where_the_force_still_drifts() -> None:
+    force, nu = _synthetic_run(np.random.default_rng(18))
+    with pytest.raises(an.NonStationaryError, match="drifts"):
+        an.nu_window(force, nu, (0.4, 0.9))  # the final rise starts at 0.6
+    w = an.nu_window(force, nu, (0.4, 0.9), check=False)
+    assert not w.stationary and w.drift is not None and w.drift.change > 0
+    with pytest.raises(ValueError, match="before the window's end"):
+        an.nu_window(force[:1000], nu[:1000], (0.15, 0.5))
+    with pytest.raises(ValueError, match="nu_range"):
+        an.nu_window(force, nu, (0.5, 0.15))
+
+
+def test_the_detector_trims_a_window_whose_force_still_rises() -> None:
+    rng = np.random.default_rng(19)
+    t = np.arange(1, 8001)
+    # A slow rise of 4 % over the first 4000 avalanches, inside the 5 % band, then flat.
+    force = 0.55 + 0.022 * np.minimum(t, 4000) / 4000 + 0.005 * _ar1(0.9, t.size, rng)
+    w = an.stationary_window(force, t / 8000, block=100)
+    assert w.stationary and w.start > 1500
+    assert w.force_mean == pytest.approx(0.572, abs=0.004)
+
+
+def test_rise_onset_recovers_a_known_onset_with_its_error() -> None:
+    rng = np.random.default_rng(20)
+    runs = [_synthetic_run(rng, onset=0.6 + rng.normal(0, 0.02)) for _ in range(12)]
+    fit = an.rise_onset([f for f, _ in runs], [nu for _, nu in runs], n_boot=100)
+    assert fit.runs == 12 and 0 < fit.err < 0.03
+    assert fit.nu_max == pytest.approx(0.6, abs=3 * fit.err + 0.01)
+    assert fit.slopes[1] == pytest.approx(0.8, rel=0.2) and abs(fit.slopes[0]) < 0.1
+    one = an.rise_onset([runs[0][0]], [runs[0][1]])
+    assert np.isnan(one.err) and one.nu_max == pytest.approx(0.6, abs=0.06)
+    with pytest.raises(ValueError, match="before the fit's end"):
+        an.rise_onset([runs[0][0][:100]], [runs[0][1][:100]])
+
+
+def test_analysis_modules_import_scipy_only_inside_functions() -> None:
+    # The simulation path must not import scipy (issue 14): granular_crack.analysis
+    # stays importable without it, and scipy loads when an estimator needs it.
+    import ast
+    from pathlib import Path
+
+    import granular_crack.analysis
+
+    for path in Path(granular_crack.analysis.__file__).parent.glob("*.py"):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in tree.body:  # module level only
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
+            assert not any(n.split(".")[0] == "scipy" for n in names), f"{path.name} imports scipy at the top"
+
+
+# --- power law against its alternatives, x_min sensitivity, Lilliefors ------------------
+
+
+def test_the_power_law_beats_an_exponential_and_is_not_beaten_on_power_law_data() -> None:
+    from granular_crack.analysis.compare import compare_alternatives
+
+    x = an.sample_power_law(2.4, 1, 4000, np.random.default_rng(21))
+    c = compare_alternatives(x, x_min=1)
+    assert c["exponential"].ratio > 0 and c["exponential"].favours() == "power law"
+    assert c["truncated_power_law"].favours() == "neither"  # the cutoff adds nothing
+    assert c["truncated_power_law"].params["a"] == pytest.approx(2.4, abs=0.1)
+    assert c["lognormal"].favours() in ("neither", "power law")
+
+
+def test_exponential_data_prefer_the_exponential() -> None:
+    from granular_crack.analysis.compare import compare_alternatives
+
+    x = np.random.default_rng(22).geometric(0.1, 3000)  # P(s) = 0.1 * 0.9^(s - 1), s >= 1
+    c = compare_alternatives(x, x_min=1, alternatives=("exponential",))
+    assert c["exponential"].ratio < 0 and c["exponential"].favours() == "exponential"
+    assert c["exponential"].params["lam"] == pytest.approx(-np.log(0.9), rel=0.05)
+
+
+def test_a_cutoff_in_the_data_is_found() -> None:
+    from granular_crack.analysis.compare import compare_alternatives
+
+    rng = np.random.default_rng(23)
+    raw = an.sample_power_law(1.8, 1, 60_000, rng)
+    x = raw[rng.random(raw.size) < np.exp(-0.01 * (raw - 1))][:4000]  # thinning: s^-1.8 e^(-0.01 s)
+    c = compare_alternatives(x, x_min=1, alternatives=("truncated_power_law",))["truncated_power_law"]
+    assert c.nested and c.ratio < 0 and c.favours() == "truncated_power_law"
+    assert c.params["a"] == pytest.approx(1.8, abs=0.1) and c.params["lam"] == pytest.approx(0.01, rel=0.4)
+
+
+def test_lognormal_data_prefer_the_lognormal() -> None:
+    from granular_crack.analysis.compare import compare_alternatives
+
+    x = np.maximum(1, np.round(np.random.default_rng(24).lognormal(2.0, 0.7, 4000))).astype(np.int64)
+    c = compare_alternatives(x, x_min=1, alternatives=("lognormal",))["lognormal"]
+    assert c.favours() == "lognormal"
+    assert c.params["mu"] == pytest.approx(2.0, abs=0.05) and c.params["sigma"] == pytest.approx(
+        0.7, rel=0.05
+    )
+
+
+def test_compare_refuses_bad_requests() -> None:
+    from granular_crack.analysis.compare import compare_alternatives
+
+    with pytest.raises(ValueError, match="unknown alternative 'gamma'"):
+        compare_alternatives([1, 2, 3] * 10, x_min=1, tau=2.0, alternatives=("gamma",))
+    with pytest.raises(ValueError, match="at least 10"):
+        compare_alternatives([1, 2, 3], x_min=1, tau=2.0)
+
+
+def test_tau_depends_little_on_x_min_for_a_pure_power_law_and_much_for_a_bent_one() -> None:
+    from granular_crack.analysis.compare import tau_vs_x_min
+
+    rng = np.random.default_rng(25)
+    pure = tau_vs_x_min(an.sample_power_law(2.4, 1, 20_000, rng), [1, 2, 4, 8])
+    assert np.all(np.abs(pure.tau - 2.4) < 4 * pure.sigma)
+    body = rng.integers(1, 10, 20_000)
+    bent = tau_vs_x_min(np.concatenate([body, an.sample_power_law(2.4, 10, 5000, rng)]), [1, 3, 10, 20])
+    assert bent.tau[0] < bent.tau[-1] - 0.3  # below x_min = 10 the flat body flattens the fit
+    assert bent.best >= 8 and bent.spread[0] <= bent.tau[bent.x_min == 10][0] <= bent.spread[1]
+
+
+def test_lilliefors_p_values_are_uniform_for_exponential_data_where_naive_ones_are_not() -> None:
+    from scipy import stats
+
+    from granular_crack.analysis.force import fit_exponential
+
+    rng = np.random.default_rng(26)
+    reps, small, naive_small = 60, 0, 0
+    for rep in range(reps):
+        x = rng.exponential(0.01, 200)
+        fit = fit_exponential(x, n_mc=199, seed=rep)
+        small += fit.p_value < 0.2
+        naive_small += stats.kstest(x, "expon", args=(0, x.mean())).pvalue < 0.2
+    # Corrected: P(p < 0.2) = 0.2 (binomial sd 0.05); uncorrected: far fewer (fitting shrinks the distance).
+    assert abs(small / reps - 0.2) < 0.16
+    assert naive_small < small

@@ -21,7 +21,6 @@ from __future__ import annotations
 import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal, stats
 
 __all__ = [
     "ExponentialFit",
@@ -42,23 +41,48 @@ class ExponentialFit:
         scale: the mean change.
         n: changes fitted.
         ks: Kolmogorov-Smirnov distance to the fitted exponential.
-        p_value: KS p-value (approximate: the scale is fitted on the same data).
+        p_value: Lilliefors-corrected p-value of ``ks``: the scale is fitted on
+            the same data, so the distance is compared with that of samples
+            drawn from the fitted law and refitted
+            (:func:`scipy.stats.goodness_of_fit`, ``n_mc`` samples; its
+            smallest value is ``1 / (n_mc + 1)``).
+        n_mc: the Monte Carlo samples of the test (0: not tested).
     """
 
     scale: float
     n: int
     ks: float
     p_value: float
+    n_mc: int = 0
 
 
-def fit_exponential(x: ArrayLike) -> ExponentialFit:
-    """Fit an exponential with its origin at 0 to positive values ``x``."""
+def fit_exponential(x: ArrayLike, *, n_mc: int = 999, seed: int = 0) -> ExponentialFit:
+    """Fit an exponential with its origin at 0 to positive values ``x``, with the Lilliefors test.
+
+    Args:
+        x: positive values, ``(n,)``.
+        n_mc: Monte Carlo samples of the Lilliefors test (0: only the distance).
+        seed: seed of the test's generator.
+    """
+    from scipy import stats
+
     v = np.asarray(x, dtype=np.float64)
     if v.size < 2:
         return ExponentialFit(float("nan"), int(v.size), float("nan"), float("nan"))
     scale = float(v.mean())
-    test = stats.kstest(v, "expon", args=(0.0, scale))
-    return ExponentialFit(scale=scale, n=int(v.size), ks=float(test.statistic), p_value=float(test.pvalue))
+    ks = float(stats.kstest(v, "expon", args=(0.0, scale)).statistic)
+    p = float("nan")
+    if n_mc:
+        test = stats.goodness_of_fit(
+            stats.expon,
+            v,
+            known_params={"loc": 0.0},
+            statistic="ks",
+            n_mc_samples=n_mc,
+            rng=np.random.default_rng(seed),
+        )
+        p = float(test.pvalue)
+    return ExponentialFit(scale=scale, n=int(v.size), ks=ks, p_value=p, n_mc=n_mc)
 
 
 @attrs.frozen(eq=False)
@@ -78,14 +102,21 @@ class ForceChanges:
     down_fit: ExponentialFit
 
 
-def force_changes(force: ArrayLike, window: tuple[int, int] | None = None) -> ForceChanges:
-    """The changes ``F(t+1) - F(t)`` within ``window`` (inclusive avalanche numbers; default all)."""
+def force_changes(
+    force: ArrayLike, window: tuple[int, int] | None = None, *, n_mc: int = 199
+) -> ForceChanges:
+    """The changes ``F(t+1) - F(t)`` within ``window`` (inclusive avalanche numbers; default all).
+
+    ``n_mc``: Monte Carlo samples of the Lilliefors tests of the two exponential fits.
+    """
     f = np.asarray(force, dtype=np.float64)
     if window is not None:
         f = f[max(window[0], 1) - 1 : window[1]]
     d = np.diff(f)
     up, down = d[d > 0], -d[d < 0]
-    return ForceChanges(up=up, down=down, up_fit=fit_exponential(up), down_fit=fit_exponential(down))
+    return ForceChanges(
+        up=up, down=down, up_fit=fit_exponential(up, n_mc=n_mc), down_fit=fit_exponential(down, n_mc=n_mc)
+    )
 
 
 @attrs.frozen(eq=False)
@@ -164,6 +195,8 @@ def oscillation(
     n = part.size
     if n < 16:
         raise ValueError(f"{n} avalanches are too few for an oscillation measure (need >= 16)")
+    from scipy import signal
+
     max_lag = max_lag or n // 4
     detrended = signal.detrend(part)
     amplitude = float(detrended.std() / part.mean()) if part.mean() > 0 else float("nan")

@@ -26,7 +26,6 @@ from collections.abc import Sequence
 import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import zeta
 
 __all__ = [
     "PAPER_WINDOWS",
@@ -40,6 +39,14 @@ __all__ = [
 ]
 
 _GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+
+
+def zeta(s: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
+    """The Hurwitz zeta function :func:`scipy.special.zeta` (scipy imported only when a fit needs it)."""
+    from scipy.special import zeta as hurwitz
+
+    return np.asarray(hurwitz(s, q), dtype=np.float64)
+
 
 #: The paper's time windows for P^>(s): (0, 100], (100, 300], (300, 1000], (1000, 5000].
 PAPER_WINDOWS = (0, 100, 300, 1000, 5000)
