@@ -125,6 +125,14 @@ def _figure_names() -> list[str]:
     help="Scale avalanche counts and the paper's time windows (quick checks).",
 )
 @click.option("--boot", "n_boot", default=200, show_default=True, help="Bootstrap resamples for tau.")
+@click.option(
+    "--seeds",
+    "n_seeds",
+    default=4,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Seeds of each experiment's ensemble (seeds 1..N; the numbers' errors shrink as 1/sqrt(N)).",
+)
 @click.option("--fresh", is_flag=True, help="Run every experiment again, ignoring the cache.")
 @click.option("--list", "list_only", is_flag=True, help="List the figures and exit.")
 @click.option("--quiet", is_flag=True, help="Do not report progress.")
@@ -136,6 +144,7 @@ def reproduce_command(
     size_scale: float,
     time_scale: float,
     n_boot: int,
+    n_seeds: int,
     fresh: bool,
     list_only: bool,
     quiet: bool,
@@ -173,6 +182,7 @@ def reproduce_command(
         fresh=fresh,
         quiet=quiet,
         command=command,
+        seeds=tuple(range(1, n_seeds + 1)),
     )
     if quiet:
         for path in out["figures"]:

@@ -484,3 +484,46 @@ def test_lilliefors_p_values_are_uniform_for_exponential_data_where_naive_ones_a
     # Corrected: P(p < 0.2) = 0.2 (binomial sd 0.05); uncorrected: far fewer (fitting shrinks the distance).
     assert abs(small / reps - 0.2) < 0.16
     assert naive_small < small
+
+
+# --- verdicts of the reproduction -------------------------------------------------------
+
+
+def test_verdicts_compare_within_the_stated_uncertainties() -> None:
+    from granular_crack.reproduce.measures import Claim, Measurement, verdict
+
+    equal = Claim("x", "F_av", "~0.55", "equal", 0.55, 0.005)
+    # 2 sigma of hypot(0.003, 0.005) = 0.0117: 0.561 agrees, 0.563 does not.
+    assert verdict(equal, Measurement(0.561, 0.003, "")) == "agrees"
+    assert verdict(equal, Measurement(0.563, 0.003, "")) == "differs"
+    assert verdict(equal, Measurement(float("nan"), 0.003, "")) == "not resolved"
+    falls = Claim("y", "falls", "yes", "decreasing")
+    assert verdict(falls, Measurement([0.6, 0.5, 0.4], [0.01] * 3, "")) == "agrees"
+    assert verdict(falls, Measurement([0.6, 0.59, 0.4], [0.01] * 3, "")) == "not resolved"
+    assert verdict(falls, Measurement([0.5, 0.6], [0.01] * 2, "")) == "differs"
+    above = Claim("z", "oscillates", "yes", "above")
+    assert verdict(above, Measurement(0.5, 0.02, "", extra=0.04)) == "agrees"
+    assert verdict(above, Measurement(0.05, 0.02, "", extra=0.04)) == "differs"
+    absent = Claim("w", "no oscillations", "none", "not_above")
+    assert verdict(absent, Measurement(0.05, 0.02, "", extra=0.04)) == "agrees"
+    assert verdict(absent, Measurement(0.5, 0.02, "", extra=0.04)) == "differs"
+    with pytest.raises(ValueError, match="unknown test"):
+        verdict(Claim("v", "?", "?", "vibes"), Measurement(1.0, 0.1, ""))
+
+
+def test_every_claim_has_a_measurement_key_and_a_known_test() -> None:
+    from granular_crack.reproduce.measures import CLAIMS
+    from granular_crack.reproduce.report import PREVIOUS, REASONS
+
+    keys = [c.key for c in CLAIMS]
+    assert len(keys) == len(set(keys))
+    assert {c.test for c in CLAIMS} <= {
+        "equal",
+        "decreasing",
+        "above",
+        "not_above",
+        "p_value",
+        "not_power_law",
+    }
+    assert all(c.err > 0 for c in CLAIMS if c.test == "equal")
+    assert set(PREVIOUS) == set(keys) == set(REASONS)

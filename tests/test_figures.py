@@ -77,6 +77,8 @@ def test_reproduce_everything_small(tmp_path: Path) -> None:
         "0.1",
         "--boot",
         "10",
+        "--seeds",
+        "2",
         "--quiet",
     ]
     res = CliRunner().invoke(main, args)
@@ -84,7 +86,7 @@ def test_reproduce_everything_small(tmp_path: Path) -> None:
     for name in FIGURES:
         assert (tmp_path / "fig" / f"{name}.png").read_bytes().startswith(PNG), name
     text = doc.read_text()
-    assert "Reduced sizes" in text and "| F_av at beta = 1 |" in text and "tau" in text
+    assert "Reduced sizes" in text and "| F_av at beta = 1 " in text and "tau" in text
     assert "(fig/morph-9-25.png)" in text
     # The cache is reused: a second run makes the same document numbers without running again.
     mtimes = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "runs").iterdir()}

@@ -1,36 +1,53 @@
-"""The paper's headline numbers at the paper's sizes (slow: run with -m slow)."""
+"""The paper's claims at the paper's sizes, on an ensemble (slow: run with -m slow).
+
+The claims, the paper's values and uncertainties and the tests are the one
+table the reproduction uses (`granular_crack.reproduce.measures.CLAIMS`).
+This runs the experiments for ``SEEDS`` seeds (the ensemble
+docs/reproduction.md was made with) and checks each verdict against the
+one docs/reproduction.md states, written here by hand: a change of the
+engine or the estimators that moves a verdict fails here.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
-import granular_crack as gc
-from granular_crack import analysis as an
+from granular_crack.reproduce import CLAIMS, Runs, experiments, measure, verdict
 
 pytestmark = pytest.mark.slow
 
+#: The ensemble of docs/reproduction.md.
+SEEDS = (1, 2, 3, 4)
 
-def test_tau_on_500_by_500_agrees_with_the_paper() -> None:
-    r = gc.simulate(gc.Scene(width=500, height=500, alpha=0.9, beta=0.25, seed=1, max_avalanches=5000))
-    fit = an.fit_power_law(r.sizes[1000:5000], n_boot=100, seed=1)
-    assert 2.2 < fit.tau < 2.6
-    assert fit.ci[0] < 2.5 and fit.ci[1] > 2.3  # overlaps the paper's 2.4 +- 0.1
+#: The verdicts docs/reproduction.md states (by claim key).
+EXPECTED = {
+    "fav_25": "differs",
+    "fav_100": "agrees",
+    "fav_10": "agrees",
+    "fav_falls": "agrees",
+    "nu_max_1": "differs",
+    "nu_max_9": "differs",
+    "nu_max_order": "agrees",
+    "tau": "agrees",
+    "osc_1": "agrees",
+    "osc_3": "differs",
+    "early": "differs",
+    "beta_1": "differs",
+    "changes": "differs",
+    "clusters": "agrees",
+    "depth": "agrees",
+}
 
 
-def test_force_and_oscillations_on_200_by_200() -> None:
-    scene = gc.Scene(width=200, height=200, alpha=0.9, beta=0.25, seed=1, max_cracked_fraction=0.99)
-    r = gc.simulate(scene)
-    w = an.stationary_window(r.force, r.cracked_fraction)
-    assert abs(w.force_mean - 0.55) < 0.05
-    assert w.start <= 1000 and not w.reaches_end
-    up = an.force_changes(r.force, (w.start, w.stop)).up_fit
-    assert up.ks < 0.05
-    brittle = gc.simulate(
-        gc.Scene(width=200, height=200, alpha=0.1, beta=0.25, seed=1, max_cracked_fraction=0.3)
-    )
-    less = gc.simulate(
-        gc.Scene(width=200, height=200, alpha=0.3, beta=0.25, seed=1, max_cracked_fraction=0.3)
-    )
-    o1 = an.oscillation(brittle.force, brittle.cracked_fraction)
-    o3 = an.oscillation(less.force, less.cracked_fraction)
-    assert o1.significant and o1.measure > 2 * o3.measure
+def test_every_claim_has_its_expected_verdict_here() -> None:
+    assert set(EXPECTED) == {c.key for c in CLAIMS}
+
+
+def test_the_verdicts_of_the_reproduction_hold(tmp_path: Path) -> None:
+    exps = experiments(seeds=SEEDS)
+    runs = Runs(exps, tmp_path / "runs", fresh=False, quiet=True)
+    numbers = measure(runs, exps, n_boot=100)
+    got = {c.key: verdict(c, numbers[c.key]) for c in CLAIMS}
+    assert got == EXPECTED
