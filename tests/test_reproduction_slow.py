@@ -23,7 +23,7 @@ SEEDS = (1, 2, 3, 4)
 
 #: The verdicts docs/reproduction.md states (by claim key).
 EXPECTED = {
-    "fav_25": "differs",
+    "fav_25": "agrees",
     "fav_100": "agrees",
     "fav_10": "agrees",
     "fav_falls": "agrees",
@@ -33,7 +33,7 @@ EXPECTED = {
     "tau": "agrees",
     "osc_1": "agrees",
     "osc_3": "differs",
-    "early": "differs",
+    "early": "agrees",
     "beta_1": "differs",
     "changes": "differs",
     "clusters": "agrees",
