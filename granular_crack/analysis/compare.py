@@ -33,6 +33,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from granular_crack.analysis.powerlaw import fit_power_law, zeta
 
+__all__ = ["ALTERNATIVES", "Comparison", "XminSensitivity", "compare_alternatives", "tau_vs_x_min"]
+
 #: The alternatives compared with the power law.
 ALTERNATIVES = ("exponential", "lognormal", "truncated_power_law")
 #: The most terms summed explicitly in the cutoff power law's normaliser.

@@ -42,6 +42,8 @@ import attrs
 import numpy as np
 from numpy.typing import ArrayLike
 
+__all__ = ["BlockingError", "Drift", "EnsembleMean", "blocking", "ensemble_mean", "linear_drift"]
+
 NAN = float("nan")
 
 

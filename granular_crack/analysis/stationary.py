@@ -64,7 +64,18 @@ DRIFT_LEVEL = 0.01
 class NonStationaryError(ValueError):
     """The force still drifts significantly over the window asked for."""
 
-__all__ = ["StationaryWindow", "stationary_window"]
+
+__all__ = [
+    "DRIFT_LEVEL",
+    "NU_WINDOW",
+    "NonStationaryError",
+    "RiseOnset",
+    "StationaryWindow",
+    "force_by_nu",
+    "nu_window",
+    "rise_onset",
+    "stationary_window",
+]
 
 
 @attrs.frozen
