@@ -56,6 +56,12 @@ def main() -> None:
 @click.option("--threshold", default=1.0, show_default=True, help="Crack threshold w_thr.")
 @click.option("--backend", default="numba", show_default=True, type=click.Choice(["numba", "reference"]))
 @click.option(
+    "--strict",
+    is_flag=True,
+    help="Fail instead of falling back to the reference backend when the compiled one cannot run "
+    "a component.",
+)
+@click.option(
     "--out",
     "out",
     default=None,
@@ -92,6 +98,7 @@ def run(
     max_cracked_fraction: float | None,
     threshold: float,
     backend: str,
+    strict: bool,
     out: str | None,
     quiet: bool,
     as_json: bool,
@@ -132,19 +139,32 @@ def run(
         _check_writable(out)
     recorders = _recorders(records, scene, out)
     every = _checkpoint_every(checkpoint_every, out)
+    import warnings
+
+    from granular_crack.engine import BackendFallbackError, BackendFallbackWarning
+
     with (
         _progress_bar(enabled=not quiet and sys.stderr.isatty()) as progress,
         _kernel_clock(scene.backend == "numba") as kernels,
+        warnings.catch_warnings(record=True) as caught,
     ):
+        warnings.simplefilter("always", BackendFallbackWarning)
         try:
             if every is None:
-                result = simulate(scene, progress=progress)
+                result = simulate(scene, progress=progress, strict=strict)
             else:
-                result = _run_checkpointed(scene, f"{out}.ckpt", every, progress)
+                result = _run_checkpointed(scene, f"{out}.ckpt", every, progress, strict)
         except MemoryError as err:  # too big for this machine
             raise click.UsageError(str(err)) from None
+        except BackendFallbackError as err:
+            raise click.ClickException(f"{err} (drop --strict to let it fall back)") from None
         except ValueError as err:  # a component rejects its parameters: name the file's line
             raise click.UsageError(str(err if scene_file is None else locate(err, scene_file))) from None
+    for w in caught:  # one readable line per fallback, not a warnings dump
+        if issubclass(w.category, BackendFallbackWarning):
+            click.echo(f"warning: {w.message} (--strict makes this an error)", err=True)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     if out is not None:
         from granular_crack.io import save
 
@@ -159,6 +179,7 @@ def run(
     summary["run_time"] = max(0.0, result.wall_time - kernel_seconds)
     summary["seed"] = scene.seed
     summary["backend"] = result.backend
+    summary["update"] = result.update
     if out is not None:
         summary["out"] = out
     if as_json:
@@ -169,6 +190,7 @@ def run(
         f"scene        : {scene.width} x {scene.height}, alpha={scene.alpha}, beta={scene.beta}, "
         f"seed={scene.seed}, backend={result.backend}"
     )
+    click.echo(f"update       : {result.update}")
     click.echo(f"avalanches   : {summary['avalanches']}")
     click.echo(f"cracked nu   : {summary['cracked_fraction']:.4f}")
     click.echo(f"mean force   : {summary['mean_force']:.4f} (stationary window: avalanches {lo}..{hi})")
@@ -245,7 +267,9 @@ def _checkpoint_every(value: str | None, out: str | None) -> tuple[int | None, f
     return (None, float(number)) if text.endswith("s") else (int(number), None)
 
 
-def _run_checkpointed(scene: Any, path: str, every: tuple[int | None, float | None], progress: Any) -> Any:
+def _run_checkpointed(
+    scene: Any, path: str, every: tuple[int | None, float | None], progress: Any, strict: bool = False
+) -> Any:
     from granular_crack.engine.checkpoint import run_with_checkpoints
     from granular_crack.engine.progress import Progress
 
@@ -263,7 +287,7 @@ def _run_checkpointed(scene: Any, path: str, every: tuple[int | None, float | No
             )
 
     return run_with_checkpoints(
-        scene, path, every_avalanches=every[0], every_seconds=every[1], on_chunk=on_chunk
+        scene, path, every_avalanches=every[0], every_seconds=every[1], on_chunk=on_chunk, strict=strict
     )
 
 
@@ -306,6 +330,7 @@ def scene() -> None:
 def scene_check(files: tuple[str, ...], show: bool) -> None:
     """Validate scene FILES without running them: keys, types, ranges, components and their lattice."""
     from granular_crack.components import build
+    from granular_crack.engine import paths
     from granular_crack.engine.memory import check_memory
     from granular_crack.recorder import build_recorders
     from granular_crack.scenefile import load_scene, locate, scene_to_toml
@@ -331,6 +356,9 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
         click.echo(
             f"{path}: ok ({s.width} x {s.height}, alpha={s.alpha}, beta={s.beta}, seed={s.seed}){note}"
         )
+        for key, path_taken in paths(components).items():
+            if key in ("crack", "loading"):
+                click.echo(f"  {key}: {getattr(s, key)} -> {path_taken}")
         if show:
             click.echo(scene_to_toml(s))
     if failed:

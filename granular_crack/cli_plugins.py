@@ -15,6 +15,7 @@ def plugins_command(as_json: bool) -> None:
 
     Set GRANULAR_CRACK_DISABLE_PLUGINS=1 to list the built-ins only.
     """
+    from granular_crack.engine import component_path
     from granular_crack.registry import INTERFACES, PluginError, Registry, autoload_disabled
 
     try:
@@ -30,6 +31,7 @@ def plugins_command(as_json: bool) -> None:
             "version": e.version,
             "class": f"{e.cls.__module__}.{e.cls.__qualname__}",
             "entry_point": e.source.entry_point,
+            "path": component_path(e.cls) if e.interface in ("crack", "loading") else "",
         }
         for e in entries
     ]
@@ -38,6 +40,7 @@ def plugins_command(as_json: bool) -> None:
         return
     if autoload_disabled():
         click.echo("entry-point plugins are switched off (GRANULAR_CRACK_DISABLE_PLUGINS); built-ins only\n")
+    click.echo("crack rules and loading protocols: [the path each takes on backend='numba']\n")
     name_w = max(len(r["name"]) for r in rows)
     dist_w = max(len(f"{r['distribution']} {r['version']}") for r in rows)
     for key, interface in INTERFACES.items():
@@ -46,5 +49,6 @@ def plugins_command(as_json: bool) -> None:
         for r in rows:
             if r["interface"] == key:
                 source = f"{r['distribution']} {r['version']}"
-                click.echo(f"  {r['name']:<{name_w}}  {source:<{dist_w}}  {r['class']}")
+                path = f"  [{r['path']}]" if r["path"] else ""
+                click.echo(f"  {r['name']:<{name_w}}  {source:<{dist_w}}  {r['class']}{path}")
         click.echo("")

@@ -27,9 +27,18 @@ class Components:
 
 
 def _make(registry: Registry, key: str, scene: Scene) -> Any:
-    cls = registry.get(key, getattr(scene, key))
-    component = cls.from_scene(scene, registry)
+    value = getattr(scene, key)
     base = INTERFACES[key].base_class()
+    if not isinstance(value, str):
+        # A component object given in Python (Scene(crack=MyRule(alpha=0.9))): used as it is.
+        if isinstance(value, base):
+            return value
+        raise TypeError(
+            f"{key}={value!r} is not allowed: {key} must be a registered name or a {INTERFACES[key].base} "
+            "object"
+        )
+    cls = registry.get(key, value)
+    component = cls.from_scene(scene, registry)
     if not isinstance(component, base):
         raise TypeError(
             f"{key}={getattr(scene, key)!r}: {cls.__qualname__}.from_scene returned {component!r}, "

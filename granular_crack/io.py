@@ -101,6 +101,7 @@ def save(
         h5.attrs["version"] = result.version
         h5.attrs["seed"] = result.seed
         h5.attrs["backend"] = result.backend
+        h5.attrs["update"] = result.update
         h5.attrs["stop_reason"] = result.stop_reason
         h5.attrs["wall_time"] = float(result.wall_time)
         h5.attrs["n_avalanches"] = result.n_avalanches
@@ -207,6 +208,7 @@ def load(path: str | Path) -> Result:
             table = columns.coerce({name: h5["avalanches"][name][()] for name in columns.NAMES})
             crack_time = np.asarray(h5["crack_time"][()], dtype=np.int64)
             backend = _text(h5.attrs["backend"])
+            update = _text(h5.attrs.get("update", ""))
             stop_reason = _text(h5.attrs["stop_reason"])
             wall_time = float(h5.attrs["wall_time"])
             made_by = _text(h5.attrs["version"])
@@ -229,6 +231,7 @@ def load(path: str | Path) -> Result:
     return Result(
         scene=scene,
         backend=backend,
+        update=update,
         stop_reason=stop_reason,
         wall_time=wall_time,
         version=made_by,

@@ -186,7 +186,12 @@ class Registry:
 
         Raises ``pluggy.PluginValidationError`` (and registers nothing) if a
         hook implementation matches no specification or has a wrong signature.
+        Registering under a ``name`` already taken replaces that plugin (a
+        notebook cell run again after redefining its classes).
         """
+        if name is not None and self.manager.has_plugin(name):
+            self.manager.unregister(name=name)
+            self._table = None
         name = self.manager.register(plugin, name=name)
         if name is None:  # pragma: no cover - only for blocked names
             raise PluginError(f"plugin {plugin!r} is blocked")
@@ -270,6 +275,10 @@ class Registry:
                             "(a class attribute: the string a scene uses to select it)"
                         )
                     entry = Entry(key, name, cls, impl.plugin_name, source)
+                    if name in found and _qualname(found[name].cls) == _qualname(cls):
+                        # The same class defined again (a notebook cell run twice): the latest wins.
+                        found[name] = entry
+                        continue
                     if name in found:
                         other = found[name]
                         raise DuplicateComponentError(

@@ -56,6 +56,11 @@ class Result:
         wall_time: seconds the run took (set-up and compilation included).
         version: package version that produced it.
         snapshots: stress fields kept during the run (``Scene.snapshot_every``), or None.
+        update: how the field was kept up to date: ``"square"``, ``"band"``
+            or ``"graph"`` (the compiled engine's incremental update modes),
+            ``"full"`` (the reference backend), with ``", python crack()"``,
+            ``", python load()"`` where a plain-Python component ran at its
+            events; ``""`` for a run file written before it was recorded.
     """
 
     scene: Scene
@@ -71,6 +76,7 @@ class Result:
     wall_time: float
     version: str
     snapshots: Snapshots | None = None
+    update: str = ""
 
     @classmethod
     def from_trace(
@@ -81,6 +87,7 @@ class Result:
         crack_time: NDArray[np.int64],
         wall_time: float,
         snapshots: Snapshots | None = None,
+        update: str = "",
     ) -> Result:
         """A result from a backend's finished trace and the pile's crack times (lattice shape)."""
         from granular_crack._version import __version__
@@ -94,6 +101,7 @@ class Result:
             wall_time=wall_time,
             version=__version__,
             snapshots=snapshots,
+            update=update,
         )
 
     def __repr__(self) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import attrs
 
@@ -110,7 +111,10 @@ class Scene:
             ``force_step`` 0): the run is the same with or without them.
         lattice, transfer, q_distribution, crack, loading: component names,
             resolved through the plugin registry (``granular-crack plugins``
-            lists them).
+            lists them), or component objects (``crack=MyRule(alpha=0.9)``),
+            used as they are (their ``*_params`` and ``scene_parameters`` do
+            not apply; a scene holding an object cannot be written to a
+            scene file).
         lattice_params, transfer_params, q_params, crack_params, loading_params: each
             component's own parameters, a mapping of
             names to str, int, float, bool or None, stored as an immutable,
@@ -159,11 +163,12 @@ class Scene:
         converter=as_int, default=None, validator=optional_at_least("snapshot_every", 1)
     )
     crack_map: bool = attrs.field(default=True, converter=as_bool, validator=is_bool("crack_map"))
-    lattice: str = "rotated-square"
-    transfer: str = "q-model"
-    q_distribution: str = "uniform"
-    crack: str = "threshold"
-    loading: str = "extremal"
+    # A name, or a component object (typed Any: the component modules import this one).
+    lattice: Any = "rotated-square"
+    transfer: Any = "q-model"
+    q_distribution: Any = "uniform"
+    crack: Any = "threshold"
+    loading: Any = "extremal"
     lattice_params: Params = attrs.field(
         factory=Params, converter=to_params, validator=params_validator("lattice_params")
     )

@@ -327,6 +327,10 @@ def toml_value(value: Any) -> str:
     raise TypeError(f"cannot write {value!r} ({type(value).__name__}) as TOML")
 
 
+#: Scene fields that name a component (or hold one, in a scene built in Python).
+COMPONENT_FIELDS = ("lattice", "transfer", "q_distribution", "crack", "loading")
+
+
 def scene_to_toml(scene: Scene, *, header: str | None = None) -> str:
     """The scene as scene-file text; ``scene_from_toml(scene_to_toml(s)) == s``.
 
@@ -345,6 +349,11 @@ def scene_to_toml(scene: Scene, *, header: str | None = None) -> str:
         if isinstance(value, Mapping):
             tables.append((f.name, value))
             continue
+        if f.name in COMPONENT_FIELDS and not isinstance(value, str):
+            raise ValueError(
+                f"{f.name}={value!r} is a component object, and a scene file names its components: "
+                "register the class (a granular_crack.hookimpl, docs/plugins.md) and give its name"
+            )
         lines.append(f"{_key(f.name)} = {toml_value(value)}")
     for name, table in tables:
         # TOML has no null: a parameter set to None is left out (the component's default).

@@ -264,7 +264,8 @@ def run_statistics(result: Any) -> dict[str, Any]:
     """Per-run statistics for the summary table (:func:`granular_crack.analysis.run_statistics`)."""
     from granular_crack.analysis.ensemble import run_statistics as stats
 
-    return stats(result)
+    # Which engine and update mode ran (a fallback to the reference backend shows here).
+    return {**stats(result), "backend": result.backend, "update": result.update}
 
 
 #: A temporary file lives only while a finished run is being written (well

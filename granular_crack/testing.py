@@ -105,17 +105,26 @@ def level_totals(graph: LatticeGraph, stress: np.ndarray) -> np.ndarray:
 
 
 def check_transfer_rule(rule: Any, seed: int = 0, n: int = 1000) -> None:
-    """``rule.sample``: shape ``(n,)``, values in [0, 1], and determinism under a seed."""
+    """``rule.sample``: shape ``(n,)``, values in [0, 1], and determinism under a seed.
+
+    A rule that draws from a q distribution (the q-model) has the
+    distribution checked first, so that a failure names the q distribution
+    at fault rather than the q-model that only passes its values on.
+    """
+    law = getattr(rule, "distribution", None)
+    if law is not None and callable(getattr(law, "sample", None)):
+        check_transfer_rule(law, seed, n)
+    label = f"{getattr(rule, 'interface', 'transfer rule')} {rule.name!r}"
     for size in (0, 1, n):
         a = np.asarray(rule.sample(np.random.default_rng(seed), size), dtype=np.float64)
         if a.shape != (size,):
-            raise ConformanceError(f"transfer rule {rule.name!r}: sample(rng, {size}) has shape {a.shape}")
+            raise ConformanceError(f"{label}: sample(rng, {size}) has shape {a.shape}")
         if size and not ((a >= 0.0).all() and (a <= 1.0).all()):
-            raise ConformanceError(f"transfer rule {rule.name!r}: sample() returned values outside [0, 1]")
+            raise ConformanceError(f"{label}: sample() returned values outside [0, 1]")
         b = np.asarray(rule.sample(np.random.default_rng(seed), size), dtype=np.float64)
         if not np.array_equal(a, b):
             raise ConformanceError(
-                f"transfer rule {rule.name!r}: sample() gave different values for the same seed; "
+                f"{label}: sample() gave different values for the same seed; "
                 "draw every random number from the rng argument"
             )
 
@@ -222,9 +231,42 @@ def check_scene(scene: Scene, *, registry: Registry | None = None) -> Conformanc
         compiled = simulate(scene, backend="numba", registry=registry)
         diff = _same(first, compiled)
         if diff:
-            _fail(scene, "python and compiled paths agree", f"reference and numba backends: {diff}")
+            _blame(scene, components, first, diff)
         passed.append("python and compiled paths agree")
     return ConformanceReport(scene=scene, passed=tuple(passed), skipped=skipped)
+
+
+def _compiled_run(scene: Scene, components: Components, python: tuple[str, ...]) -> Result:
+    """The compiled engine's run of ``scene``, these components' Python methods forced."""
+    from granular_crack.engine import numba_backend
+
+    state, stream = initial_state(scene, components)
+    limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
+    trace = numba_backend.run(state, stream, components.crack, components.loading, limits, python=python)
+    return Result.from_trace(scene, "numba", trace, state.crack_map(), 0.0)
+
+
+def _blame(scene: Scene, components: Components, reference: Result, diff: str) -> None:
+    """Fail "python and compiled paths agree", naming the component whose declaration is wrong.
+
+    The compiled engine runs a component's Python method instead of its
+    declared compiled path, one at a time: the component whose Python
+    method brings the run back to the reference one declares a compiled
+    path that does not do what its Python method does.
+    """
+    check = "python and compiled paths agree"
+    for key, event, component, flag in (
+        ("crack", "crack", components.crack, "compiled_crack"),
+        ("loading", "load", components.loading, "compiled_load"),
+    ):
+        if getattr(component, flag) and not _same(reference, _compiled_run(scene, components, (event,))):
+            raise ConformanceError(
+                f"conformance check {check!r} failed for {key}={getattr(scene, key)!r} "
+                f"({type(component).__qualname__}, seed={scene.seed}): it declares {flag} = True, but "
+                f"its Python {event}() does something else ({diff} between the reference and numba "
+                f"backends; with its Python {event}() on the compiled engine the runs agree)"
+            )
+    _fail(scene, check, f"reference and numba backends: {diff}")
 
 
 # -- hypothesis strategies ----------------------------------------------------------------------

@@ -102,7 +102,10 @@ def broken() -> Registry:
 
 
 def test_a_law_ignoring_the_seed_fails_determinism(broken: Registry) -> None:
-    with pytest.raises(ConformanceError, match="sample\\(\\) gave different values for the same seed"):
+    # The q law is blamed, not the q-model that passes its values on.
+    with pytest.raises(
+        ConformanceError, match="q distribution 'global-state': sample\\(\\) gave different values for the same seed"
+    ):
         check_transfer_rule(QModel(GlobalStateQ()))
     scene = gc.Scene(width=6, height=6, alpha=0.9, beta=0.2, max_avalanches=5, q_distribution="global-state")
     with pytest.raises(ConformanceError, match="same seed"):
@@ -123,10 +126,9 @@ class MislabelledRule(ThresholdCrackRule):
 
     name = "mislabelled"
 
-    def kernel_parameters(self) -> tuple[float, float]:
-        # Claims, wrongly, that the compiled kernel runs this rule (a plain
-        # override of crack() would lose the compiled path by itself).
-        return (float(self.alpha), float(self.tie_tol))
+    # Claims, wrongly, that the compiled kernel runs this rule's crack() (a plain
+    # override of crack() would run as written, on the compiled engine).
+    compiled_crack = True
 
     def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
         g_ = state.graph
@@ -145,6 +147,8 @@ def test_a_python_path_disagreeing_with_its_compiled_path_fails() -> None:
     registry.register(Plugin(), name="mislabelled")
     scene = gc.Scene(width=10, height=10, alpha=0.5, beta=0.25, max_avalanches=30, crack="mislabelled")
     with pytest.raises(
-        ConformanceError, match=r"'python and compiled paths agree' failed for .*'mislabelled'"
+        ConformanceError,
+        match=r"'python and compiled paths agree' failed for crack='mislabelled' \(MislabelledRule.*"
+        r"declares compiled_crack = True",
     ):
         check_scene(scene, registry=registry)

@@ -153,8 +153,8 @@ def test_the_papers_headline_figure() -> None:
     assert r.force[:20].mean() > f_av
 
 
-def test_a_subclass_that_overrides_the_rule_is_not_run_by_the_compiled_kernel() -> None:
-    """The kernel implements the paper's rule; an override must run as written."""
+def test_a_subclass_that_overrides_the_rule_runs_its_override() -> None:
+    """The kernel implements the paper's rule; an override must run as written (in Python, at its events)."""
     import warnings
 
     from granular_crack.crack import ThresholdCrackRule
@@ -184,13 +184,28 @@ def test_a_subclass_that_overrides_the_rule_is_not_run_by_the_compiled_kernel() 
     from granular_crack.lattice import RotatedSquareLattice
     from granular_crack.transfer import QModel, UniformQ
 
-    scene = gc.Scene(width=10, height=10, alpha=0.9, beta=0.3)
+    scene = gc.Scene(width=10, height=10, alpha=0.9, beta=0.3, max_avalanches=40)
     parts = dict(lattice=RotatedSquareLattice(width=10, height=10), transfer=QModel(UniformQ(beta=0.3)))
-    with pytest.warns(BackendFallbackWarning, match="no compiled path"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BackendFallbackWarning)
         chosen = choose_backend(
             scene, Components(crack=NoReroute(alpha=0.9), loading=ExtremalLoading(), **parts)
         )
-    assert chosen[0] == "reference"
+    assert chosen[0] == "numba"
+    from granular_crack.engine import initial_state
+
+    runs = []
+    for backend, run in (("numba", None), ("reference", None)):
+        comps = Components(crack=NoReroute(alpha=0.9), loading=Loud(), **parts)
+        state, stream = initial_state(scene, comps)
+        runner = chosen[1] if backend == "numba" else choose_backend(scene, comps, "reference")[1]
+        from granular_crack.engine.trace import Limits
+
+        runner(state, stream, comps.crack, comps.loading, Limits(40, None))
+        runs.append(state.crack_time.copy())
+        # The override ran: no share moved.
+        assert np.array_equal(state.share, initial_state(scene, comps)[0].share)
+    np.testing.assert_array_equal(runs[0], runs[1])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         chosen = choose_backend(

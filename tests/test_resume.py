@@ -208,16 +208,12 @@ def test_approximate_or_stepped_runs_refuse_checkpoints(tmp_path: Path, option: 
     assert not (tmp_path / "c.ckpt").exists()
 
 
-def test_a_component_without_a_compiled_path_checkpoints_on_the_reference_backend(tmp_path: Path) -> None:
-    from granular_crack.engine import BackendFallbackWarning
-
+def test_a_plain_python_component_checkpoints_on_the_compiled_engine(tmp_path: Path) -> None:
     pytest.importorskip("granular_crack_geometry")
     scene = gc.Scene(width=12, height=10, alpha=0.9, beta=0.3, loading="uniform-additive", max_avalanches=30)
-    with pytest.warns(BackendFallbackWarning):
-        got = run_with_checkpoints(scene, tmp_path / "c.ckpt", every_avalanches=7)
-    with pytest.warns(BackendFallbackWarning):
-        want = gc.simulate(scene)
-    assert got.backend == want.backend == "reference"
+    got = run_with_checkpoints(scene, tmp_path / "c.ckpt", every_avalanches=7, strict=True)
+    want = gc.simulate(scene, backend="reference")
+    assert got.backend == "numba" and want.backend == "reference"
     assert_same_run(got, want)
 
 

@@ -46,6 +46,8 @@ from granular_crack._kernels.full import (
 
 # Kernel return codes: 0..3 index trace.STOP_REASONS.
 NEED_VARIATES = -1  # refill the variate buffer (state_i[I_NEED] of them) and call again
+NEED_LOAD = -4  # a plain-Python loading protocol's turn: set state_f[0], state_i[I_TRIGGER], the changes
+NEED_CRACK = -5  # a plain-Python crack() on candidates[:state_i[I_M]] (marked cracked); then the changes
 CHECK_STRESS = -2  # debug check: stress of grain state_i[I_BAD] differs (state_f[1] kept, [2] fresh)
 CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (state_f[1], [2])
 
@@ -67,12 +69,19 @@ CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (sta
     I_RESCANNED,
     I_SCANNED,
     I_LAST_FULL,
-) = range(16)
-N_STATE_I = 16
+    I_CH_STRESS,
+    I_CH_CRACKED,
+    I_BAND,
+    I_LO,
+    I_HI,
+) = range(21)
+N_STATE_I = 21
 # Float state: scale, then the two values a failed check reports.
 N_STATE_F = 3
 # Phases: between avalanches; candidates of the next sweep collected, not yet cracked.
 PH_LOAD, PH_APPLY = 0, 1
+# Waiting for a plain-Python load() or crack(): the kernel resumes in these phases.
+PH_PY_LOAD, PH_PY_CRACK = 2, 3
 # full.open_avalanche, close_avalanche and stop_code read this layout through full's names.
 assert (I_T, I_PHASE, I_TRIGGER, I_CRACKED, I_SIZE, I_SWEEPS, PH_LOAD) == (
     full.I_T, full.I_PHASE, full.I_TRIGGER, full.I_CRACKED, full.I_SIZE, full.I_SWEEPS, full.PH_LOAD,
@@ -629,6 +638,7 @@ def run(
     candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
     width, q, row_lo, row_n, tmp, inv, one, renorm_below, renorm_by, stress_bits, peek, peek_bits,
     band, reach, in_share, edge_pos, schedule, key, pending, flag,
+    py_load, py_crack, edge_parent, ch_cols, ch_edges, ch_grains, ch_cracked,
 ):  # fmt: skip
     """Run avalanches (extremal loading, threshold crack rule) until a stop, a refill or a failed check.
 
@@ -664,6 +674,17 @@ def run(
     ``schedule`` and ``key`` are the update order, as in :func:`full.run`;
     ``pending`` and ``flag`` (``(N,)`` each, empty for ``PARALLEL``) keep the
     grains at threshold that a sweep of one grain leaves (:func:`keep_pending`).
+
+    Plain-Python components (``py_load``, ``py_crack``): before each loading
+    step the kernel returns ``NEED_LOAD``, and after marking a sweep's
+    candidates cracked ``NEED_CRACK``; the caller runs the component and
+    calls again with the entries it wrote: columns of ``f`` (``ch_cols``),
+    edges of ``share`` (``ch_edges``, ``edge_parent[e]`` the edge's parent),
+    grains of ``thresholds`` and ``cracked`` (``ch_grains``, ``ch_cracked``),
+    and ``state_i[I_CH_STRESS]``, ``state_i[I_CH_CRACKED]`` for writes to
+    the stress or cracked flags (see :func:`apply_changes`). ``state_i[I_BAND]``
+    set: the square rows have met a split that is not ``(q, 1 - q)`` and run
+    as band rows from then on (``in_share`` is then kept too).
     """
     n = stress.shape[0]
     keep_map = crack_time.shape[0] > 0
@@ -683,6 +704,9 @@ def run(
             )  # fmt: skip
             state_i[I_RESCANNED] += state_i[I_NSTALE]
             state_i[I_NSTALE] = 0
+            if py_load:
+                state_i[I_PHASE] = PH_PY_LOAD
+                return NEED_LOAD
             peak = 0.0
             sb = -1
             for s in range(n_sup):
@@ -713,27 +737,140 @@ def run(
                     break
             t = open_avalanche(t, scale, trigger, f, state_i, state_f, out_force, out_trigger)
             # First sweep: every intact grain at threshold, found through the blocks.
-            m = 0
             bound = peak * limit_factor * (1.0 - MARGIN)
             if force_step > 0.0:  # the piston overshoots: grains below peak reach threshold too
                 bound = limit_factor / scale * (1.0 - MARGIN)
             if peak < TINY:
                 bound = 0.0
-            for s in range(n_sup):
-                if smax[s] < bound:
-                    continue
-                for b in range(s << SUPER_SHIFT, min((s + 1) << SUPER_SHIFT, bmax.shape[0])):
-                    if bmax[b] < bound:
-                        continue
-                    state_i[I_SCANNED] += 1
-                    for g in range(b << BLOCK_SHIFT, min((b + 1) << BLOCK_SHIFT, n)):
-                        if not cracked[g] and (
-                            scale * stress[g] >= thresholds[g] * limit_factor or g == trigger
-                        ):
-                            candidates[m] = g
-                            m += 1
+            state_i[I_M] = first_sweep(bound, scale, trigger, limit_factor, stress, thresholds, cracked,
+                                       smax, bmax, candidates, state_i)  # fmt: skip
+            state_i[I_PHASE] = PH_APPLY
+        elif state_i[I_PHASE] == PH_PY_LOAD:
+            # Back from a plain-Python load(): bring the field up to what it changed.
+            scale = state_f[0]
+            t = state_i[I_T]
+            trigger = state_i[I_TRIGGER]
+            apply_changes(
+                ch_cols, ch_edges, ch_grains, ch_cracked, width, q, in_share, edge_pos, edge_parent,
+                child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty, seg_lo, seg_hi, bounds,
+                row_lo, row_n, bstale, stale, state_i,
+            )  # fmt: skip
+            band_now = band or state_i[I_BAND] != 0
+            if state_i[I_CH_STRESS]:
+                # The protocol wrote the field itself: the field is a function of f and the
+                # shares, so it is recomputed whole (as the reference backend does after load()).
+                clear_marks(width, row_n, dirty, seg_lo, seg_hi, bounds)
+                full_update(
+                    parent_ptr,
+                    parent_idx,
+                    parent_edge,
+                    column,
+                    f,
+                    share,
+                    stress,
+                    thresholds,
+                    cracked,
+                    bmax,
+                    smax,
+                    bstale,
+                    inv,
+                    scale,
+                    limit_factor,
+                    candidates,
+                    state_i,
+                )
+            else:
+                _update(width, band_now, f, q, stress, thresholds, cracked, scale, limit_factor, row_lo,
+                        row_n, bounds, bstale, stale, state_i, candidates, tmp, one, reach, child_ptr,
+                        child_idx, parent_ptr, parent_idx, column, in_share, dirty, seg_lo, seg_hi,
+                        lim_u)  # fmt: skip
+            refresh_blocks(
+                stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv,
+                stress_bits, peek, peek_bits,
+            )  # fmt: skip
+            state_i[I_NSTALE] = 0
+            if state_i[I_CH_CRACKED]:
+                state_i[I_CRACKED] = count_cracked(cracked)
+                state_i[I_CH_CRACKED] = 0
+            if trigger < 0:
+                state_i[I_PHASE] = PH_LOAD
+                return 3
+            t = open_avalanche(t, scale, trigger, f, state_i, state_f, out_force, out_trigger)
+            bound = limit_factor / scale * (1.0 - MARGIN)
+            m = first_sweep(bound, scale, trigger, limit_factor, stress, thresholds, cracked, smax, bmax,
+                            candidates, state_i)  # fmt: skip
+            # The trigger cracks whatever its stress (the protocol names it), as in the reference backend.
+            at = np.searchsorted(candidates[:m], trigger)
+            if not (at < m and candidates[at] == trigger):
+                candidates[m] = trigger
+                m += 1
+                candidates[:m].sort()
             state_i[I_M] = m
             state_i[I_PHASE] = PH_APPLY
+        elif state_i[I_PHASE] == PH_PY_CRACK:
+            # Back from a plain-Python crack(): count the sweep, update what it changed.
+            scale = state_f[0]
+            m = state_i[I_M]
+            lo = state_i[I_LO]
+            hi = state_i[I_HI]
+            state_i[I_CRACKED] += hi - lo
+            state_i[I_SIZE] += hi - lo
+            state_i[I_SWEEPS] += 1
+            state_i[I_ALL_SWEEPS] += 1
+            n_pend = m - (hi - lo)  # left at threshold by a one-grain sweep (schedules)
+            if n_pend:
+                pending[:lo] = candidates[:lo]
+                pending[lo:n_pend] = candidates[hi:m]
+            apply_changes(
+                ch_cols, ch_edges, ch_grains, ch_cracked, width, q, in_share, edge_pos, edge_parent,
+                child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty, seg_lo, seg_hi, bounds,
+                row_lo, row_n, bstale, stale, state_i,
+            )  # fmt: skip
+            if state_i[I_CH_CRACKED]:
+                state_i[I_CRACKED] = count_cracked(cracked)
+                state_i[I_CH_CRACKED] = 0
+            band_now = band or state_i[I_BAND] != 0
+            m = _update(width, band_now, f, q, stress, thresholds, cracked, scale, limit_factor, row_lo,
+                        row_n, bounds, bstale, stale, state_i, candidates, tmp, one, reach, child_ptr,
+                        child_idx, parent_ptr, parent_idx, column, in_share, dirty, seg_lo, seg_hi,
+                        lim_u)  # fmt: skip
+            if state_i[I_CH_STRESS]:
+                # The field was written by a component: recompute it whole, search every grain.
+                m = full_update(
+                    parent_ptr,
+                    parent_idx,
+                    parent_edge,
+                    column,
+                    f,
+                    share,
+                    stress,
+                    thresholds,
+                    cracked,
+                    bmax,
+                    smax,
+                    bstale,
+                    inv,
+                    scale,
+                    limit_factor,
+                    candidates,
+                    state_i,
+                )
+            else:
+                m = add_threshold_candidates(m, ch_grains, scale, limit_factor, stress, thresholds, cracked,
+                                             candidates)  # fmt: skip
+                if n_pend:
+                    m = keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale,
+                                     limit_factor)  # fmt: skip
+            state_i[I_M] = m
+            state_i[I_PHASE] = PH_APPLY
+            if check_every > 0 and state_i[I_ALL_SWEEPS] % check_every == 0:
+                code = check_field(
+                    parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
+                    bmax, bstale, scratch, state_i, state_f, inv,
+                )  # fmt: skip
+                if code != 0:
+                    return code
+            continue
 
         scale = state_f[0]
         t = state_i[I_T]
@@ -761,6 +898,23 @@ def run(
         if schedule != PARALLEL and m > 1:
             lo = pick(candidates, m, schedule, stress, thresholds, key, state_i[I_CRACKED])
             hi = lo + 1
+        if py_crack:
+            n_stale = state_i[I_NSTALE]
+            for c in range(lo, hi):
+                g = candidates[c]
+                cracked[g] = True
+                if keep_map:
+                    crack_time[g] = t
+                blk = g >> BLOCK_SHIFT
+                if not bstale[blk]:
+                    bstale[blk] = 1
+                    stale[n_stale] = blk
+                    n_stale += 1
+            state_i[I_NSTALE] = n_stale
+            state_i[I_LO] = lo
+            state_i[I_HI] = hi
+            state_i[I_PHASE] = PH_PY_CRACK
+            return NEED_CRACK
         need = 0
         for c in range(lo, hi):
             g = candidates[c]
@@ -795,11 +949,11 @@ def run(
             for j in range(parent_ptr[g], parent_ptr[g + 1]):
                 p = parent_idx[j]
                 pos = reroute(p, parent_edge[j], g, child_ptr, child_idx, share, cracked, variates, pos)
-                if width > 0 and not band:
+                if q.shape[0] > 0:
                     q[p] = share[child_ptr[p]]
                 for e in range(child_ptr[p], child_ptr[p + 1]):
                     c = child_idx[e]
-                    if width == 0 or band:
+                    if in_share.shape[0] > 0:
                         in_share[edge_pos[e]] = share[e]
                     if width > 0:
                         mark_row(c, width, row_lo, row_n, bounds)
@@ -819,7 +973,8 @@ def run(
             m = recompute_rows(
                 width, f, q, stress, thresholds, cracked,
                 scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
-                lim_u, drop, one, band, reach, parent_ptr, parent_idx, column, in_share,
+                lim_u, drop, one, band or state_i[I_BAND] != 0, reach, parent_ptr, parent_idx, column,
+                in_share,
             )  # fmt: skip
         else:
             m = recompute(
@@ -838,3 +993,202 @@ def run(
             )  # fmt: skip
             if code != 0:
                 return code
+
+
+@njit(cache=True, nogil=True)
+def first_sweep(
+    bound, scale, trigger, limit_factor, stress, thresholds, cracked, smax, bmax, candidates, state_i
+):
+    """The first sweep's candidates: every intact grain at threshold (and the trigger), from the blocks.
+
+    Only blocks whose max ratio reaches ``bound`` are searched; return how many were found.
+    """
+    n = stress.shape[0]
+    m = 0
+    for s in range(smax.shape[0]):
+        if smax[s] < bound:
+            continue
+        for b in range(s << SUPER_SHIFT, min((s + 1) << SUPER_SHIFT, bmax.shape[0])):
+            if bmax[b] < bound:
+                continue
+            state_i[I_SCANNED] += 1
+            for g in range(b << BLOCK_SHIFT, min((b + 1) << BLOCK_SHIFT, n)):
+                if not cracked[g] and (scale * stress[g] >= thresholds[g] * limit_factor or g == trigger):
+                    candidates[m] = g
+                    m += 1
+    return m
+
+
+@njit(cache=True, nogil=True)
+def count_cracked(cracked):
+    total = 0
+    for g in range(cracked.shape[0]):
+        total += cracked[g]
+    return total
+
+
+@njit(cache=True, nogil=True)
+def _stale(g, bstale, stale, state_i):
+    blk = g >> BLOCK_SHIFT
+    if not bstale[blk]:
+        bstale[blk] = 1
+        stale[state_i[I_NSTALE]] = blk
+        state_i[I_NSTALE] += 1
+
+
+@njit(cache=True, nogil=True)
+def apply_changes(
+    ch_cols, ch_edges, ch_grains, ch_cracked, width, q, in_share, edge_pos, edge_parent,
+    child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty, seg_lo, seg_hi, bounds,
+    row_lo, row_n, bstale, stale, state_i,
+):  # fmt: skip
+    """Mark what a plain-Python component wrote for the next update.
+
+    A written column of ``f`` dirties its top grains; a written edge ``e``
+    its child (and refreshes the kernels' copies ``q``, ``in_share`` of the
+    share); a written threshold or cracked flag makes the grain's block
+    stale. On square rows a two-child split that is not ``(q, 1 - q)`` bit
+    for bit sets ``state_i[I_BAND]``: the rows run as band rows from then on.
+    """
+    for i in range(ch_cols.shape[0]):
+        k = ch_cols[i]
+        for j in range(top_ptr[k], top_ptr[k + 1]):
+            if width > 0:
+                mark_row(top_idx[j], width, row_lo, row_n, bounds)
+            else:
+                _mark(top_idx[j], dirty, seg_lo, seg_hi, bounds)
+    for i in range(ch_edges.shape[0]):
+        e = ch_edges[i]
+        p = edge_parent[e]
+        a = child_ptr[p]
+        if q.shape[0] > 0:
+            q[p] = share[a]
+            if child_ptr[p + 1] - a != 2 or share[a + 1] != one - share[a]:
+                state_i[I_BAND] = 1
+        if in_share.shape[0] > 0:
+            in_share[edge_pos[e]] = share[e]
+        c = child_idx[e]
+        if width > 0:
+            mark_row(c, width, row_lo, row_n, bounds)
+        else:
+            _mark(c, dirty, seg_lo, seg_hi, bounds)
+    for i in range(ch_grains.shape[0]):
+        _stale(ch_grains[i], bstale, stale, state_i)
+    for i in range(ch_cracked.shape[0]):
+        _stale(ch_cracked[i], bstale, stale, state_i)
+
+
+@njit(cache=True, nogil=True)
+def _update(width, band, f, q, stress, thresholds, cracked, scale, limit_factor, row_lo, row_n, bounds,
+            bstale, stale, state_i, candidates, tmp, one, reach, child_ptr, child_idx, parent_ptr, parent_idx,
+            column, in_share, dirty, seg_lo, seg_hi, lim_u):  # fmt: skip
+    """Recompute the marked grains (exact: no drop); return the number of candidates found."""
+    if width > 0:
+        return recompute_rows(
+            width, f, q, stress, thresholds, cracked,
+            scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
+            lim_u, 0.0, one, band, reach, parent_ptr, parent_idx, column, in_share,
+        )  # fmt: skip
+    return recompute(
+        child_ptr, child_idx, parent_ptr, parent_idx, column,
+        f, in_share, stress, thresholds, cracked,
+        scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates, 0.0,
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def clear_marks(width, row_n, dirty, seg_lo, seg_hi, bounds):
+    """Drop the pending marks without recomputing (a component wrote the field itself)."""
+    if width > 0:
+        for i in range(row_n.shape[0]):
+            row_n[i] = 0
+    else:
+        for g in range(dirty.shape[0]):
+            dirty[g] = 0
+        for s in range(seg_lo.shape[0]):
+            seg_lo[s] = NO_GRAIN
+            seg_hi[s] = -1
+    bounds[0] = NO_GRAIN
+    bounds[1] = -1
+
+
+@njit(cache=True, nogil=True)
+def full_update(parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked, bmax,
+                smax, bstale, inv, scale, limit_factor, candidates, state_i):  # fmt: skip
+    """Recompute the whole field and max structure; return the candidates (intact grains at threshold)."""
+    propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)
+    build_blocks(stress, thresholds, cracked, bmax, smax, bstale, inv)
+    state_i[I_NSTALE] = 0
+    state_i[I_CH_STRESS] = 0
+    m = 0
+    for g in range(stress.shape[0]):
+        if not cracked[g] and scale * stress[g] >= thresholds[g] * limit_factor:
+            candidates[m] = g
+            m += 1
+    return m
+
+
+@njit(cache=True, nogil=True)
+def add_threshold_candidates(m, ch_grains, scale, limit_factor, stress, thresholds, cracked, candidates):
+    """Add to the sorted ``candidates[:m]`` the grains of ``ch_grains`` (thresholds written) now at
+    threshold; return the new count, sorted, without duplicates."""
+    if ch_grains.shape[0] == 0:
+        return m
+    m0 = m
+    for i in range(ch_grains.shape[0]):
+        g = ch_grains[i]
+        if not cracked[g] and scale * stress[g] >= thresholds[g] * limit_factor:
+            at = np.searchsorted(candidates[:m0], g)
+            if at < m0 and candidates[at] == g:
+                continue
+            candidates[m] = g
+            m += 1
+    if m > m0:
+        candidates[:m].sort()
+        k = 1
+        for i in range(1, m):
+            if candidates[i] != candidates[k - 1]:
+                candidates[k] = candidates[i]
+                k += 1
+        m = k
+    return m
+
+
+@njit(cache=True, nogil=True)
+def threshold_crack_need(grains, parent_ptr, parent_idx, child_ptr):
+    """``(variates, links)``: the most variates :func:`threshold_crack` can take for ``grains`` (every
+    parent redrawn), and the number of (grain, parent) links; their sum bounds the edges it writes."""
+    need = 0
+    links = 0
+    for c in range(grains.shape[0]):
+        g = grains[c]
+        for j in range(parent_ptr[g], parent_ptr[g + 1]):
+            p = parent_idx[j]
+            need += child_ptr[p + 1] - child_ptr[p] - 1
+            links += 1
+    return need, links
+
+
+@njit(cache=True, nogil=True)
+def threshold_crack(grains, alpha, child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column, f,
+                    share, cracked, variates, pos, cols, edges):  # fmt: skip
+    """The paper's crack consequences for ``grains``: ``f -> alpha f``, reroute.
+
+    The compiled twin of ``engine.state.crack_threshold`` (the same order of
+    operations and of variates as the kernels' own sweep). Writes the columns
+    of ``f`` it changed into ``cols`` (one per grain) and the edges of
+    ``share`` into ``edges``; returns ``(new pos, number of edges)``.
+    """
+    n_edges = 0
+    for c in range(grains.shape[0]):
+        g = grains[c]
+        k = column[g]
+        f[k] *= alpha
+        cols[c] = k
+        for j in range(parent_ptr[g], parent_ptr[g + 1]):
+            p = parent_idx[j]
+            pos = reroute(p, parent_edge[j], g, child_ptr, child_idx, share, cracked, variates, pos)
+            for e in range(child_ptr[p], child_ptr[p + 1]):
+                edges[n_edges] = e
+                n_edges += 1
+    return pos, n_edges

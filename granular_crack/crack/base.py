@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,14 +19,21 @@ if TYPE_CHECKING:
 class CrackRule(Configurable, ABC):
     """Base class of crack rules.
 
-    Override :meth:`thresholds`, :meth:`at_threshold` and :meth:`crack`. These
-    are the plain-Python path used by the ``reference`` backend; a rule that
-    also fits the compiled threshold kernel says so by returning its
-    parameters from :meth:`kernel_parameters`. The smallest useful change is
-    often a subclass of :class:`~granular_crack.crack.ThresholdCrackRule`
-    overriding only :meth:`thresholds` (per-grain thresholds): it keeps the
-    compiled path. A rule without one runs on the reference backend (the
-    default engine falls back to it with a warning).
+    Override :meth:`thresholds`, :meth:`at_threshold` and :meth:`crack`, in
+    plain Python. The compiled engine keeps the stress field and calls
+    :meth:`crack` once per sweep, on the grains that cracked in it; what
+    ``crack`` writes into the state (``f``, shares, thresholds) is noted and
+    updated incrementally.
+
+    A rule declares, as class attributes, what the compiled engine runs for
+    it without calling Python: ``compiled_at_threshold = True`` says that
+    :meth:`at_threshold` is the paper's test ``scale * stress >= thresholds *
+    (1 - self.tie_tol)`` on intact grains (the engine needs it: a rule with
+    another test runs on the reference backend); ``compiled_crack = True``
+    says that :meth:`crack` is the paper's ``f -> self.alpha f`` and load
+    rerouting. A class that defines its own ``at_threshold`` or ``crack``
+    without declaring the flag next to it has the flag False (set when the
+    class is made, by :meth:`__init_subclass__`): its Python method runs.
 
     A scene builds the rule as ``cls(**scene.crack_params)`` plus the scene
     fields named in ``scene_parameters``.
@@ -56,6 +63,26 @@ class CrackRule(Configurable, ABC):
     def crack(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> None:
         """Apply the consequences of cracking ``grains`` (ascending, already marked cracked)."""
 
+    #: ``at_threshold`` is the compiled threshold test with ``self.tie_tol``, and ``select``
+    #: the update order ``self.schedule`` (parallel if the rule has none) the kernels pick by.
+    compiled_at_threshold: ClassVar[bool] = False
+    #: ``crack`` is the compiled ``f -> self.alpha f`` and reroute.
+    compiled_crack: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        # A class that writes its own method without declaring it compiled runs that method
+        # (select, the update order, belongs to the threshold test: the kernels pick with it).
+        for method, flag in (
+            ("at_threshold", "compiled_at_threshold"),
+            ("select", "compiled_at_threshold"),
+            ("crack", "compiled_crack"),
+        ):
+            if method in vars(cls) and flag not in vars(cls):
+                setattr(cls, flag, False)
+
     def kernel_parameters(self) -> tuple[float, float] | None:
-        """``(alpha, tie_tol)`` if the compiled threshold kernel implements this rule, else None."""
-        return None
+        """``(alpha, tie_tol)`` if the compiled kernel runs this whole rule (both flags), else None."""
+        if not (self.compiled_at_threshold and self.compiled_crack):
+            return None
+        return (float(getattr(self, "alpha")), float(getattr(self, "tie_tol")))  # noqa: B009

@@ -83,28 +83,15 @@ class ThresholdCrackRule(CrackRule):
         return grains[j : j + 1]
 
     def crack(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> None:
-        g_ = state.graph
-        for g in grains.tolist():
-            state.f[g_.column[g]] *= self.alpha
-            for j in range(g_.parent_ptr[g], g_.parent_ptr[g + 1]):
-                reroute(state, int(g_.parent_idx[j]), int(g_.parent_edge[j]), g, stream)
+        # The state applies it: plain Python on the reference backend (the oracle,
+        # engine.state.crack_threshold), compiled inside the compiled engine, where a
+        # subclass's crack() calling super().crack() gets it at compiled speed.
+        state.crack_threshold(grains, self.alpha, stream)
 
-    def kernel_parameters(self) -> tuple[float, float] | None:
-        """``(alpha, tie_tol)`` for the compiled kernel, which implements this very rule.
-
-        None for a subclass that overrides :meth:`at_threshold`,
-        :meth:`select` or :meth:`crack`: the kernel would not run the override, so such a rule
-        runs on the reference backend (a subclass that only changes
-        :meth:`thresholds` keeps the compiled path).
-        """
-        cls = type(self)
-        if (
-            cls.at_threshold is not ThresholdCrackRule.at_threshold
-            or cls.select is not ThresholdCrackRule.select
-            or cls.crack is not ThresholdCrackRule.crack
-        ):
-            return None
-        return (float(self.alpha), float(self.tie_tol))
+    # The compiled engine runs both methods itself (a subclass that defines its own
+    # at_threshold or crack gets False for that one, see CrackRule.__init_subclass__).
+    compiled_at_threshold = True
+    compiled_crack = True
 
 
 def choice_key(rng: np.random.Generator) -> int:

@@ -22,14 +22,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
 from granular_crack import columns
 from granular_crack._version import __version__
-from granular_crack.components import Components, build
-from granular_crack.engine.trace import Limits, Trace
+from granular_crack.engine.driver import Run, not_chunkable
 from granular_crack.registry import Registry
-from granular_crack.result import Result, Snapshots
+from granular_crack.result import Result
 from granular_crack.scene import Scene
 
 FORMAT = "granular-crack-checkpoint"
@@ -37,104 +35,20 @@ FORMAT_VERSION = 1
 _STATE = ("f", "share", "thresholds", "cracked", "crack_time")
 
 
-def not_chunkable(scene: Scene) -> str:
-    """Why a run of ``scene`` in chunks would differ from one in a single call, or ``""``.
-
-    Every kernel call starts from an exactly recomputed field and an extremal
-    loading step, which an approximate (``tolerance``) or force-stepped run
-    never does mid-run.
-    """
-    for name, value in (("tolerance", scene.tolerance), ("force_step", scene.force_step)):
-        if value > 0:
-            return f"{name}={value!r} (it must be 0)"
-    return ""
-
-
 class CheckpointError(ValueError):
     """A checkpoint that cannot be resumed: names the file and why."""
 
 
-class Checkpointed:
-    """A run of ``scene`` that advances in chunks of avalanches and can be saved between them.
+class Checkpointed(Run):
+    """A :class:`~granular_crack.engine.driver.Run` that can be saved between chunks and restored.
 
     Args:
         scene: what to run.
         backend: overrides ``scene.backend``; chosen as :func:`simulate` does
             (a component without a compiled path falls back to ``"reference"``).
         registry: where component names are looked up (default: the process-wide one).
+        strict: make such a fallback an error.
     """
-
-    def __init__(self, scene: Scene, backend: str | None = None, *, registry: Registry | None = None) -> None:
-        from granular_crack.engine import choose_backend, initial_state
-
-        self.scene = scene
-        self.components: Components = build(scene, registry)
-        self.backend, self._run, self._options = choose_backend(scene, self.components, backend)
-        self.state, self.stream = initial_state(scene, self.components)
-        self.limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
-        self.trace = Trace.empty(self.limits.capacity(self.state.graph.n_grains))
-        self.t = 0
-        self.stop_reason = ""
-        self.elapsed = 0.0
-        self.snapshots: list[tuple[int, NDArray[np.float64]]] = []
-
-    @property
-    def done(self) -> bool:
-        """True once the run's stop rule has fired."""
-        return bool(self.stop_reason)
-
-    def advance_to_snapshot(self, avalanches: int) -> None:
-        """:meth:`advance` by at most ``avalanches``, stopping at the scene's next snapshot.
-
-        A snapshot is taken after every ``scene.snapshot_every`` avalanches and
-        after the last one, as :func:`~granular_crack.simulate` takes them,
-        however the run is cut into chunks (and saved and resumed between them).
-        """
-        every = self.scene.snapshot_every
-        if every is not None:
-            avalanches = min(avalanches, every - self.t % every)
-        self.advance(avalanches)
-        due = every is not None and self.t > 0 and (self.t % every == 0 or self.done)
-        if due and not (self.snapshots and self.snapshots[-1][0] == self.t):
-            self.snapshot()
-
-    def snapshot(self) -> None:
-        """Keep the true stress field now (after avalanche ``t``) for ``Result.snapshots``."""
-        mean_f = float(self.state.f.mean())
-        # The true scale after the last avalanche, robust to a renormalised f.
-        scale = float(self.trace.force_after[self.t - 1]) / mean_f if self.t and mean_f > 0 else 0.0
-        stress = scale * self.state.stress.astype(np.float64)
-        self.snapshots.append((self.t, stress.reshape(self.state.graph.shape)))
-
-    def advance(self, avalanches: int) -> None:
-        """Run at most ``avalanches`` more avalanches (or to the stop rule)."""
-        start = time.perf_counter()
-        until = self.t + avalanches
-        if self.scene.max_avalanches is not None:
-            until = min(until, self.scene.max_avalanches)
-        chunk = Limits(until, self.scene.max_cracked_fraction)
-        out = self._run(
-            self.state, self.stream, self.components.crack, self.components.loading, chunk,
-            start=self.t, trace=self.trace, **self._options,
-        )  # fmt: skip
-        self.t = out.force.shape[0]
-        reached_chunk_end = out.stop_reason == "max_avalanches" and (
-            self.scene.max_avalanches is None or self.t < self.scene.max_avalanches
-        )
-        self.stop_reason = "" if reached_chunk_end else out.stop_reason
-        self.elapsed += time.perf_counter() - start
-
-    def result(self) -> Result:
-        """The finished run as a :class:`~granular_crack.result.Result`."""
-        trace = self.trace.finish(self.t, self.stop_reason)
-        crack_time = self.state.crack_map()
-        snapshots = None
-        if self.snapshots:
-            snapshots = Snapshots(
-                avalanche=np.array([t for t, _ in self.snapshots], dtype=np.int64),
-                stress=np.stack([w for _, w in self.snapshots]),
-            )
-        return Result.from_trace(self.scene, self.backend, trace, crack_time, self.elapsed, snapshots)
 
     # --- saving and restoring ---------------------------------------------------
 
@@ -156,6 +70,8 @@ class Checkpointed:
             h5.attrs["stop_reason"] = self.stop_reason
             h5.attrs["elapsed"] = self.elapsed
             h5.attrs["rng_state"] = json.dumps(self.stream.rng.bit_generator.state)
+            h5.attrs["uniform_rng_state"] = json.dumps(self.stream.uniform_rng.bit_generator.state)
+            h5.attrs["scale"] = float(self.state.scale)
             for name in _STATE:
                 h5.create_dataset(f"state/{name}", data=getattr(self.state, name))
             h5.create_dataset("state/variates", data=self.stream.buffer[self.stream.pos :])
@@ -167,14 +83,22 @@ class Checkpointed:
         return path
 
     @classmethod
-    def restore(cls, path: str | Path, scene: Scene, backend: str | None = None) -> Checkpointed:
+    def restore(
+        cls,
+        path: str | Path,
+        scene: Scene,
+        backend: str | None = None,
+        *,
+        registry: Registry | None = None,
+        strict: bool = False,
+    ) -> Checkpointed:
         """Resume ``scene`` from the checkpoint at ``path``; it must be a checkpoint of that scene."""
         import h5py
 
         from granular_crack.scenefile import scene_to_toml
 
         path = Path(path)
-        run = cls(scene, backend)
+        run = cls(scene, backend, registry=registry, strict=strict)
         try:
             h5 = h5py.File(path, "r")
         except OSError as exc:
@@ -206,6 +130,10 @@ class Checkpointed:
                     getattr(run.trace, name)[:t] = h5[f"trace/{name}"][()]
                 variates = np.asarray(h5["state/variates"][()], dtype=np.float64)
                 rng_state = json.loads(h5.attrs["rng_state"])
+                # Older checkpoints have neither: their runs drew no uniforms, and only a
+                # plain-Python loading protocol reads the scale before setting it.
+                uniform_state = json.loads(h5.attrs.get("uniform_rng_state", "null"))
+                scale = float(h5.attrs.get("scale", 1.0))
                 stop_reason = str(h5.attrs["stop_reason"])
                 elapsed = float(h5.attrs["elapsed"])
                 if "snapshots" in h5:
@@ -218,6 +146,9 @@ class Checkpointed:
         run.stop_reason = stop_reason
         run.elapsed = elapsed
         run.stream.rng.bit_generator.state = rng_state
+        if uniform_state is not None:
+            run.stream.uniform_rng.bit_generator.state = uniform_state
+        run.state.scale = scale
         run.stream.buffer = variates
         run.stream.pos = 0
         return run
@@ -232,6 +163,8 @@ def run_with_checkpoints(
     backend: str | None = None,
     chunk: int = 100,
     on_chunk: Callable[[Checkpointed], None] | None = None,
+    registry: Registry | None = None,
+    strict: bool = False,
 ) -> Result:
     """Run ``scene`` to its stop rule, saving ``checkpoint`` as it goes; resume if it exists.
 
@@ -253,7 +186,10 @@ def run_with_checkpoints(
     if why:
         raise CheckpointError(f"{why}: checkpoints resume bit for bit only for exact runs")
     path = Path(checkpoint)
-    run = Checkpointed.restore(path, scene, backend) if path.exists() else Checkpointed(scene, backend)
+    if path.exists():
+        run = Checkpointed.restore(path, scene, backend, registry=registry, strict=strict)
+    else:
+        run = Checkpointed(scene, backend, registry=registry, strict=strict)
     step = every_avalanches if every_avalanches is not None else chunk
     last_save_t, last_save_clock = run.t, time.monotonic()
     while not run.done:

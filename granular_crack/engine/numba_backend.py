@@ -9,12 +9,14 @@ benchmarks and as a second oracle).
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from numpy.typing import NDArray
 
 from granular_crack._kernels import full, incremental
 from granular_crack.crack.base import CrackRule
-from granular_crack.engine.state import PileState
+from granular_crack.engine.state import PileState, Recorded, RecordedState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import STOP_REASONS, Limits, Trace
 from granular_crack.lattice.base import LatticeGraph
@@ -28,12 +30,26 @@ UPDATES = ("auto", "square", "band", "graph")
 
 
 def supports(crack: CrackRule, loading: LoadingProtocol) -> str:
-    """Why the compiled kernels cannot run these components, or ``""`` if they can."""
-    if crack.kernel_parameters() is None:
-        return f"crack rule {crack.name!r} has no compiled path (kernel_parameters() is None)"
-    if not loading.compiled:
-        return f"loading protocol {loading.name!r} has no compiled path"
+    """Why the compiled engine cannot run these components, or ``""`` if it can.
+
+    It runs any crack rule whose ``at_threshold`` is the compiled threshold
+    test (``compiled_at_threshold``) and any loading protocol: a plain-Python
+    ``crack()`` or ``load()`` is called at its events.
+    """
+    if not crack.compiled_at_threshold:
+        return (
+            f"crack rule {crack.name!r} has its own at_threshold() in Python (compiled_at_threshold is False)"
+        )
     return ""
+
+
+def update_mode(crack: CrackRule, loading: LoadingProtocol) -> str:
+    """How the compiled engine runs these components: ``"compiled"`` or ``"python-events"``.
+
+    ``"python-events"``: a plain-Python ``crack()`` or ``load()`` runs at its
+    events, the field is kept and updated in the kernel.
+    """
+    return "compiled" if crack.compiled_crack and loading.compiled_load else "python-events"
 
 
 def initial_field(graph: LatticeGraph, f: NDArray[np.float64], share: NDArray[np.float64],
@@ -151,6 +167,8 @@ def run(
     kernel: str = "incremental",
     counters: dict[str, int] | None = None,
     update: str = "auto",
+    info: dict[str, str] | None = None,
+    python: tuple[str, ...] = (),
 ) -> Trace:
     """Run avalanches in the compiled kernel until a stop rule fires.
 
@@ -187,6 +205,12 @@ def run(
             on any DAG; ``"auto"`` (default) the first of these that applies.
         counters: if given, receives ``recomputed`` (grains recomputed,
             initial field excluded) and ``sweeps``.
+        python: run these components' Python methods at their events even
+            where they declare a compiled path: ``"crack"``, ``"load"`` (the
+            conformance check uses it to find which declaration is wrong).
+        info: if given, receives ``update``: the update mode that ran
+            (``"square"``, ``"band"``, ``"graph"``, ``"full"``), with
+            ``", python crack()"``, ``", python load()"`` for plain-Python events.
     """
     why = supports(crack, loading)
     if why:
@@ -219,7 +243,26 @@ def run(
             "recomputation, so it needs tolerance=0"
         )
     if kernel == "full":
+        if not (crack.compiled_crack and loading.compiled_load) or python:
+            raise ValueError("kernel='full' runs compiled components only: use kernel='incremental'")
+        if info is not None:
+            info["update"] = "full"
         return _run_full(state, stream, crack, limits, counters, start, trace)
+    py_crack = not crack.compiled_crack or "crack" in python
+    py_load = not loading.compiled_load or "load" in python
+    if py_crack or py_load:
+        what = f"crack rule {crack.name!r}" if py_crack else f"loading protocol {loading.name!r}"
+        for name, value, exact in (
+            ("precision", precision, "float64"),
+            ("tolerance", tolerance, 0.0),
+            ("force_step", force_step, 0.0),
+            ("recompute_every", recompute_every, None),
+        ):
+            if value != exact:
+                raise ValueError(
+                    f"{name}={value!r} needs compiled components, and {what} is plain Python; "
+                    f"use {name}={exact!r}"
+                )
     alpha, tie_tol, trace, max_av, max_frac = _kernel_inputs(state, crack, limits, trace)
     g = state.graph
     n = g.n_grains
@@ -246,7 +289,8 @@ def run(
     bmax = np.zeros(nb, dtype=np.float64)
     smax = np.zeros(ns, dtype=np.float64)
     bstale = np.zeros(nb, dtype=np.uint8)
-    inv = incremental.uniform_inverse(state.thresholds)
+    # A plain-Python component may write thresholds: no shortcut for uniform ones then.
+    inv = 0.0 if py_crack or py_load else incremental.uniform_inverse(state.thresholds)
     incremental.build_blocks(stress, state.thresholds, state.cracked, bmax, smax, bstale, inv)
     stale = np.empty(nb, dtype=np.int64)
     sstale = np.zeros(ns, dtype=np.uint8)
@@ -264,9 +308,11 @@ def run(
     if width and not band:
         q[has] = share[left_edge]
     # Band and graph kernels: each parent's share in parent-list order (one indirection less).
-    graph_kernels = not width or band
+    # Square rows with a plain-Python component keep the band rows' shares too, for a switch to
+    # band rows should it write a split that is not (q, 1 - q) (see incremental.apply_changes).
+    graph_kernels = not width or band or py_crack or py_load
     # The band rows keep them by parent slot (band_shares), the graph kernel in parent-list order.
-    if band:
+    if width and graph_kernels:
         in_share, edge_pos = band_shares(g, share)
     else:
         in_share = share[g.parent_edge] if graph_kernels else np.zeros(0, dtype=dtype)
@@ -288,6 +334,13 @@ def run(
     one_by_one = n if schedule != full.PARALLEL else 0
     pending = np.empty(one_by_one, dtype=np.int64)
     flag = np.zeros(one_by_one, dtype=np.uint8)
+    events = py_crack or py_load
+    edge_parent = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.child_ptr)) if events else _NONE
+    changes = _Changes()
+    view = RecordedState(state, stream) if events else None
+    # A plain-Python load() sees the scale the last avalanche left (the state's, on a resumed run).
+    last_scale = float(state.scale)
+    thr_ref = float(state.thresholds.max()) if n else 1.0
     stream.ensure(1)
     while True:
         state_i[incremental.I_POS] = stream.pos
@@ -296,7 +349,7 @@ def run(
             top_ptr, top_idx,
             state.f, share, stress, state.thresholds, state.cracked, state.crack_time,
             alpha, tie_tol, max_av, max_frac, int(check_every or 0),
-            float(tolerance), int(recompute_every or 0), float(state.thresholds.max()) if n else 1.0,
+            float(tolerance), int(recompute_every or 0), thr_ref,
             float(force_step),
             stream.buffer, state_i, state_f,
             trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
@@ -304,15 +357,48 @@ def run(
             candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
             width, q, row_lo, row_n, tmp, inv, one, *renormalise, stress.view(bits), peek, peek.view(bits),
             band, reach, in_share, edge_pos, schedule, key, pending, flag,
+            py_load, py_crack, edge_parent, *changes.arrays,
         )  # fmt: skip
         stream.pos = int(state_i[incremental.I_POS])
+        changes.clear()
         if code == incremental.NEED_VARIATES:
             stream.ensure(int(state_i[incremental.I_NEED]))
+            continue
+        if code == incremental.NEED_LOAD:
+            assert view is not None
+            view.scale = last_scale
+            trigger = loading.load(view)
+            if not isinstance(trigger, int | np.integer) or not -1 <= int(trigger) < n:
+                raise ValueError(
+                    f"loading protocol {loading.name!r}: load() returned {trigger!r}; it must return a "
+                    f"grain number in 0 .. {n - 1}, or -1"
+                )
+            if trigger >= 0 and state.cracked[int(trigger)]:
+                raise ValueError(
+                    f"loading protocol {loading.name!r}: load() returned grain {int(trigger)}, which is "
+                    "cracked; the trigger must be an intact grain"
+                )
+            last_scale = float(view.scale)
+            state_f[0] = last_scale
+            state_i[incremental.I_TRIGGER] = int(trigger)
+            changes.collect(view, state_i)
+            continue
+        if code == incremental.NEED_CRACK:
+            assert view is not None
+            lo, hi = int(state_i[incremental.I_LO]), int(state_i[incremental.I_HI])
+            view.scale = float(state_f[0])
+            crack.crack(view, candidates[lo:hi].copy(), stream)
+            changes.collect(view, state_i)
             continue
         if code in (incremental.CHECK_STRESS, incremental.CHECK_BLOCK):
             _check_failed(code, state_i, state_f)
         break
-    state.scale = float(state_f[0])
+    state.scale = float(state_f[0]) if state_f[0] > 0.0 else state.scale
+    if info is not None:
+        mode = "graph" if not width else "band" if band or state_i[incremental.I_BAND] else "square"
+        info["update"] = (
+            mode + (", python crack()" if py_crack else "") + (", python load()" if py_load else "")
+        )
     if dtype is np.float32:  # the state keeps float64 copies (exact widening)
         state.share[:] = share
         state.stress[:] = stress
@@ -322,6 +408,37 @@ def run(
         counters["blocks_rescanned"] = int(state_i[incremental.I_RESCANNED])
         counters["blocks_searched"] = int(state_i[incremental.I_SCANNED])
     return trace.finish(int(state_i[incremental.I_T]), STOP_REASONS[code])
+
+
+_NONE = np.zeros(0, dtype=np.int64)
+
+
+class _Changes:
+    """The entries a plain-Python component wrote, as the kernel's change arrays."""
+
+    def __init__(self) -> None:
+        self.arrays: tuple[NDArray[np.int64], ...] = (_NONE,) * 4
+
+    def clear(self) -> None:
+        self.arrays = (_NONE,) * 4
+
+    def collect(self, view: RecordedState, state_i: NDArray[np.int64]) -> None:
+        out = []
+        for name in ("f", "share", "thresholds", "cracked"):
+            array: Recorded = getattr(view, name)
+            idx, whole = array.take_log()
+            if whole:
+                idx = np.arange(array.shape[0], dtype=np.int64)
+            elif idx is None:
+                idx = _NONE
+            # Duplicates are harmless: the kernel's marks are idempotent.
+            out.append(idx)
+        self.arrays = tuple(out)
+        if out[3].size:
+            state_i[incremental.I_CH_CRACKED] = 1
+        written, whole = cast(Recorded, view.stress).take_log()
+        if whole or written is not None:
+            state_i[incremental.I_CH_STRESS] = 1
 
 
 def _check_failed(code: int, state_i: NDArray[np.int64], state_f: NDArray[np.float64]) -> None:
@@ -354,9 +471,9 @@ def _kernel_inputs(
     state: PileState, crack: CrackRule, limits: Limits, trace: Trace | None
 ) -> tuple[float, float, Trace, int, float]:
     """What both kernels take besides the pile: ``(alpha, tie_tol, trace, max_avalanches, max_fraction)``."""
-    params = crack.kernel_parameters()
-    assert params is not None
-    alpha, tie_tol = params
+    # The kernels read the rule's tie_tol (compiled_at_threshold) and alpha (compiled_crack).
+    tie_tol = float(getattr(crack, "tie_tol", 0.0))
+    alpha = float(getattr(crack, "alpha", 1.0)) if crack.compiled_crack else 1.0
     n = state.graph.n_grains
     trace = Trace.empty(limits.capacity(n)) if trace is None else trace
     max_av, max_frac = limits.kernel_args(n)

@@ -72,12 +72,15 @@ def run(
     *,
     start: int = 0,
     trace: Trace | None = None,
+    info: dict[str, str] | None = None,
 ) -> Trace:
     """Run avalanches until a stop rule fires; return the per-avalanche trace.
 
     ``start`` avalanches are already done (their rows in ``trace``, which a
     resumed run passes in); numbering goes on from ``start + 1``.
     """
+    if info is not None:
+        info["update"] = "full"
     plan = LevelPlan(state.graph)
     n = state.graph.n_grains
     trace = Trace.empty(limits.capacity(n)) if trace is None else trace
@@ -88,6 +91,9 @@ def run(
         if reason:
             break
         trigger = loading.load(state)
+        # The field is a function of f and the shares: a protocol that changed f (or wrote the
+        # field itself) gets it recomputed, so every sweep reads the field of the state it left.
+        state.stress = plan.propagate(state.f, state.share)
         if trigger < 0:
             reason = "no_load"
             break

@@ -8,11 +8,16 @@ and every backend computes the same reduced field bit for bit.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import attrs
 import numpy as np
 from numpy.typing import NDArray
 
 from granular_crack.lattice.base import LatticeGraph
+
+if TYPE_CHECKING:
+    from granular_crack.engine.stream import VariateStream
 
 #: ``f`` is multiplied by this exact power of two when its largest entry falls
 #: below :data:`RENORMALISE_BELOW`, so that repeated ``f -> alpha f`` cannot
@@ -34,6 +39,8 @@ class PileState:
         crack_time: ``ndarray(int64, (N,))`` avalanche that cracked the grain, 0 if intact.
         stress: ``ndarray(float64, (N,))`` reduced stress ``w / scale``.
         scale: factor from reduced to true units, set by the loading protocol.
+        stream: the run's :class:`~granular_crack.engine.stream.VariateStream`;
+            a loading protocol draws its random numbers from ``stream.uniform(n)``.
     """
 
     graph: LatticeGraph
@@ -44,7 +51,216 @@ class PileState:
     crack_time: NDArray[np.int64]
     stress: NDArray[np.float64]
     scale: float = 1.0
+    stream: VariateStream | None = None
 
     def crack_map(self) -> NDArray[np.int64]:
         """``crack_time`` in the lattice's shape, or empty where the scene keeps no crack map."""
         return self.crack_time.reshape(self.graph.shape) if self.crack_time.size else self.crack_time
+
+    def crack_threshold(self, grains: NDArray[np.int64], alpha: float, stream: VariateStream) -> None:
+        """Apply the paper's crack consequences to ``grains`` (see :func:`crack_threshold`).
+
+        A method, so that the compiled engine's state (:class:`RecordedState`)
+        runs it compiled while this one, the reference backend's, stays plain Python.
+        """
+        crack_threshold(self, grains, alpha, stream)
+
+
+def crack_threshold(state: PileState, grains: NDArray[np.int64], alpha: float, stream: VariateStream) -> None:
+    """The paper's crack consequences, in plain Python: ``f -> alpha f`` and load rerouting.
+
+    The oracle of the compiled twin that a :class:`RecordedState` runs
+    (``_kernels.incremental.threshold_crack``); both consume the stream alike.
+    """
+    from granular_crack.crack.threshold import reroute
+
+    g_ = state.graph
+    for g in grains.tolist():
+        state.f[g_.column[g]] *= alpha
+        for j in range(g_.parent_ptr[g], g_.parent_ptr[g + 1]):
+            reroute(state, int(g_.parent_idx[j]), int(g_.parent_edge[j]), g, stream)
+
+
+class Recorded(np.ndarray):  # type: ignore[type-arg]
+    """One of the engine's arrays, handed to a plain-Python rule, that notes which entries it writes.
+
+    Writes through indexing (``a[i] = v``, ``a[idx] *= w``), in-place
+    operators and ufuncs with ``out=`` (``a += v``, ``np.multiply(a, 2,
+    out=a)``, ``np.add.at(a, idx, v)``), ``fill``/``put``/``sort`` and the
+    NumPy functions that write into an argument (``np.copyto``, ``np.put``,
+    ``np.place``, ``np.putmask``) are noted: by index where they name
+    entries, as "every entry" otherwise. A write into an array derived from
+    it (a slice ``v = a[2:5]; v[0] = 1``) counts as "every entry". Not seen:
+    writes through ``np.asarray(a)`` or ``a.view(np.ndarray)``, which drop
+    the recording; don't write through those.
+    """
+
+    _log: list[NDArray[np.int64]] | None
+    _whole: list[bool] | None
+    _root: NDArray[np.generic] | None
+
+    def __array_finalize__(self, obj: object) -> None:
+        self._log = getattr(obj, "_log", None)
+        self._whole = getattr(obj, "_whole", None)
+        # A derived array (view or copy) keeps its root, to find out whether it shares memory with it.
+        self._root = None
+        if isinstance(obj, Recorded) and obj._log is not None:
+            self._root = obj._root if obj._root is not None else obj.view(np.ndarray)
+
+    @classmethod
+    def wrap(cls, array: NDArray[np.generic]) -> Recorded:
+        out = array.view(cls)
+        out._log, out._whole, out._root = [], [False], None
+        return out
+
+    def plain(self) -> NDArray[np.generic]:
+        return self.view(np.ndarray)
+
+    def take_log(self) -> tuple[NDArray[np.int64] | None, bool]:
+        """``(indices written since the last call, or None; whether every entry may have been)``."""
+        assert self._log is not None and self._whole is not None
+        whole = self._whole[0]
+        idx = None
+        if self._log and not whole:
+            idx = self._log[0] if len(self._log) == 1 else np.concatenate(self._log)
+        self._log.clear()
+        self._whole[0] = False
+        return idx, whole
+
+    def noted(self, idx: NDArray[np.int64]) -> None:
+        """Note writes to the entries ``idx`` (made by compiled code, which the array cannot see)."""
+        if self._log is not None:
+            self._log.append(idx)
+
+    def note(self, key: object = None) -> None:
+        """Note a write to the entries ``key`` selects (None: every entry)."""
+        if self._log is None or self._whole is None:
+            return
+        if self._root is not None:  # a derived array: every entry of the root, if it shares memory
+            if np.may_share_memory(self.view(np.ndarray), self._root):
+                self._whole[0] = True
+            return
+        if self._whole[0]:
+            return
+        n = self.shape[0]
+        if isinstance(key, int | np.integer):
+            self._log.append(np.array([int(key) % n if n else 0], dtype=np.int64))
+        elif isinstance(key, slice):
+            self._log.append(np.arange(*key.indices(n), dtype=np.int64))
+        elif isinstance(key, np.ndarray | list) and not isinstance(key, Recorded):
+            k = np.asarray(key)
+            if k.dtype == np.bool_ and k.shape == (n,):
+                self._log.append(np.flatnonzero(k))
+            elif k.dtype.kind in "iu":
+                self._log.append((k.reshape(-1).astype(np.int64)) % max(n, 1))
+            else:
+                self._whole[0] = True
+        elif isinstance(key, Recorded):
+            self.note(key.view(np.ndarray))
+        else:
+            self._whole[0] = True
+
+    def __setitem__(self, key: Any, value: Any) -> None:
+        np.ndarray.__setitem__(self.view(np.ndarray), _plain(key), _plain(value))
+        self.note(key)
+
+    def __array_ufunc__(self, ufunc: Any, method: str, *inputs: Any, **kwargs: Any) -> Any:
+        args = [_plain(x) for x in inputs]
+        out = kwargs.get("out")
+        if out is not None:
+            kwargs["out"] = tuple(_plain(o) for o in out)
+        result = getattr(ufunc, method)(*args, **kwargs)
+        if method == "at" and isinstance(inputs[0], Recorded):
+            inputs[0].note(_plain(inputs[1]) if len(inputs) > 1 else None)
+        if out is not None:
+            for o in out:
+                if isinstance(o, Recorded):
+                    o.note(None)
+            return out[0] if len(out) == 1 else out
+        return result
+
+    def __array_function__(self, func: Any, types: Any, args: Any, kwargs: Any) -> Any:
+        result = func(*[_plain(a) for a in args], **{k: _plain(v) for k, v in kwargs.items()})
+        if func in _WRITERS and args and isinstance(args[0], Recorded):
+            args[0].note(_plain(args[1]) if func is np.put and len(args) > 1 else None)
+        target = kwargs.get("out")
+        if isinstance(target, Recorded):
+            target.note(None)
+        return result
+
+    def fill(self, value: Any) -> None:
+        self.view(np.ndarray).fill(value)
+        self.note(None)
+
+    def put(self, indices: Any, values: Any, mode: Any = "raise") -> None:
+        self.view(np.ndarray).put(_plain(indices), _plain(values), mode)
+        self.note(_plain(indices))
+
+    def sort(self, *args: Any, **kwargs: Any) -> None:
+        self.view(np.ndarray).sort(*args, **kwargs)
+        self.note(None)
+
+
+_WRITERS = {np.copyto, np.put, np.place, np.putmask}
+
+
+def _plain(x: Any) -> Any:
+    return x.view(np.ndarray) if isinstance(x, Recorded) else x
+
+
+#: The arrays of a :class:`RecordedState` whose writes the engine follows.
+RECORDED = ("f", "share", "thresholds", "cracked", "stress")
+
+
+class RecordedState(PileState):
+    """The pile as a plain-Python rule or protocol sees it inside the compiled engine.
+
+    Its arrays are the engine's own (no copy), as :class:`Recorded` arrays
+    that note the entries written, so that the engine updates only what a
+    rule changed. Assigning a whole array (``state.f = g``) copies into the
+    engine's array.
+    """
+
+    def __init__(self, state: PileState, stream: VariateStream) -> None:
+        super().__init__(
+            graph=state.graph,
+            f=Recorded.wrap(state.f),
+            share=Recorded.wrap(state.share),
+            thresholds=Recorded.wrap(state.thresholds),
+            cracked=Recorded.wrap(state.cracked),
+            crack_time=state.crack_time,
+            stress=Recorded.wrap(state.stress),
+            scale=state.scale,
+            stream=stream,
+        )
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in RECORDED and hasattr(self, name):
+            mine = getattr(self, name)
+            if value is not mine:
+                mine[...] = value
+            return
+        super().__setattr__(name, value)
+
+    def crack_threshold(self, grains: NDArray[np.int64], alpha: float, stream: VariateStream) -> None:
+        """:func:`crack_threshold` in the compiled kernel, the writes noted."""
+        from granular_crack._kernels.incremental import threshold_crack, threshold_crack_need
+
+        g = self.graph
+        grains = np.ascontiguousarray(grains, dtype=np.int64)
+        need, links = threshold_crack_need(grains, g.parent_ptr, g.parent_idx, g.child_ptr)
+        stream.ensure(need)
+        cols = np.empty(grains.shape[0], dtype=np.int64)
+        edges = np.empty(need + links, dtype=np.int64)
+        stream.pos, n_edges = threshold_crack(
+            grains, float(alpha), g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge,
+            g.column, _rec(self.f).plain(), _rec(self.share).plain(), _rec(self.cracked).plain(),
+            stream.buffer, stream.pos, cols, edges,
+        )  # fmt: skip
+        _rec(self.f).noted(cols)
+        _rec(self.share).noted(edges[:n_edges])
+
+
+def _rec(array: NDArray[Any]) -> Recorded:
+    assert isinstance(array, Recorded)
+    return array

@@ -5,9 +5,19 @@ sequence a run consumes does not depend on when a backend asks for more:
 the reference backend takes them one redraw at a time, the compiled one
 hands the kernel a buffer and refills it between kernel calls, and both see
 the same numbers in the same order.
+
+Rules and protocols that need random numbers of their own take uniform
+variates on [0, 1) from :meth:`VariateStream.uniform` (``crack()`` gets the
+stream as its argument, ``load()`` reads it as ``state.stream``). They come
+from a second generator, the run's generator jumped ahead (PCG64's
+``jumped()``, made when the stream is), so that they are part of the run's
+one random stream, do not shift the transfer variates, and are the same on
+every backend and after a resumed checkpoint.
 """
 
 from __future__ import annotations
+
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +41,17 @@ class VariateStream:
         self.block = block
         self.buffer: NDArray[np.float64] = np.empty(0, dtype=np.float64)
         self.pos = 0
+        #: The generator of :meth:`uniform`: the run's one jumped ahead, so its numbers never meet.
+        self.uniform_rng = np.random.Generator(cast(Any, rng.bit_generator).jumped())
+
+    def uniform(self, n: int | None = None) -> NDArray[np.float64] | float:
+        """Uniform variates on [0, 1) for a rule or protocol: ``ndarray(float64, (n,))``, or one float.
+
+        The sequence depends only on how many were taken before, not on how
+        they were asked for (``uniform(3)`` then ``uniform(2)`` gives
+        ``uniform(5)``), so every backend and a resumed run see the same numbers.
+        """
+        return self.uniform_rng.random(n)
 
     def ensure(self, n: int) -> None:
         """Make at least ``n`` unconsumed variates available from ``pos``."""

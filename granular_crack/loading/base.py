@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from granular_crack.parameters import Configurable
 
@@ -14,10 +14,13 @@ if TYPE_CHECKING:
 class LoadingProtocol(Configurable, ABC):
     """Base class of loading protocols. Override :meth:`load`.
 
-    A protocol written in Python runs on the reference backend (the default
-    engine falls back to it with a warning); only protocols the compiled
-    kernels implement report ``compiled = True``. A scene builds the
-    protocol as ``cls(**scene.loading_params)``.
+    The compiled engine keeps the stress field and calls :meth:`load` once
+    before every avalanche; what it writes into the state (``scale``,
+    ``f``, ...) is noted and updated incrementally. A protocol the kernels
+    run themselves declares ``compiled_load = True`` (the extremal loading);
+    a class that defines its own ``load`` without declaring it next to it
+    has ``compiled_load`` False (:meth:`__init_subclass__`). A scene builds
+    the protocol as ``cls(**scene.loading_params)``.
     """
 
     name: ClassVar[str]
@@ -33,7 +36,15 @@ class LoadingProtocol(Configurable, ABC):
         finite force can crack another grain (the run then stops, ``no_load``).
         """
 
+    #: The kernels run :meth:`load` themselves (the extremal loading).
+    compiled_load: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "load" in vars(cls) and "compiled_load" not in vars(cls):
+            cls.compiled_load = False
+
     @property
     def compiled(self) -> bool:
-        """True if the compiled kernels implement this protocol."""
-        return False
+        """True if the compiled kernels run this protocol themselves (``compiled_load``)."""
+        return self.compiled_load

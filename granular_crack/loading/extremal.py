@@ -36,7 +36,5 @@ class ExtremalLoading(LoadingProtocol):
         state.scale = float(scale)
         return trigger
 
-    @property
-    def compiled(self) -> bool:
-        """True: the kernels implement this protocol; False for a subclass overriding :meth:`load`."""
-        return type(self).load is ExtremalLoading.load
+    # The kernels run this protocol themselves (a subclass with its own load() gets False).
+    compiled_load = True

@@ -76,10 +76,12 @@ class QModel(TransferRule):
                 f"transfer_params={dict(scene.transfer_params)!r} is not allowed: the q-model's "
                 "distribution is chosen by the scene field q_distribution (parameters in q_params)"
             )
-        law = registry.get("q_distribution", scene.q_distribution)
-        return construct(
-            cls, scene, {**scene.transfer_params, "distribution": law.from_scene(scene, registry)}
-        )
+        value: object = scene.q_distribution
+        if isinstance(value, QDistribution):  # a q law object given in Python
+            law_object = value
+        else:
+            law_object = registry.get("q_distribution", scene.q_distribution).from_scene(scene, registry)
+        return construct(cls, scene, {**scene.transfer_params, "distribution": law_object})
 
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
         return self.distribution.sample(rng, n)

@@ -130,11 +130,8 @@ def test_random_thresholds_lie_in_their_range_and_keep_the_compiled_path() -> No
 def test_uniform_additive_loading_brings_exactly_one_grain_to_threshold() -> None:
     scene = gc.Scene(width=8, height=8, alpha=0.9, beta=0.5, seed=5, max_avalanches=1,
                      loading="uniform-additive")  # fmt: skip
-    with pytest.warns(
-        BackendFallbackWarning, match="loading protocol 'uniform-additive' has no compiled path"
-    ):
-        result = gc.simulate(scene)
-    assert result.backend == "reference"
+    result = gc.simulate(scene, strict=True)  # load() runs in Python, on the compiled engine
+    assert result.backend == "numba" and result.update == "square, python load()"
     # From zero force, the first avalanche starts when f reaches 1 / max(unit stress).
     unit = gc.stress_field(scene)
     assert result.force[0] == pytest.approx(1.0 / unit.max(), rel=1e-12)

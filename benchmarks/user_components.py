@@ -1,0 +1,162 @@
+"""Speed of crack rules and loading protocols written by users, against the built-in scene.
+
+Issue 11's table, in one run of this script, in one process: each scene
+(300 x 300 / 3000 avalanches and paper-500: 500 x 500 / 5000 avalanches,
+alpha = 0.9, beta = 0.25, seed 1) runs with
+
+- ``builtin``: the paper's threshold rule and extremal loading;
+- ``weakening``: a ``ThresholdCrackRule`` subclass whose plain-Python
+  ``crack()`` calls ``super().crack()`` and then weakens the thresholds of
+  the cracked grains' intact neighbours (parents and children) by a factor;
+- ``weakening-hooks``: the same rule written with compiled hooks (if this
+  version of granular-crack has them);
+- ``numpy-loading``: the extremal loading written again in plain NumPy, a
+  ``LoadingProtocol`` subclass.
+
+Each variant runs once to warm up (numba compiles on first use), then
+``--repeat`` times; the table gives the best and median wall time (``Result.elapsed``
+is not used: the time is measured around ``simulate``), the backend that ran and
+the ratio of the best time to the built-in's best on the same scene.
+``numpy-loading`` must give the built-in's run, and ``weakening-hooks``
+the ``weakening`` run (checked and printed).
+
+    .venv/bin/python benchmarks/user_components.py [--repeat 3] [--only builtin] [--scenes 300]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import time
+import warnings
+from typing import Any
+
+import attrs
+import numpy as np
+
+import granular_crack as gc
+from granular_crack.crack import ThresholdCrackRule
+from granular_crack.loading import LoadingProtocol
+from granular_crack.registry import Registry
+
+
+@attrs.frozen
+class WeakeningRule(ThresholdCrackRule):
+    """The paper's rule, and every crack weakens its intact neighbours' thresholds by ``factor``."""
+
+    name = "weakening"
+    factor: float = 0.98
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        g = state.graph
+        for grain in grains.tolist():
+            parents = g.parent_idx[g.parent_ptr[grain] : g.parent_ptr[grain + 1]]
+            children = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
+            near = np.concatenate([parents, children])
+            near = near[~state.cracked[near]]
+            state.thresholds[near] *= self.factor
+
+
+@attrs.frozen
+class NumpyExtremalLoading(LoadingProtocol):
+    """The paper's extremal loading, written again in plain NumPy."""
+
+    name = "numpy-extremal"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
+        trigger = int(np.argmax(ratio))
+        peak = ratio[trigger]
+        if not peak > 0.0 or not np.isfinite(1.0 / peak):
+            return -1
+        state.scale = float(1.0 / peak)
+        return trigger
+
+
+def hooked_rule() -> type | None:
+    """The weakening rule with compiled hooks, where this version has them."""
+    try:
+        from benchmarks_hooks import WeakeningHooksRule  # type: ignore[import-not-found]
+    except ImportError:
+        try:
+            from granular_crack.crack.examples import WeakeningHooksRule  # type: ignore[import-not-found,attr-defined,unused-ignore]
+        except ImportError:
+            return None
+    return WeakeningHooksRule  # type: ignore[no-any-return]
+
+
+class Plugin:
+    @gc.hookimpl
+    def register_crack_rules(self) -> list:
+        rules: list[type] = [WeakeningRule]
+        hooked = hooked_rule()
+        if hooked is not None:
+            rules.append(hooked)
+        return rules
+
+    @gc.hookimpl
+    def register_loading_protocols(self) -> list:
+        return [NumpyExtremalLoading]
+
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "builtin": {},
+    "weakening": {"crack": "weakening"},
+    "weakening-hooks": {"crack": "weakening-hooks"},
+    "numpy-loading": {"loading": "numpy-extremal"},
+}
+
+
+def scene_of(size: str) -> gc.Scene:
+    if size == "300":
+        return gc.Scene(width=300, height=300, alpha=0.9, beta=0.25, seed=1, max_avalanches=3000)
+    return gc.Scene(width=500, height=500, alpha=0.9, beta=0.25, seed=1, max_avalanches=5000)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--only", nargs="*", default=list(VARIANTS))
+    parser.add_argument("--scenes", nargs="*", default=["300", "paper-500"])
+    args = parser.parse_args()
+    registry = Registry(load_entry_points=False)
+    registry.register(Plugin(), name="user-components")
+    print(f"python {platform.python_version()}, numpy {np.__version__}, granular-crack {gc.__version__}")
+    for size in args.scenes:
+        base = scene_of(size)
+        print(f"\nscene {size}: {base.width} x {base.height}, alpha={base.alpha}, beta={base.beta}, "
+              f"seed={base.seed}, {base.max_avalanches} avalanches")  # fmt: skip
+        print(f"{'variant':16} {'backend':10} {'best s':>8} {'median s':>9} {'best/builtin':>13}")
+        best_builtin = None
+        results: dict[str, gc.Result] = {}
+        for variant in args.only:
+            if variant == "weakening-hooks" and hooked_rule() is None:
+                print(f"{variant:16} (no compiled hooks in this version)")
+                continue
+            scene = attrs.evolve(base, **VARIANTS[variant])
+            times = []
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                gc.simulate(attrs.evolve(scene, max_avalanches=20), registry=registry)  # warm-up
+                for _ in range(args.repeat):
+                    start = time.perf_counter()
+                    result = gc.simulate(scene, registry=registry)
+                    times.append(time.perf_counter() - start)
+            results[variant] = result
+            best = min(times)
+            if variant == "builtin":
+                best_builtin = best
+            ratio = f"{best / best_builtin:12.2f}x" if best_builtin else " " * 13
+            print(f"{variant:16} {result.backend:10} {best:8.3f} {statistics.median(times):9.3f} {ratio}")
+        for a, b in (("builtin", "numpy-loading"), ("weakening", "weakening-hooks")):
+            if a in results and b in results:
+                same = np.array_equal(results[a].crack_time, results[b].crack_time) and np.array_equal(
+                    results[a].sizes, results[b].sizes
+                )
+                print(f"{b} gives the {a} run: {same}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,353 @@
+"""Plain-Python crack rules and loading protocols on the compiled engine (issue 11).
+
+The compiled engine keeps the field for every component and calls a plain
+``crack()`` or ``load()`` at its events; the reference backend (docs/model.md,
+the oracle) runs the same components through their Python methods after
+recomputing the whole field every sweep. Both must give the same run, bit for
+bit in crack times, sizes and sweeps, for rules that draw random numbers and
+write any of the state's arrays, and a checkpointed run must resume exactly.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import attrs
+import numpy as np
+import pytest
+
+import granular_crack as gc
+from granular_crack.crack import ThresholdCrackRule
+from granular_crack.engine import BackendFallbackError, BackendFallbackWarning
+from granular_crack.engine.checkpoint import Checkpointed
+from granular_crack.engine.state import Recorded
+from granular_crack.loading import ExtremalLoading, LoadingProtocol
+from granular_crack.registry import Registry
+
+
+@attrs.frozen
+class RandomWeakening(ThresholdCrackRule):
+    """super().crack(), then the intact children's thresholds drop by a random factor."""
+
+    name = "random-weakening"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        g = state.graph
+        for grain in grains.tolist():
+            kids = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
+            kids = kids[~state.cracked[kids]]
+            state.thresholds[kids] *= 1.0 - 0.2 * stream.uniform(len(kids))
+
+
+@attrs.frozen
+class NoReroute(ThresholdCrackRule):
+    """Only ``f -> alpha f``, written out in Python (no reroute)."""
+
+    name = "no-reroute"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        for g in grains.tolist():
+            state.f[state.graph.column[g]] *= self.alpha
+
+
+@attrs.frozen
+class Contagious(ThresholdCrackRule):
+    """A crack also breaks each intact child with probability 0.3 (writes ``cracked``)."""
+
+    name = "contagious"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        g = state.graph
+        for grain in grains.tolist():
+            kids = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
+            for c, u in zip(kids.tolist(), stream.uniform(len(kids)).tolist(), strict=True):
+                if u < 0.3:
+                    state.cracked[c] = True
+
+
+@attrs.frozen
+class LopsidedSplits(ThresholdCrackRule):
+    """After the paper's rule, a cracked grain's intact parents keep only half their left share.
+
+    The splits are then no longer ``(q, 1 - q)``, which the square rows rely on.
+    """
+
+    name = "lopsided"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        g = state.graph
+        for grain in grains.tolist():
+            for p in g.parent_idx[g.parent_ptr[grain] : g.parent_ptr[grain + 1]].tolist():
+                if not state.cracked[p] and g.child_ptr[p + 1] > g.child_ptr[p]:
+                    state.share[g.child_ptr[p]] *= 0.5
+
+
+@attrs.frozen
+class NumpyExtremal(LoadingProtocol):
+    """The extremal loading again, in NumPy."""
+
+    name = "numpy-extremal"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
+        trigger = int(np.argmax(ratio))
+        if not ratio[trigger] > 0.0:
+            return -1
+        state.scale = float(1.0 / ratio[trigger])
+        return trigger
+
+
+@attrs.frozen
+class Overshoot(LoadingProtocol):
+    """Extremal, then a random overshoot of up to 5 %, and a random column's force doubled first."""
+
+    name = "overshoot"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        k = int(state.stream.uniform() * state.f.shape[0])
+        state.f[k] *= 2.0
+        ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
+        trigger = int(np.argmax(ratio))
+        if not ratio[trigger] > 0.0:
+            return -1
+        # The field is stale here (f changed): the protocol sees what the reference backend shows it.
+        state.scale = float(1.0 / ratio[trigger]) * (1.0 + 0.05 * float(state.stream.uniform()))
+        return trigger
+
+
+class Plugin:
+    @gc.hookimpl
+    def register_crack_rules(self) -> list:
+        return [RandomWeakening, NoReroute, Contagious, LopsidedSplits]
+
+    @gc.hookimpl
+    def register_loading_protocols(self) -> list:
+        return [NumpyExtremal, Overshoot]
+
+
+@pytest.fixture(scope="module")
+def registry() -> Registry:
+    reg = Registry()
+    reg.register(Plugin(), name="python-events")
+    return reg
+
+
+def _runs(scene: gc.Scene, registry: Registry) -> tuple[gc.Result, gc.Result]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BackendFallbackWarning)
+        compiled = gc.simulate(scene, registry=registry)
+    reference = gc.simulate(scene, backend="reference", registry=registry)
+    return reference, compiled
+
+
+def _same(a: gc.Result, b: gc.Result) -> None:
+    assert a.stop_reason == b.stop_reason
+    for name in ("crack_time", "sizes", "sweeps", "trigger"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    np.testing.assert_allclose(a.force, b.force, rtol=1e-12)
+
+
+LATTICES = [
+    {},
+    {"lattice": "hard-walls"},
+    {"lattice": "three-children"},
+]
+COMPONENTS = [
+    {"crack": "random-weakening"},
+    {"crack": "no-reroute"},
+    {"crack": "contagious"},
+    {"crack": "lopsided"},
+    {"loading": "numpy-extremal"},
+    {"loading": "overshoot"},
+    {"loading": "uniform-additive"},
+    {"crack": "random-weakening", "loading": "overshoot"},
+]
+
+
+@pytest.mark.parametrize("lattice", LATTICES, ids=lambda d: d.get("lattice", "rotated-square"))
+@pytest.mark.parametrize("parts", COMPONENTS, ids=lambda d: "+".join(d.values()))
+@pytest.mark.parametrize("seed", [1, 7])
+def test_python_components_give_the_reference_run(
+    registry: Registry, lattice: dict, parts: dict, seed: int
+) -> None:
+    scene = gc.Scene(
+        width=12, height=10, alpha=0.7, beta=0.5, seed=seed, max_avalanches=60, **lattice, **parts
+    )
+    reference, compiled = _runs(scene, registry)
+    assert compiled.backend == "numba" and reference.backend == "reference"
+    assert compiled.n_avalanches > 5
+    _same(reference, compiled)
+
+
+def test_the_python_rules_are_not_the_papers(registry: Registry) -> None:
+    """The equality above could not hold by accident: each rule changes the run."""
+    scene = gc.Scene(width=12, height=10, alpha=0.7, beta=0.5, seed=1, max_avalanches=60)
+    paper = gc.simulate(scene, registry=registry)
+    for parts in COMPONENTS:
+        if parts == {"loading": "numpy-extremal"}:
+            continue
+        other = gc.simulate(attrs.evolve(scene, **parts), registry=registry)
+        assert not np.array_equal(other.crack_time, paper.crack_time), parts
+    same = gc.simulate(attrs.evolve(scene, loading="numpy-extremal"), registry=registry)
+    _same(paper, same)
+
+
+@pytest.mark.parametrize(
+    "parts", [{"crack": "random-weakening", "loading": "overshoot"}, {"crack": "contagious"}]
+)
+def test_a_checkpointed_python_run_resumes_bit_for_bit(registry: Registry, tmp_path, parts: dict) -> None:  # type: ignore[no-untyped-def]
+    scene = gc.Scene(width=14, height=12, alpha=0.8, beta=0.4, seed=5, max_avalanches=80, **parts)
+    whole = gc.simulate(scene, registry=registry)
+    run = Checkpointed(scene, registry=registry)
+    run.advance(23)
+    path = run.save(tmp_path / "c.h5")
+    back = Checkpointed.restore(path, scene, registry=registry)
+    while not back.done:
+        back.advance(17)
+    resumed = back.result()
+    for name in ("crack_time", "sizes", "sweeps", "trigger", "force", "force_after"):
+        np.testing.assert_array_equal(getattr(resumed, name), getattr(whole, name), err_msg=name)
+
+
+def test_components_declare_what_the_kernels_run() -> None:
+    class OwnCrack(ThresholdCrackRule):
+        def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+            super().crack(state, grains, stream)
+
+    class OwnTest(ThresholdCrackRule):
+        def at_threshold(self, state):  # type: ignore[no-untyped-def]
+            return super().at_threshold(state)
+
+    class Declared(ThresholdCrackRule):
+        compiled_crack = True
+
+        def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+            super().crack(state, grains, stream)
+
+    class OwnLoad(ExtremalLoading):
+        def load(self, state) -> int:  # type: ignore[no-untyped-def]
+            return super().load(state)
+
+    assert ThresholdCrackRule.compiled_crack and ThresholdCrackRule.compiled_at_threshold
+    assert not OwnCrack.compiled_crack and OwnCrack.compiled_at_threshold
+    assert OwnTest.compiled_crack and not OwnTest.compiled_at_threshold
+    assert Declared.compiled_crack
+    assert ExtremalLoading.compiled_load and not OwnLoad.compiled_load
+    assert not OwnLoad().compiled
+
+
+def test_strict_makes_a_fallback_an_error(registry: Registry) -> None:
+    from granular_crack.testing import scenes  # noqa: F401  (the toy rule below needs no registry)
+
+    @attrs.frozen
+    class OwnTest(ThresholdCrackRule):
+        name = "own-test"
+
+        def at_threshold(self, state):  # type: ignore[no-untyped-def]
+            return super().at_threshold(state)
+
+    class P:
+        @gc.hookimpl
+        def register_crack_rules(self) -> list:
+            return [OwnTest]
+
+    reg = Registry(load_entry_points=False)
+    reg.register(P(), name="p")
+    scene = gc.Scene(width=8, height=8, alpha=0.9, beta=0.3, max_avalanches=5, crack="own-test")
+    with pytest.raises(BackendFallbackError, match="strict=True: backend='numba' cannot run this scene"):
+        gc.simulate(scene, registry=reg, strict=True)
+    with pytest.warns(BackendFallbackWarning, match="at_threshold"):
+        assert gc.simulate(scene, registry=reg).backend == "reference"
+    assert gc.simulate(scene, registry=reg, backend="reference", strict=True).backend == "reference"
+
+
+def _recorded(n: int = 6) -> Recorded:
+    return Recorded.wrap(np.zeros(n))
+
+
+@pytest.mark.parametrize(
+    ("write", "expected"),
+    [
+        (lambda a: a.__setitem__(2, 1.0), [2]),
+        (lambda a: a.__setitem__(-1, 1.0), [5]),
+        (lambda a: a.__setitem__(slice(1, 3), 1.0), [1, 2]),
+        (lambda a: a.__setitem__(np.array([4, 0]), 1.0), [0, 4]),
+        (lambda a: a.__setitem__(np.arange(6) > 3, 1.0), [4, 5]),
+        (lambda a: np.multiply.at(a, np.array([3]), 2.0), [3]),
+        (lambda a: a.put([1], [2.0]), [1]),
+    ],
+)
+def test_recorded_arrays_note_the_entries_written(write, expected) -> None:  # type: ignore[no-untyped-def]
+    a = _recorded()
+    write(a)
+    idx, whole = a.take_log()
+    assert not whole
+    assert sorted(set(np.asarray(idx).tolist())) == expected
+    assert a.take_log() == (None, False)  # taking the log empties it
+
+
+@pytest.mark.parametrize(
+    "write",
+    [
+        lambda a: a.__iadd__(1.0),
+        lambda a: np.multiply(a, 2.0, out=a),
+        lambda a: a.fill(3.0),
+        lambda a: np.copyto(a, 1.0),
+        lambda a: a[1:4].__setitem__(0, 1.0),  # through a slice: every entry
+    ],
+)
+def test_recorded_arrays_note_whole_writes(write) -> None:  # type: ignore[no-untyped-def]
+    a = _recorded()
+    write(a)
+    assert a.take_log()[1]
+
+
+def test_reading_a_recorded_array_notes_nothing() -> None:
+    a = _recorded()
+    b = a[np.array([1, 2])]
+    b *= 2.0  # a copy: not the engine's array
+    _ = a * 2.0 + a.sum() + np.where(a > 0, a, 0.0)
+    assert type(_) is np.ndarray
+    assert a.take_log() == (None, False)
+
+
+def test_scene_and_simulate_take_component_objects(registry: Registry) -> None:
+    """No registration needed: Scene(crack=RandomWeakening(alpha=0.7)) runs as the registered name does."""
+    by_name = gc.Scene(width=12, height=10, alpha=0.7, beta=0.5, seed=1, max_avalanches=40,
+                       crack="random-weakening", loading="overshoot")  # fmt: skip
+    by_object = attrs.evolve(by_name, crack=RandomWeakening(alpha=0.7), loading=Overshoot())
+    _same(gc.simulate(by_name, registry=registry), gc.simulate(by_object))
+    from granular_crack.scenefile import scene_to_toml
+
+    with pytest.raises(
+        ValueError, match="crack=.* is a component object, and a scene file names its components"
+    ):
+        scene_to_toml(by_object)
+    with pytest.raises(TypeError, match="crack=3 is not allowed: crack must be a registered name or a"):
+        gc.simulate(attrs.evolve(by_name, crack=3))
+
+
+def test_a_class_defined_again_and_registered_again_replaces_the_first() -> None:
+    """A notebook cell run twice: the same qualified name, registered again, is no duplicate."""
+    reg = Registry(load_entry_points=False)
+    made = []
+    for factor in (0.5, 0.25):
+
+        @attrs.frozen
+        class Halving(ThresholdCrackRule):
+            name = "halving"
+            f: float = factor
+
+        class P:
+            @gc.hookimpl
+            def register_crack_rules(self) -> list:
+                return [Halving]  # noqa: B023
+
+        reg.register(P(), name="notebook")
+        made.append(Halving)
+    assert reg.get("crack", "halving") is made[1]
+    reg.register(P(), name="another-cell")  # the same class from two plugins: still one entry
+    assert reg.get("crack", "halving") is made[1]
