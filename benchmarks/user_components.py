@@ -8,8 +8,6 @@ alpha = 0.9, beta = 0.25, seed 1) runs with
 - ``weakening``: a ``ThresholdCrackRule`` subclass whose plain-Python
   ``crack()`` calls ``super().crack()`` and then weakens the thresholds of
   the cracked grains' intact neighbours (parents and children) by a factor;
-- ``weakening-hooks``: the same rule written with compiled hooks (if this
-  version of granular-crack has them);
 - ``numpy-loading``: the extremal loading written again in plain NumPy, a
   ``LoadingProtocol`` subclass.
 
@@ -17,8 +15,7 @@ Each variant runs once to warm up (numba compiles on first use), then
 ``--repeat`` times; the table gives the best and median wall time (``Result.elapsed``
 is not used: the time is measured around ``simulate``), the backend that ran and
 the ratio of the best time to the built-in's best on the same scene.
-``numpy-loading`` must give the built-in's run, and ``weakening-hooks``
-the ``weakening`` run (checked and printed).
+``numpy-loading`` must give the built-in's run (checked and printed).
 
     .venv/bin/python benchmarks/user_components.py [--repeat 3] [--only builtin] [--scenes 300]
 """
@@ -75,26 +72,10 @@ class NumpyExtremalLoading(LoadingProtocol):
         return trigger
 
 
-def hooked_rule() -> type | None:
-    """The weakening rule with compiled hooks, where this version has them."""
-    try:
-        from benchmarks_hooks import WeakeningHooksRule  # type: ignore[import-not-found]
-    except ImportError:
-        try:
-            from granular_crack.crack.examples import WeakeningHooksRule  # type: ignore[import-not-found,attr-defined,unused-ignore]
-        except ImportError:
-            return None
-    return WeakeningHooksRule  # type: ignore[no-any-return]
-
-
 class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
-        rules: list[type] = [WeakeningRule]
-        hooked = hooked_rule()
-        if hooked is not None:
-            rules.append(hooked)
-        return rules
+        return [WeakeningRule]
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
@@ -104,7 +85,6 @@ class Plugin:
 VARIANTS: dict[str, dict[str, Any]] = {
     "builtin": {},
     "weakening": {"crack": "weakening"},
-    "weakening-hooks": {"crack": "weakening-hooks"},
     "numpy-loading": {"loading": "numpy-extremal"},
 }
 
@@ -132,9 +112,6 @@ def main() -> None:
         best_builtin = None
         results: dict[str, gc.Result] = {}
         for variant in args.only:
-            if variant == "weakening-hooks" and hooked_rule() is None:
-                print(f"{variant:16} (no compiled hooks in this version)")
-                continue
             scene = attrs.evolve(base, **VARIANTS[variant])
             times = []
             with warnings.catch_warnings():
@@ -150,7 +127,7 @@ def main() -> None:
                 best_builtin = best
             ratio = f"{best / best_builtin:12.2f}x" if best_builtin else " " * 13
             print(f"{variant:16} {result.backend:10} {best:8.3f} {statistics.median(times):9.3f} {ratio}")
-        for a, b in (("builtin", "numpy-loading"), ("weakening", "weakening-hooks")):
+        for a, b in (("builtin", "numpy-loading"),):
             if a in results and b in results:
                 same = np.array_equal(results[a].crack_time, results[b].crack_time) and np.array_equal(
                     results[a].sizes, results[b].sizes

@@ -353,12 +353,12 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
             message = str(locate(err, path))
             click.echo(message if message.startswith(path) else f"{path}: {message}", err=True)
             continue
+        taken = paths(components)
+        where = f"crack rule: {taken['crack']}; loading: {taken['loading']}"
         click.echo(
-            f"{path}: ok ({s.width} x {s.height}, alpha={s.alpha}, beta={s.beta}, seed={s.seed}){note}"
+            f"{path}: ok ({s.width} x {s.height}, alpha={s.alpha}, beta={s.beta}, seed={s.seed}; "
+            f"{where}){note}"
         )
-        for key, path_taken in paths(components).items():
-            if key in ("crack", "loading"):
-                click.echo(f"  {key}: {getattr(s, key)} -> {path_taken}")
         if show:
             click.echo(scene_to_toml(s))
     if failed:

@@ -104,7 +104,8 @@ def broken() -> Registry:
 def test_a_law_ignoring_the_seed_fails_determinism(broken: Registry) -> None:
     # The q law is blamed, not the q-model that passes its values on.
     with pytest.raises(
-        ConformanceError, match="q distribution 'global-state': sample\\(\\) gave different values for the same seed"
+        ConformanceError,
+        match=r"q distribution 'global-state': sample\(\) gave different values for the same seed",
     ):
         check_transfer_rule(QModel(GlobalStateQ()))
     scene = gc.Scene(width=6, height=6, alpha=0.9, beta=0.2, max_avalanches=5, q_distribution="global-state")

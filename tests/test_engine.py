@@ -195,7 +195,7 @@ def test_a_subclass_that_overrides_the_rule_runs_its_override() -> None:
     from granular_crack.engine import initial_state
 
     runs = []
-    for backend, run in (("numba", None), ("reference", None)):
+    for backend in ("numba", "reference"):
         comps = Components(crack=NoReroute(alpha=0.9), loading=Loud(), **parts)
         state, stream = initial_state(scene, comps)
         runner = chosen[1] if backend == "numba" else choose_backend(scene, comps, "reference")[1]

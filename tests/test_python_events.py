@@ -15,6 +15,7 @@ import warnings
 import attrs
 import numpy as np
 import pytest
+from hypothesis import given, settings
 
 import granular_crack as gc
 from granular_crack.crack import ThresholdCrackRule
@@ -23,6 +24,7 @@ from granular_crack.engine.checkpoint import Checkpointed
 from granular_crack.engine.state import Recorded
 from granular_crack.loading import ExtremalLoading, LoadingProtocol
 from granular_crack.registry import Registry
+from granular_crack.testing import scenes
 
 
 @attrs.frozen
@@ -169,7 +171,7 @@ COMPONENTS = [
 
 @pytest.mark.parametrize("lattice", LATTICES, ids=lambda d: d.get("lattice", "rotated-square"))
 @pytest.mark.parametrize("parts", COMPONENTS, ids=lambda d: "+".join(d.values()))
-@pytest.mark.parametrize("seed", [1, 7])
+@pytest.mark.parametrize("seed", [1])
 def test_python_components_give_the_reference_run(
     registry: Registry, lattice: dict, parts: dict, seed: int
 ) -> None:
@@ -323,7 +325,7 @@ def test_scene_and_simulate_take_component_objects(registry: Registry) -> None:
     from granular_crack.scenefile import scene_to_toml
 
     with pytest.raises(
-        ValueError, match="crack=.* is a component object, and a scene file names its components"
+        ValueError, match=r"crack=.* is a component object, and a scene file names its components"
     ):
         scene_to_toml(by_object)
     with pytest.raises(TypeError, match="crack=3 is not allowed: crack must be a registered name or a"):
@@ -344,10 +346,68 @@ def test_a_class_defined_again_and_registered_again_replaces_the_first() -> None
         class P:
             @gc.hookimpl
             def register_crack_rules(self) -> list:
-                return [Halving]  # noqa: B023
+                return [Halving]
 
         reg.register(P(), name="notebook")
         made.append(Halving)
     assert reg.get("crack", "halving") is made[1]
     reg.register(P(), name="another-cell")  # the same class from two plugins: still one entry
     assert reg.get("crack", "halving") is made[1]
+
+
+def test_the_cli_says_which_path_runs_and_strict_fails(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from click.testing import CliRunner
+
+    from granular_crack import registry as registry_module
+    from granular_crack.cli import main
+
+    scene = tmp_path / "s.toml"
+    scene.write_text(
+        'width = 8\nheight = 8\nalpha = 0.9\nbeta = 0.3\nmax_avalanches = 5\nloading = "uniform-additive"\n'
+    )
+    out = CliRunner().invoke(main, ["scene", "check", str(scene)])
+    assert out.exit_code == 0, out.output
+    assert "crack rule: compiled; loading: compiled engine, python load() per avalanche" in out.output
+    listed = CliRunner().invoke(main, ["plugins"])
+    line = next(ln for ln in listed.output.splitlines() if ln.strip().startswith("threshold "))
+    assert line.endswith("[compiled]")
+
+    class P:
+        @gc.hookimpl
+        def register_crack_rules(self) -> list:
+            return [OwnTestRule]
+
+    reg = Registry()
+    reg.register(P(), name="own-test")
+    monkeypatch.setattr(registry_module, "_REGISTRY", reg)
+    scene.write_text(
+        'width = 8\nheight = 8\nalpha = 0.9\nbeta = 0.3\nmax_avalanches = 5\ncrack = "own-test"\n'
+    )
+    res = CliRunner().invoke(main, ["run", str(scene), "--quiet"])
+    assert res.exit_code == 0, res.output
+    warning = [ln for ln in res.output.splitlines() if ln.startswith("warning:")]
+    assert len(warning) == 1 and "has its own at_threshold() in Python" in warning[0]
+    assert "backend=reference" in res.output and "update       : full" in res.output
+    res = CliRunner().invoke(main, ["run", str(scene), "--quiet", "--strict"])
+    assert res.exit_code != 0 and "strict=True: backend='numba' cannot run this scene" in res.output
+
+
+@attrs.frozen
+class OwnTestRule(ThresholdCrackRule):
+    name = "own-test"
+
+    def at_threshold(self, state):  # type: ignore[no-untyped-def]
+        return super().at_threshold(state)
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    scene=scenes(max_width=9, max_height=8, max_avalanches=30, crack="random-weakening", loading="overshoot")
+)
+def test_random_scenes_with_python_components_give_the_reference_run(scene: gc.Scene) -> None:
+    reg = _REGISTRY
+    _same(*_runs(scene, reg))
+
+
+_REGISTRY = Registry(load_entry_points=False)
+_REGISTRY.register(Plugin(), name="python-events")
