@@ -231,7 +231,7 @@ def test_a_scene_of_toy_components_runs_with_the_default_engine(registry: Regist
         **SMALL, max_cracked_fraction=0.5, lattice="toy-lattice", lattice_params={"width": 5},
         q_distribution="toy-q", q_params={"value": 0.3}, crack="toy-crack", loading="toy-loading",
     )  # fmt: skip
-    with pytest.warns(BackendFallbackWarning, match="crack rule 'toy-crack' has its own at_threshold\(\) in Python"):
+    with pytest.warns(BackendFallbackWarning, match=r"crack rule 'toy-crack' has its own at_threshold"):
         result = gc.simulate(scene, registry=registry)
     assert result.backend == "reference"
     assert result.stop_reason == "max_cracked_fraction"

@@ -166,11 +166,13 @@ COMPONENTS = [
     {"loading": "overshoot"},
     {"loading": "uniform-additive"},
     {"crack": "random-weakening", "loading": "overshoot"},
+    {"crack": "random-weakening", "crack_params": {"schedule": "sequential"}},
+    {"crack": "contagious", "crack_params": {"schedule": "random"}},
 ]
 
 
 @pytest.mark.parametrize("lattice", LATTICES, ids=lambda d: d.get("lattice", "rotated-square"))
-@pytest.mark.parametrize("parts", COMPONENTS, ids=lambda d: "+".join(d.values()))
+@pytest.mark.parametrize("parts", COMPONENTS, ids=lambda d: "+".join(map(str, d.values())))
 @pytest.mark.parametrize("seed", [1])
 def test_python_components_give_the_reference_run(
     registry: Registry, lattice: dict, parts: dict, seed: int
@@ -189,7 +191,7 @@ def test_the_python_rules_are_not_the_papers(registry: Registry) -> None:
     scene = gc.Scene(width=12, height=10, alpha=0.7, beta=0.5, seed=1, max_avalanches=60)
     paper = gc.simulate(scene, registry=registry)
     for parts in COMPONENTS:
-        if parts == {"loading": "numpy-extremal"}:
+        if parts == {"loading": "numpy-extremal"} or "crack_params" in parts:
             continue
         other = gc.simulate(attrs.evolve(scene, **parts), registry=registry)
         assert not np.array_equal(other.crack_time, paper.crack_time), parts
