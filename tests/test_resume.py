@@ -212,9 +212,13 @@ def test_a_plain_python_component_checkpoints_on_the_compiled_engine(tmp_path: P
     pytest.importorskip("granular_crack_geometry")
     scene = gc.Scene(width=12, height=10, alpha=0.9, beta=0.3, loading="uniform-additive", max_avalanches=30)
     got = run_with_checkpoints(scene, tmp_path / "c.ckpt", every_avalanches=7, strict=True)
-    want = gc.simulate(scene, backend="reference")
-    assert got.backend == "numba" and want.backend == "reference"
+    want = gc.simulate(scene, strict=True)
+    assert got.backend == want.backend == "numba"
     assert_same_run(got, want)
+    # and the avalanches of the reference backend (forces there are summed by NumPy: to rounding)
+    oracle = gc.simulate(scene, backend="reference")
+    np.testing.assert_array_equal(got.crack_time, oracle.crack_time)
+    np.testing.assert_allclose(got.force, oracle.force, rtol=1e-12)
 
 
 @pytest.mark.parametrize("attr", ["format_version", "backend", "stop_reason", "wall_time", "version"])
