@@ -35,12 +35,14 @@ autodoc_default_options = {
     "show-inheritance": True,
 }
 autodoc_member_order = "bysource"
-autodoc_typehints = "description"
+# In the signature: a hint such as NDArray[np.bool_] in a description would be read as RST (bool_ a link).
+autodoc_typehints = "signature"
 autodoc_class_signature = "separated"
 napoleon_numpy_docstring = True
 napoleon_google_docstring = True
 napoleon_use_rtype = False
-napoleon_attr_annotations = True
+# Annotations such as NDArray[np.bool_] would be read as RST (bool_ a link): the docstrings give the types.
+napoleon_attr_annotations = False
 # Attributes sections as fields of the class: autodoc documents the attrs fields themselves too.
 napoleon_use_ivar = True
 
