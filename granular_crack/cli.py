@@ -108,6 +108,7 @@ def run(
     import attrs
 
     from granular_crack import simulate
+    from granular_crack.engine.checkpoint import CheckpointError
     from granular_crack.scene import Scene
     from granular_crack.scenefile import load_scene, locate
 
@@ -132,9 +133,16 @@ def run(
         _check_writable(out)
     recorders = _recorders(records, scene, out)
     every = _checkpoint_every(checkpoint_every, out)
+    if out is not None:
+        from granular_crack.io import remove_stale_temporaries
+
+        # What a writer of this output killed mid-write left (never a complete file).
+        remove_stale_temporaries(out)
+        remove_stale_temporaries(f"{out}.ckpt")
     with (
         _progress_bar(enabled=not quiet and sys.stderr.isatty()) as progress,
         _kernel_clock(scene.backend == "numba") as kernels,
+        _one_line_warnings(),
     ):
         try:
             if every is None:
@@ -143,15 +151,23 @@ def run(
                 result = _run_checkpointed(scene, f"{out}.ckpt", every, progress)
         except MemoryError as err:  # too big for this machine
             raise click.UsageError(str(err)) from None
+        except CheckpointError as err:  # names the checkpoint, not a key of the scene file
+            raise click.UsageError(str(err)) from None
         except ValueError as err:  # a component rejects its parameters: name the file's line
             raise click.UsageError(str(err if scene_file is None else locate(err, scene_file))) from None
+    unsaved = None
     if out is not None:
         from granular_crack.io import save
 
-        save(result, out, records={name: rec.record(result) for name, rec in recorders.items()})
-        if every is not None:
-            # Only once the output is safely written: a kill before this resumes again.
-            os.remove(f"{out}.ckpt")
+        try:
+            save(result, out, records={name: rec.record(result) for name, rec in recorders.items()})
+        except OSError as err:  # a full disk: say so after the summary, which keeps the numbers
+            unsaved = err
+        else:
+            if every is not None:
+                # Only once the output is safely written: a kill before this resumes again.
+                with contextlib.suppress(FileNotFoundError):  # the run ended before its first one
+                    os.remove(f"{out}.ckpt")
     summary = result.summary()
     # The run's own time and the kernels' compilation (or cache loads), told apart.
     kernel_seconds = kernels.seconds if kernels else 0.0
@@ -159,10 +175,11 @@ def run(
     summary["run_time"] = max(0.0, result.wall_time - kernel_seconds)
     summary["seed"] = scene.seed
     summary["backend"] = result.backend
-    if out is not None:
+    if out is not None and unsaved is None:
         summary["out"] = out
     if as_json:
         click.echo(json.dumps(summary))
+        _fail_unsaved(unsaved, every is not None and os.path.exists(f"{out}.ckpt"))
         return
     lo, hi = cast(tuple[int, int], summary["mean_force_window"])
     click.echo(
@@ -174,8 +191,34 @@ def run(
     click.echo(f"mean force   : {summary['mean_force']:.4f} (stationary window: avalanches {lo}..{hi})")
     click.echo(f"stop reason  : {summary['stop_reason']}")
     click.echo(f"wall time    : {summary['run_time']:.2f} s{_kernel_note(kernels)}")
-    if out is not None:
+    if out is not None and unsaved is None:
         click.echo(f"written      : {out}")
+    _fail_unsaved(unsaved, every is not None and os.path.exists(f"{out}.ckpt"))
+
+
+def _fail_unsaved(err: OSError | None, checkpoint_kept: bool) -> None:
+    """The run finished but its file could not be written: one line saying what to do."""
+    if err is None:
+        return
+    kept = (
+        " (its checkpoint is kept: run the same command again once there is room)" if checkpoint_kept else ""
+    )
+    raise click.ClickException(
+        f"{err}. The run finished (summary above) but was not written{kept}; nothing half-written is left."
+    )
+
+
+@contextlib.contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """Warnings (a checkpoint that could not be written) as one line on stderr, not a source excerpt."""
+    import warnings
+
+    def show(message: Any, category: Any, *_args: Any, **_kwargs: Any) -> None:
+        click.echo(f"warning: {message}", err=True)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        yield
 
 
 @contextlib.contextmanager

@@ -28,9 +28,12 @@ write never leaves a half file under the final name.
 from __future__ import annotations
 
 import contextlib
+import io
 import os
+import re
 import secrets
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from glob import escape as glob_escape
 from pathlib import Path
 from typing import Any
 
@@ -54,7 +57,10 @@ COLUMNS: dict[str, type] = dict(columns.DTYPES)
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; on success rename it onto ``path``.
 
-    On any error the temporary file is removed and ``path`` is left as it was.
+    The temporary file is flushed to the disk (``fsync``) before the rename
+    and the folder after it, so that ``path`` holds either the old file or
+    the whole new one even across a power loss. On any error (a full disk
+    included) the temporary file is removed and ``path`` is left as it was.
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
@@ -63,7 +69,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     # A fresh name created with the usual permissions (0666 less the umask),
     # so the renamed file is like any other the user writes (mkstemp: 0600).
     while True:
-        tmp = folder / f".{path.name}.{secrets.token_hex(4)}.tmp"
+        tmp = folder / f".{path.name}.{secrets.token_hex(4)}{TMP_SUFFIX}"
         try:
             tmp.touch(exist_ok=False)
             break
@@ -71,11 +77,84 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             continue
     try:
         yield tmp
+        _fsync(tmp)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+    _fsync(folder)
+
+
+#: The suffix of the temporary files :func:`atomic_path` writes (``.NAME.<hex>.tmp``).
+TMP_SUFFIX = ".tmp"
+
+
+def _fsync(path: Path) -> None:
+    """Flush ``path`` (a file or a folder) to the disk; a no-op where the system cannot."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # pragma: no cover - e.g. folders on Windows
+        return
+    try:
+        os.fsync(fd)
+    except OSError as exc:  # pragma: no cover - file systems without fsync on folders
+        if path.is_file():
+            raise
+        del exc
+    finally:
+        os.close(fd)
+
+
+def write_hdf5(path: str | Path, fill: Callable[[Any], None]) -> Path:
+    """Write an HDF5 file at ``path`` atomically: ``fill(h5)`` fills the open file.
+
+    The file is built in memory and written with plain writes: HDF5 writing
+    straight to a disk that fills up (or past a file-size limit) fails inside
+    its C library, which can crash the process and lose what was being saved.
+    Here a full disk is an ``OSError`` naming ``path``, nothing is left
+    behind, and what was to be saved is still in the caller's hands.
+    """
+    import h5py
+
+    path = Path(path)
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w") as h5:
+        fill(h5)
+    data = buffer.getbuffer()
+    try:
+        with atomic_path(path) as tmp:
+            fd = os.open(tmp, os.O_WRONLY | os.O_TRUNC)
+            try:
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(fd, view) :]
+            finally:
+                os.close(fd)
+    except OSError as exc:
+        if exc.errno is None:  # already says which file and why
+            raise
+        # One line naming the file (OSError picks the subclass from errno: PermissionError, ...).
+        raise OSError(exc.errno, f"cannot write {path}: {exc.strerror}") from None
+    return path
+
+
+def remove_stale_temporaries(path: str | Path) -> list[Path]:
+    """Remove the temporary files a killed writer of ``path`` left (``.NAME.<hex>.tmp``); return them.
+
+    Only this name's own temporaries: never a complete file, never another's.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    removed = []
+    if folder.is_dir():
+        mine = re.compile(rf"\.{re.escape(path.name)}\.[0-9a-f]{{8}}{re.escape(TMP_SUFFIX)}")
+        for tmp in folder.glob(f".{glob_escape(path.name)}.*{TMP_SUFFIX}"):
+            if mine.fullmatch(tmp.name):
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
+                    removed.append(tmp)
+    return removed
 
 
 def save(
@@ -92,10 +171,9 @@ def save(
     ``records/<name>``, arrays as datasets, numbers and strings as attributes.
     Read them back with :func:`load_records`.
     """
-    import h5py
-
     path = Path(path)
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
+
+    def fill(h5: Any) -> None:
         h5.attrs["format"] = FORMAT
         h5.attrs["format_version"] = FORMAT_VERSION
         h5.attrs["version"] = result.version
@@ -125,7 +203,8 @@ def save(
             )
         if records:
             _write_records(h5.create_group("records"), records, compression)
-    return path
+
+    return write_hdf5(path, fill)
 
 
 def _write_records(group: Any, records: Mapping[str, Mapping[str, Any]], compression: str | None) -> None:

@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -52,6 +54,10 @@ def not_chunkable(scene: Scene) -> str:
 
 class CheckpointError(ValueError):
     """A checkpoint that cannot be resumed: names the file and why."""
+
+
+class CheckpointWarning(UserWarning):
+    """A checkpoint could not be written (a full disk, say); the run goes on, the last one is kept."""
 
 
 class Checkpointed:
@@ -139,14 +145,15 @@ class Checkpointed:
     # --- saving and restoring ---------------------------------------------------
 
     def save(self, path: str | Path) -> Path:
-        """Write a checkpoint of the run so far, atomically."""
-        import h5py
+        """Write a checkpoint of the run so far, atomically.
 
-        from granular_crack.io import atomic_path
+        A full disk is an ``OSError`` naming the file; the previous checkpoint
+        is then left as it was, and this run goes on in memory.
+        """
+        from granular_crack.io import write_hdf5
         from granular_crack.scenefile import scene_to_toml
 
-        path = Path(path)
-        with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
+        def fill(h5: Any) -> None:
             h5.attrs["format"] = FORMAT
             h5.attrs["format_version"] = FORMAT_VERSION
             h5.attrs["version"] = __version__
@@ -164,7 +171,8 @@ class Checkpointed:
             if self.snapshots:
                 h5.create_dataset("snapshots/avalanche", data=[t for t, _ in self.snapshots])
                 h5.create_dataset("snapshots/stress", data=np.stack([w for _, w in self.snapshots]))
-        return path
+
+        return write_hdf5(path, fill)
 
     @classmethod
     def restore(cls, path: str | Path, scene: Scene, backend: str | None = None) -> Checkpointed:
@@ -263,6 +271,13 @@ def run_with_checkpoints(
         due = every_avalanches is not None and run.t - last_save_t >= every_avalanches
         due |= every_seconds is not None and time.monotonic() - last_save_clock >= every_seconds
         if due and not run.done:
-            run.save(path)
+            try:
+                run.save(path)
+            except OSError as exc:  # a full disk must not end a run that is fine in memory
+                warnings.warn(
+                    f"{exc}; the run goes on and the previous checkpoint is kept",
+                    CheckpointWarning,
+                    stacklevel=2,
+                )
             last_save_t, last_save_clock = run.t, time.monotonic()
     return run.result()
