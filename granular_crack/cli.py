@@ -348,7 +348,10 @@ def scene() -> None:
 @click.option("--print", "show", is_flag=True, help="Print each scene in full (every field).")
 def scene_check(files: tuple[str, ...], show: bool) -> None:
     """Validate scene FILES without running them: keys, types, ranges, components and their lattice."""
+    import warnings
+
     from granular_crack.components import build
+    from granular_crack.engine import BackendFallbackWarning, choose_backend
     from granular_crack.engine.memory import check_memory
     from granular_crack.recorder import build_recorders
     from granular_crack.scenefile import load_scene, locate, scene_to_toml
@@ -360,6 +363,9 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
             s = load_scene(path)
             components = build(s)
             build_recorders((), s)
+            with warnings.catch_warnings():  # a fallback to the reference backend is no error
+                warnings.simplefilter("ignore", BackendFallbackWarning)
+                choose_backend(s, components)  # what run refuses (numba-only options), refused here
             try:
                 check_memory(s)
             except MemoryError as err:  # may be meant for a bigger machine: say so, do not fail

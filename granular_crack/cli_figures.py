@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shlex
 import sys
 from pathlib import Path
@@ -29,7 +30,15 @@ def plot_command(run_file: Path, out: Path | None, dpi: int) -> None:
     except (OSError, ValueError, KeyError) as err:
         raise click.UsageError(f"{run_file}: cannot read the run: {err}") from None
     out = out or run_file.with_suffix(".png")
-    plot_run(result, out, dpi=dpi)
+    folder = out.parent
+    if not folder.is_dir():
+        raise click.UsageError(f"--out {str(out)!r}: the folder {str(folder)!r} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise click.UsageError(f"--out {str(out)!r}: the folder {str(folder)!r} is not writable")
+    try:
+        plot_run(result, out, dpi=dpi)
+    except OSError as err:  # a full disk, a folder made read-only meanwhile
+        raise click.ClickException(f"cannot write {out}: {err.strerror or err}") from None
     click.echo(f"wrote {out}")
 
 

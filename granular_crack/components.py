@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import attrs
@@ -28,7 +29,16 @@ class Components:
 
 def _make(registry: Registry, key: str, scene: Scene) -> Any:
     cls = registry.get(key, getattr(scene, key))
-    component = cls.from_scene(scene, registry)
+    try:
+        component = cls.from_scene(scene, registry)
+    except ValueError as err:
+        # The scene field the error is about, for a scene file's error to find its line
+        # (scenefile.locate): the field the message starts with, else the component's parameters.
+        if getattr(err, "scene_field", None) is None:
+            lead = re.split(r"[=:.\[\s]", str(err), maxsplit=1)[0]
+            known = {f.name for f in attrs.fields(Scene)}
+            err.scene_field = lead if lead in known else (getattr(cls, "params_field", "") or key)  # type: ignore[attr-defined]
+        raise
     base = INTERFACES[key].base_class()
     if not isinstance(component, base):
         raise TypeError(
@@ -47,6 +57,11 @@ def build(scene: Scene, registry: Registry | None = None) -> Components:
             :func:`~granular_crack.registry.get_registry`.
     """
     registry = get_registry() if registry is None else registry
+    for name in scene.record:  # a misspelt recorder must not be ignored until the file lacks it
+        try:
+            registry.get("recorder", name)
+        except ValueError as err:
+            raise ValueError(f"record: {err}") from None
     return Components(
         lattice=_make(registry, "lattice", scene),
         transfer=_make(registry, "transfer", scene),

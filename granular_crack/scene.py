@@ -13,6 +13,7 @@ from granular_crack.validation import (
     as_int,
     at_least,
     in_interval,
+    int_in,
     is_bool,
     one_of,
     optional_at_least,
@@ -23,6 +24,9 @@ __all__ = ["BACKENDS", "Scene"]
 
 BACKENDS = ("numba", "reference")
 _ALWAYS_SHOWN = ("width", "height", "alpha", "beta", "seed")
+
+#: The largest seed: scene files (TOML) and run files (HDF5) hold 64-bit signed integers.
+MAX_SEED = 2**63 - 1
 
 
 def as_names(value: object) -> object:
@@ -60,7 +64,8 @@ class Scene:
         height: rows ``H`` (>= 1).
         alpha: ductility, ``f -> alpha f`` on a crack, in [0, 1].
         beta: disorder, q uniform on ``((1-beta)/2, (1+beta)/2)``, in [0, 1].
-        seed: seed of the run's ``numpy.random.Generator`` (PCG64), >= 0.
+        seed: seed of the run's ``numpy.random.Generator`` (PCG64), in
+            ``[0, 2**63 - 1]`` (what scene and run files can store).
         threshold: crack threshold ``w_thr`` (> 0, finite; default 1).
         tie_tol: grains within ``tie_tol`` (relative) of the threshold crack
             in the same sweep, in [0, 1e-3] (default 1e-12).
@@ -128,7 +133,11 @@ class Scene:
     height: int = attrs.field(converter=as_int, validator=at_least("height", 1))
     alpha: float = attrs.field(converter=as_float, validator=in_interval("alpha", 0.0, 1.0))
     beta: float = attrs.field(converter=as_float, validator=in_interval("beta", 0.0, 1.0))
-    seed: int = attrs.field(converter=as_int, default=0, validator=at_least("seed", 0))
+    seed: int = attrs.field(
+        converter=as_int,
+        default=0,
+        validator=int_in("seed", 0, MAX_SEED, " (a 64-bit signed integer, as scene and run files store it)"),
+    )
     threshold: float = attrs.field(converter=as_float, default=1.0, validator=positive_finite("threshold"))
     tie_tol: float = attrs.field(
         converter=as_float, default=1e-12, validator=in_interval("tie_tol", 0.0, 1e-3)

@@ -243,20 +243,30 @@ def locate(error: ValueError, path: str | Path) -> ValueError:
     For errors found after the file was read, when the components are built:
     ``q_params={'nope': 1} is not allowed: ...`` becomes
     ``pile.toml:7: q_params={'nope': 1} is not allowed: ...``, the line of
-    ``q_params`` (its ``[q_params]`` header, or its key). An error that names
-    none of the file's keys (a damaged checkpoint, say) is returned as it is.
+    ``q_params`` (its ``[q_params]`` header, or its key). The field is the
+    one the error was raised for (its ``scene_field``, set where the
+    components are built), else the scene field the message starts with;
+    the rest of the message is never searched, so an error about something
+    else (a damaged checkpoint, say) is returned as it is.
     """
     if isinstance(error, SceneFileError):
         return error
+    message = str(error)
+    field = getattr(error, "scene_field", None)
+    if field is None:
+        lead = re.match(r"[A-Za-z_][A-Za-z0-9_]*", message)
+        field = lead.group(0) if lead else None
+    if field not in fields():
+        return error
     try:
         text = Path(path).read_text(encoding="utf-8")
-        keys = list(tomllib.loads(text))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return error
-    message = str(error)
-    if not any(re.search(rf"\b{re.escape(k)}\b", message) for k in keys):
-        return error
-    return _located(message, keys, text, str(path))
+    except (OSError, UnicodeDecodeError):
+        text = ""
+    sub = re.match(rf"{re.escape(field)}(?:\.|\[[\"']?)([A-Za-z0-9_-]+)", message)
+    line_key, table = (sub.group(1), field) if sub else (field, None)
+    if not re.match(rf"{re.escape(field)}\b", message):
+        message = f"{field}: {message}"
+    return SceneFileError(message, key=field, line=_line_of(text, line_key, table), source=str(path))
 
 
 def scene_from_toml(text: str, *, source: str = "") -> Scene:
@@ -279,6 +289,11 @@ def load_scene(path: str | Path) -> Scene:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise SceneFileError(f"cannot read the scene file: {exc.strerror}", source=str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise SceneFileError(
+            f"not a scene file: not UTF-8 text (byte {exc.start} is {exc.object[exc.start]:#04x})",
+            source=str(path),
+        ) from None
     return scene_from_toml(text, source=str(path))
 
 

@@ -64,6 +64,10 @@ __all__ = [
 
 SWEEP_TABLES = ("scene", "grid", "seeds", "output")
 
+#: The most runs one sweep file may hold: each is a file and a summary row, and every
+#: one is built and checked before anything runs, so that must stay quick.
+MAX_RUNS = 100_000
+
 
 class SweepError(ValueError):
     """A sweep that cannot run: names the file, the key and what is allowed."""
@@ -136,8 +140,18 @@ class Sweep:
                 )
             if not isinstance(values, list) or not values:
                 raise SweepError(f"{source}: grid.{key}={values!r} must be a non-empty list of values")
+            repeated = [v for i, v in enumerate(values) if v in values[:i]]
+            if repeated:
+                raise SweepError(f"{source}: grid.{key}={values!r} repeats the value {repeated[0]!r}")
             grid[key] = tuple(values)
         seeds = _seeds(data.get("seeds", {"count": 1, "start": 0}), source)
+        n_runs = math.prod(len(v) for v in grid.values()) * len(seeds)
+        if n_runs > MAX_RUNS:
+            points = math.prod(len(v) for v in grid.values())
+            raise SweepError(
+                f"{source}: the sweep has {n_runs} runs ({points} grid points x {len(seeds)} seeds): "
+                f"at most {MAX_RUNS} are allowed in one sweep file; split it into several"
+            )
         out = data.get("output", {})
         for key in out:
             if key != "directory":
@@ -160,6 +174,10 @@ class Sweep:
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise SweepError(f"{path}: cannot read the sweep file: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise SweepError(
+                f"{path}: not a sweep file: not UTF-8 text (byte {exc.start} is {exc.object[exc.start]:#04x})"
+            ) from None
         return cls.from_toml(text, source=str(path), directory=directory)
 
     def points(self) -> list[tuple[tuple[str, Any], ...]]:
@@ -225,8 +243,8 @@ def _seeds(table: Any, source: str) -> tuple[int, ...]:
     if extra:
         raise SweepError(f"{source}: unknown key seeds.{sorted(extra)[0]}: allowed are count, start, list")
     count, start = table.get("count", 1), table.get("start", 0)
-    if not is_int(count) or count < 1:
-        raise SweepError(f"{source}: seeds.count={count!r} must be an integer >= 1")
+    if not is_int(count) or not 1 <= count <= MAX_RUNS:
+        raise SweepError(f"{source}: seeds.count={count!r} must be an integer in [1, {MAX_RUNS}]")
     if not is_int(start) or start < 0:
         raise SweepError(f"{source}: seeds.start={start!r} must be an integer >= 0")
     return tuple(range(start, start + count))
@@ -312,7 +330,12 @@ def execute(
     client = _connect(scheduler, timeout) if scheduler is not None else None
     try:
         runs_dir = sweep.directory / "runs"
-        runs_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            runs_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise SweepError(f"{sweep.directory}: cannot create the sweep's folder: {exc.strerror}") from None
+        if not os.access(runs_dir, os.W_OK):
+            raise SweepError(f"{sweep.directory}: the sweep's folder is not writable")
         _clean_stale_temporaries(runs_dir)
         jobs = [(scene_to_toml(r.scene), str(r.path)) for r in runs]
         rows_by_file: dict[str, dict[str, Any]] = {}

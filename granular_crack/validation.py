@@ -62,6 +62,18 @@ def at_least(name: str, low: int) -> Validator:
     return check
 
 
+def int_in(name: str, low: int, high: int, why: str = "") -> Validator:
+    """An integer in ``[low, high]``; ``why`` says where the upper end comes from."""
+
+    def check(_inst: Any, _attr: Any, value: Any) -> None:
+        if not _is_int(value) or not low <= value <= high:
+            raise ValueError(
+                f"{name}={value!r} is not allowed: {name} must be an integer in [{low}, {high}]{why}"
+            )
+
+    return check
+
+
 def optional_at_least(name: str, low: int) -> Validator:
     """``None`` or an integer ``>= low``."""
     inner = at_least(name, low)

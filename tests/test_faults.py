@@ -172,3 +172,152 @@ def test_atomic_write_syncs_before_the_rename(tmp_path: Path, monkeypatch: pytes
     monkeypatch.setattr(os, "replace", lambda a, b: (calls.append("replace"), real_replace(a, b))[1])
     gc.save(gc.simulate(SMALL), tmp_path / "x.h5")
     assert calls == ["fsync", "replace", "fsync"]  # the file, the rename, the folder
+
+
+# --- inputs that must be refused ---------------------------------------------------------
+
+
+def scene_file(tmp_path: Path, extra: str = "", name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text("width = 10\nheight = 8\nalpha = 0.5\nbeta = 0.5\n" + extra)
+    return path
+
+
+def sweep_file(tmp_path: Path, text: str, name: str = "sw.toml") -> Path:
+    path = tmp_path / name
+    path.write_text("[scene]\nwidth = 10\nheight = 8\nbeta = 0.5\nmax_avalanches = 20\n" + text)
+    return path
+
+
+@pytest.mark.parametrize("seed", [2**63, 2**64, 10**30])
+def test_seeds_beyond_64_bits_are_refused_before_the_run(tmp_path: Path, seed: int) -> None:
+    with pytest.raises(
+        ValueError, match=rf"seed={seed} is not allowed: seed must be an integer in \[0, {2**63 - 1}\]"
+    ):
+        gc.Scene(width=10, height=8, alpha=0.5, beta=0.5, seed=seed)
+    res = CliRunner().invoke(main, ["scene", "check", str(scene_file(tmp_path, f"seed = {seed}\n"))])
+    assert res.exit_code == 1 and f"s.toml:5: seed={seed} is not allowed" in res.output
+
+
+def test_the_largest_seed_runs_and_is_saved(tmp_path: Path) -> None:
+    scene = gc.Scene(width=10, height=8, alpha=0.5, beta=0.5, seed=2**63 - 1, max_avalanches=10)
+    result = gc.simulate(scene)
+    back = gc.load(gc.save(result, tmp_path / "x.h5"))
+    assert back.scene.seed == 2**63 - 1 and np.array_equal(back.crack_time, result.crack_time)
+
+
+def test_simulate_refuses_an_unknown_recorder() -> None:
+    scene = gc.Scene(width=10, height=8, alpha=0.5, beta=0.5, record=["nope"])
+    with pytest.raises(
+        ValueError, match=r"record: recorder='nope' is not a known recorder: available are .*summary"
+    ):
+        gc.simulate(scene)
+
+
+def test_scene_check_refuses_what_run_refuses_on_the_reference_backend(tmp_path: Path) -> None:
+    path = scene_file(tmp_path, 'backend = "reference"\ntolerance = 1e-3\n')
+    check = CliRunner().invoke(main, ["scene", "check", str(path)])
+    run = CliRunner().invoke(main, ["run", str(path), "--quiet"])
+    assert check.exit_code == 1 and run.exit_code == 2
+    message = "tolerance=0.001 is implemented by the numba backend only"
+    assert f"s.toml:6: {message}" in check.output and message in run.output
+
+
+def test_binary_scene_and_sweep_files_are_one_line_errors(tmp_path: Path) -> None:
+    garbage = tmp_path / "g.toml"
+    garbage.write_bytes(bytes(range(128, 256)) * 20)
+    res = CliRunner().invoke(main, ["scene", "check", str(garbage)])
+    assert (
+        res.exit_code == 1
+        and res.output.strip() == f"{garbage}: not a scene file: not UTF-8 text (byte 0 is 0x80)"
+    )
+    res = CliRunner().invoke(main, ["sweep", str(garbage), "--dry-run"])
+    assert res.exit_code == 2 and f"{garbage}: not a sweep file: not UTF-8 text" in res.output
+    assert res.exception is None or isinstance(res.exception, SystemExit)
+
+
+def test_a_grid_that_repeats_a_value_is_refused(tmp_path: Path) -> None:
+    res = CliRunner().invoke(
+        main, ["sweep", str(sweep_file(tmp_path, "[grid]\nalpha = [0.5, 0.5]\n")), "--dry-run"]
+    )
+    assert res.exit_code == 2 and "grid.alpha=[0.5, 0.5] repeats the value 0.5" in res.output
+    assert not (tmp_path / "sweep-out").exists()
+
+
+def test_a_huge_seed_count_is_refused_at_once(tmp_path: Path) -> None:
+    path = sweep_file(tmp_path, "alpha = 0.5\n[seeds]\ncount = 100000000\n")
+    res = CliRunner().invoke(main, ["sweep", str(path), "--dry-run"])
+    assert res.exit_code == 2 and "seeds.count=100000000 must be an integer in [1, 100000]" in res.output
+    path = sweep_file(tmp_path, "alpha = 0.5\n[grid]\nbeta = [0.1, 0.2, 0.3]\n[seeds]\ncount = 50000\n")
+    res = CliRunner().invoke(main, ["sweep", str(path), "--dry-run"])
+    assert res.exit_code == 2 and "the sweep has 150000 runs (3 grid points x 50000 seeds)" in res.output
+
+
+@pytest.mark.parametrize(
+    ("path", "message"),
+    [
+        ("/dev/zero", "is not allowed: it must be a regular file"),
+        ("/etc/passwd", "cannot be read as an edge list"),
+        ("/no/such/graph.txt", "cannot be read: No such file or directory"),
+        (".", "is not allowed: it must be a regular file"),
+    ],
+)
+def test_dag_lattice_paths_that_are_not_graph_files(tmp_path: Path, path: str, message: str) -> None:
+    pytest.importorskip("granular_crack_geometry")
+    if not os.path.exists(path) and path.startswith("/etc"):
+        pytest.skip(f"{path} is not on this system")
+    scene = scene_file(tmp_path, f'lattice = "dag"\n\n[lattice_params]\npath = "{path}"\n')
+    res = CliRunner().invoke(main, ["scene", "check", str(scene)])
+    assert res.exit_code == 1
+    assert res.output.strip().startswith(f"{scene}:7: lattice_params path={path!r} {message}"), res.output
+
+
+def test_a_graph_file_larger_than_allowed_is_refused_unread(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    lattices = pytest.importorskip("granular_crack_geometry.lattices")
+    monkeypatch.setattr(lattices, "MAX_GRAPH_FILE", 100)
+    graph = tmp_path / "g.txt"
+    graph.write_text("a b\n" * 50)
+    with pytest.raises(ValueError, match=r"the file has 200 bytes, more than the 100 a graph file may have"):
+        lattices.DagLattice(path=str(graph)).graph()
+
+
+def readonly_folder(tmp_path: Path) -> Path:
+    """A folder nobody can write: a read-only tmpfs for root (who ignores modes), else mode 555."""
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    if os.geteuid() != 0:
+        folder.chmod(0o555)
+        return folder
+    try:
+        subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(folder)],
+            check=True,
+            capture_output=True,
+        )
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("no way to make a read-only folder here (root, and mount is not permitted)")
+    return folder
+
+
+def release(folder: Path) -> None:
+    if os.geteuid() == 0:
+        subprocess.run(["umount", str(folder)], check=False)
+    else:
+        folder.chmod(0o755)
+
+
+def test_plot_into_a_missing_or_read_only_folder(tmp_path: Path) -> None:
+    run = gc.save(gc.simulate(SMALL), tmp_path / "r.h5")
+    res = CliRunner().invoke(main, ["plot", str(run), "--out", str(tmp_path / "nodir" / "x.png")])
+    assert res.exit_code == 2 and "the folder" in res.output and "does not exist" in res.output
+    folder = readonly_folder(tmp_path)
+    try:
+        res = CliRunner().invoke(main, ["plot", str(run), "--out", str(folder / "x.png")])
+        assert res.exit_code == 2 and "is not writable" in res.output
+        path = sweep_file(tmp_path, "alpha = 0.5\n")
+        res = CliRunner().invoke(main, ["sweep", str(path), "--out", str(folder / "sw"), "--workers", "1"])
+        assert res.exit_code == 2 and "cannot create the sweep's folder" in res.output
+    finally:
+        release(folder)

@@ -54,7 +54,7 @@ def test_integers_are_accepted_for_floats() -> None:
         (BASE.replace("width = 20", "width = 2.5"), "width", 1, ["width", "integer", "float"]),
         (BASE.replace("width = 20", "width = true"), "width", 1, ["width", "integer", "boolean"]),
         (BASE.replace("width = 20", "width = 2"), "width", 1, ["width=2", ">= 3"]),
-        (BASE + "seed = -1\n", "seed", 5, ["seed=-1", ">= 0"]),
+        (BASE + "seed = -1\n", "seed", 5, ["seed=-1", "[0, 9223372036854775807]"]),
         (BASE + "max_avalanches = 0\n", "max_avalanches", 5, ["max_avalanches=0", ">= 1"]),
         (BASE + "max_cracked_fraction = 0.0\n", "max_cracked_fraction", 5, ["(0.0, 1.0]"]),
         (BASE + "threshold = -1.0\n", "threshold", 5, ["threshold=-1.0", "> 0"]),

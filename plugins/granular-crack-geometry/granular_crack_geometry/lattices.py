@@ -65,7 +65,47 @@ class ThreeChildLattice(Lattice):
         return LatticeGraph.from_rows(self.height, self.width, self.stencil)
 
 
+#: The largest graph file read (bytes): networkx holds a graph in Python objects, many
+#: times the file's size, so a bigger file is refused before it is read.
+MAX_GRAPH_FILE = 256 * 2**20
+
+
 def _load_digraph(path: str) -> Any:
+    """The graph in the file at ``path``; an error names the path and what is wrong."""
+    import os
+    import stat
+    from xml.etree.ElementTree import ParseError
+
+    import networkx as nx
+
+    try:
+        info = os.stat(path)
+    except OSError as err:
+        raise ValueError(f"lattice_params path={path!r} cannot be read: {err.strerror}") from None
+    if not stat.S_ISREG(info.st_mode):
+        # A device (/dev/zero) or a pipe never ends: refuse it rather than read without bound.
+        raise ValueError(f"lattice_params path={path!r} is not allowed: it must be a regular file")
+    if info.st_size > MAX_GRAPH_FILE:
+        raise ValueError(
+            f"lattice_params path={path!r} is not allowed: the file has {info.st_size} bytes, "
+            f"more than the {MAX_GRAPH_FILE} a graph file may have"
+        )
+    try:
+        return _parse_digraph(path)
+    except (
+        TypeError,
+        ValueError,
+        KeyError,
+        IndexError,
+        ParseError,
+        UnicodeDecodeError,
+        nx.NetworkXError,
+    ) as err:
+        kind = "GraphML" if path.endswith((".graphml", ".xml")) else "an edge list (two node names a line)"
+        raise ValueError(f"lattice_params path={path!r} cannot be read as {kind}: {err}") from None
+
+
+def _parse_digraph(path: str) -> Any:
     import networkx as nx
 
     if path.endswith((".graphml", ".xml")):
