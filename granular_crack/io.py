@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 import os
 import re
 import secrets
@@ -42,7 +43,8 @@ import numpy as np
 from granular_crack import columns
 from granular_crack._version import __version__
 from granular_crack.result import Result, Snapshots
-from granular_crack.scenefile import scene_from_toml, scene_to_toml
+from granular_crack.scene import Scene
+from granular_crack.scenefile import SceneFileError, scene_from_toml, scene_to_toml
 
 __all__ = ["COLUMNS", "FORMAT", "FORMAT_VERSION", "atomic_path", "load", "load_records", "save"]
 
@@ -239,7 +241,7 @@ def load_records(path: str | Path) -> dict[str, dict[str, Any]]:
                 }
                 values.update({k: sub[k][()] for k in sub})
                 out[name] = values
-        except (KeyError, OSError) as exc:
+        except _DAMAGE as exc:
             raise ValueError(f"{path}: damaged run file: {exc}") from None
         return out
 
@@ -259,52 +261,167 @@ def _open(path: Path) -> Iterator[Any]:
         yield h5
 
 
+#: What h5py and the conversions raise on a damaged file (a string where a number
+#: belongs, a soft-link loop, a group where a dataset belongs, a truncated chunk).
+_DAMAGE = (KeyError, OSError, TypeError, ValueError, RuntimeError, AttributeError, IndexError)
+
+
+class RunFileError(ValueError):
+    """A run file that is damaged or contradicts itself: the message names the file and what is wrong."""
+
+
 def _text(value: object) -> str:
-    return value.decode("utf-8") if isinstance(value, bytes) else str(value)
+    if isinstance(value, bytes):
+        return value.decode("utf-8")
+    if isinstance(value, str):
+        return value
+    raise TypeError(f"expected a string attribute, found {_plain(value)!r}")
+
+
+def _plain(value: Any) -> Any:
+    """A NumPy scalar as the Python number it holds, for messages (``1.9``, not ``np.float64(1.9)``)."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _integer(h5: Any, name: str, low: int, high: int | None = None) -> int:
+    """An integer attribute in ``[low, high]``; anything else (1.9, "7", an array) is damage."""
+    value = h5.attrs[name]
+    if not isinstance(value, int | np.integer) or isinstance(value, bool | np.bool_):
+        raise RunFileError(f"{name}={_plain(value)!r} is not an integer")
+    if value < low or (high is not None and value > high):
+        raise RunFileError(f"{name}={int(value)} is outside [{low}, {'...' if high is None else high}]")
+    return int(value)
+
+
+def _dataset(h5: Any, name: str, shape: tuple[int, ...], kind: str) -> np.ndarray:
+    """The dataset ``name``, checked for ``shape`` and a numeric ``kind`` ("f", "i") before it is read."""
+    import h5py
+
+    ds = h5[name]
+    if not isinstance(ds, h5py.Dataset):
+        raise RunFileError(f"{name} is not a dataset")
+    if ds.shape != shape:
+        raise RunFileError(f"{name} has the shape {ds.shape}, expected {shape}")
+    if ds.dtype.kind not in ({"f", "i", "u"} if kind == "f" else {"i", "u"}):
+        raise RunFileError(
+            f"{name} has the type {ds.dtype}, expected {'numbers' if kind == 'f' else 'integers'}"
+        )
+    return np.asarray(ds[()])
+
+
+def lattice_shape(scene: Scene) -> tuple[int, ...] | None:
+    """The shape of ``scene``'s lattice where the scene alone gives it (width, height), else None."""
+    from granular_crack.registry import get_registry
+
+    try:
+        cls = get_registry().get("lattice", scene.lattice)
+    except ValueError:  # a lattice of a plugin not installed here
+        return None
+    taken = tuple(getattr(cls, "scene_parameters", ()))
+    return (scene.height, scene.width) if {"width", "height"} <= set(taken) else None
 
 
 def load(path: str | Path) -> Result:
     """Read a run file written by :func:`save` back into the same :class:`Result`.
 
-    A missing, truncated, damaged or inconsistent file, or one of a newer
-    format, is an error that names the file.
+    Nothing in the file is trusted: a missing, truncated, damaged or
+    inconsistent file (a crack map whose shape is not the stored scene's
+    lattice, negative crack times, non-finite forces, an unknown stop
+    reason, ...), or one of a newer format, is a ``ValueError`` that names
+    the file and what is wrong. Shapes are checked before anything is read,
+    so a small file that claims a huge map is refused without allocating it.
     """
     path = Path(path)
     with _open(path) as h5:
-        fmt = _text(h5.attrs.get("format", ""))
-        if fmt != FORMAT:
-            raise ValueError(f"{path}: not a granular-crack run file (format={fmt!r}, expected {FORMAT!r})")
         try:
-            version = int(h5.attrs["format_version"])
-            if version > FORMAT_VERSION:
-                raise ValueError(
-                    f"{path}: run-file format_version={version} is newer than this package reads "
-                    f"(<= {FORMAT_VERSION}); it was written by granular-crack "
-                    f"{_text(h5.attrs.get('version', '?'))}, this is {__version__}: upgrade granular-crack"
-                )
-            scene = scene_from_toml(_text(h5.attrs["scene_toml"]), source=f"{path}:scene_toml")
-            table = columns.coerce({name: h5["avalanches"][name][()] for name in columns.NAMES})
-            crack_time = np.asarray(h5["crack_time"][()], dtype=np.int64)
-            backend = _text(h5.attrs["backend"])
-            stop_reason = _text(h5.attrs["stop_reason"])
-            wall_time = float(h5.attrs["wall_time"])
-            made_by = _text(h5.attrs["version"])
-            snapshots = None
-            if "snapshots" in h5:
-                snapshots = Snapshots(
-                    avalanche=np.asarray(h5["snapshots/avalanche"][()], dtype=np.int64),
-                    stress=np.asarray(h5["snapshots/stress"][()], dtype=np.float64),
-                )
-            n = int(h5.attrs["n_avalanches"])
-        except (KeyError, OSError, TypeError) as exc:
-            raise ValueError(f"{path}: damaged run file: {exc!r}") from None
-    lengths = {name: len(col) for name, col in table.items()}
-    if set(lengths.values()) != {n} and lengths:
-        raise ValueError(f"{path}: damaged run file: n_avalanches={n} but the columns have lengths {lengths}")
-    if not crack_time.size and not scene.crack_map:
-        pass  # the scene kept no crack map
-    elif np.count_nonzero(crack_time) != table["sizes"].sum() or (n and crack_time.max() > n):
-        raise ValueError(f"{path}: damaged run file: the crack map does not match the avalanche sizes")
+            return _read(h5, path)
+        except RunFileError as exc:
+            raise RunFileError(f"{path}: damaged run file: {exc}") from None
+        except SceneFileError:
+            raise
+        except MemoryError as exc:
+            raise MemoryError(f"{path}: {exc}") from None
+        except _DAMAGE as exc:
+            raise RunFileError(f"{path}: damaged run file: {exc!r}") from None
+
+
+def _read(h5: Any, path: Path) -> Result:
+    from granular_crack.engine.memory import check_memory
+    from granular_crack.engine.trace import STOP_REASONS
+    from granular_crack.scene import BACKENDS
+
+    fmt = h5.attrs.get("format", "")
+    if not isinstance(fmt, str | bytes) or _text(fmt) != FORMAT:
+        raise ValueError(f"{path}: not a granular-crack run file (format={fmt!r}, expected {FORMAT!r})")
+    version = h5.attrs.get("format_version")
+    if isinstance(version, int | np.integer) and not isinstance(version, bool) and version > FORMAT_VERSION:
+        made_by = h5.attrs.get("version", "?")
+        raise ValueError(
+            f"{path}: run-file format_version={int(version)} is newer than this package reads "
+            f"(<= {FORMAT_VERSION}); it was written by granular-crack "
+            f"{_text(made_by) if isinstance(made_by, str | bytes) else '?'}, this is {__version__}: "
+            "upgrade granular-crack"
+        )
+    _integer(h5, "format_version", 1, FORMAT_VERSION)
+    scene = scene_from_toml(_text(h5.attrs["scene_toml"]), source=f"{path}:scene_toml")
+    seed = _integer(h5, "seed", 0)
+    if seed != scene.seed:
+        raise RunFileError(f"seed={seed} but the stored scene has seed={scene.seed}")
+    backend = _text(h5.attrs["backend"])
+    if backend not in BACKENDS:
+        raise RunFileError(f"backend={backend!r} is not one of {', '.join(BACKENDS)}")
+    stop_reason = _text(h5.attrs["stop_reason"])
+    if stop_reason not in STOP_REASONS:
+        raise RunFileError(f"stop_reason={stop_reason!r} is not one of {', '.join(STOP_REASONS)}")
+    wall_time = float(h5.attrs["wall_time"])
+    if not (math.isfinite(wall_time) and wall_time >= 0):
+        raise RunFileError(f"wall_time={wall_time!r} is not a finite number >= 0")
+    made_by = _text(h5.attrs["version"])
+    # Each avalanche cracks at least one grain, and at most max_avalanches happen.
+    n = _integer(h5, "n_avalanches", 0, scene.max_avalanches)
+    table: dict[str, np.ndarray] = {
+        name: np.asarray(_dataset(h5, f"avalanches/{name}", (n,), np.dtype(dtype).kind), dtype=dtype)
+        for name, dtype in COLUMNS.items()
+    }
+    shape = lattice_shape(scene)
+    if shape is not None:
+        # cracked_fraction is the running total of the sizes over the grains: a cheap check
+        # of the columns against the scene before the (possibly large) map is read.
+        n_grains = math.prod(shape)
+        expected_nu = np.cumsum(table["sizes"]) / n_grains
+        if not np.allclose(table["cracked_fraction"], expected_nu, rtol=1e-12, atol=0):
+            raise RunFileError(
+                f"avalanches/cracked_fraction is not the running total of avalanches/sizes over the "
+                f"{n_grains} grains of the stored scene"
+            )
+    check_memory(scene)  # the map is as large as the scene's lattice: refuse one that cannot fit
+    ds = h5["crack_time"]
+    if not scene.crack_map:
+        expected: tuple[int, ...] | None = (0,)
+    elif shape is not None:
+        expected = shape
+    else:  # a lattice whose size the scene does not give: any 1-D or 2-D map
+        expected = ds.shape if len(ds.shape) in (1, 2) else (-1,)
+    crack_time = np.asarray(_dataset(h5, "crack_time", expected or (), "i"), dtype=np.int64)
+    _check_columns(table, n, crack_time, scene)
+    if np.count_nonzero(crack_time) != table["sizes"].sum() and scene.crack_map:
+        raise RunFileError("the crack map does not match the avalanche sizes")
+    snapshots = None
+    if "snapshots" in h5:
+        k = h5["snapshots/avalanche"].shape
+        taken = np.asarray(
+            _dataset(h5, "snapshots/avalanche", k if len(k) == 1 else (-1,), "i"), dtype=np.int64
+        )
+        stress_shape = (
+            len(taken),
+            *(crack_time.shape if scene.crack_map else h5["snapshots/stress"].shape[1:]),
+        )
+        stress = np.asarray(_dataset(h5, "snapshots/stress", stress_shape, "f"), dtype=np.float64)
+        if taken.size and (taken.min() < 1 or taken.max() > n or np.any(np.diff(taken) <= 0)):
+            raise RunFileError(f"snapshots/avalanche={taken.tolist()} must increase within [1, {n}]")
+        if not np.isfinite(stress).all():
+            raise RunFileError("snapshots/stress holds values that are not finite")
+        snapshots = Snapshots(avalanche=taken, stress=stress)
     return Result(
         scene=scene,
         backend=backend,
@@ -312,6 +429,24 @@ def load(path: str | Path) -> Result:
         wall_time=wall_time,
         version=made_by,
         crack_time=crack_time,
-        **table,
         snapshots=snapshots,
+        **table,
     )
+
+
+def _check_columns(table: Mapping[str, np.ndarray], n: int, crack_time: np.ndarray, scene: Scene) -> None:
+    """The ranges every run obeys (docs/model.md): damage, not physics, where they fail."""
+    for name in ("force", "force_after"):
+        col = table[name]
+        if not (np.isfinite(col).all() and (col >= 0).all()):
+            raise RunFileError(f"avalanches/{name} holds values that are not finite and >= 0")
+    nu = table["cracked_fraction"]
+    if not ((nu >= 0).all() and (nu <= 1).all() and (np.diff(nu) >= 0).all()):
+        raise RunFileError("avalanches/cracked_fraction is not a non-decreasing fraction in [0, 1]")
+    if (table["sizes"] < 1).any() or (table["sweeps"] < 1).any():
+        raise RunFileError("avalanches/sizes and avalanches/sweeps must be >= 1")
+    trigger = table["trigger"]
+    if (trigger < 0).any() or (scene.crack_map and n and trigger.max() >= crack_time.size):
+        raise RunFileError(f"avalanches/trigger holds grains outside [0, {crack_time.size})")
+    if crack_time.size and (crack_time.min() < 0 or crack_time.max() > n):
+        raise RunFileError(f"crack_time holds avalanches outside [0, {n}]")

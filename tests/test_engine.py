@@ -39,7 +39,7 @@ scenes = st.builds(
     height=st.integers(1, 40),
     alpha=st.one_of(st.sampled_from([0.0, 1.0]), st.floats(0.0, 1.0)),
     beta=st.one_of(st.sampled_from([0.0, 1.0]), st.floats(0.0, 1.0)),
-    seed=st.integers(0, 2**63),
+    seed=st.integers(0, 2**63 - 1),  # the largest seed a scene allows
     max_avalanches=st.one_of(st.none(), st.integers(1, 150)),
     max_cracked_fraction=st.one_of(st.none(), st.floats(0.05, 1.0)),
 )

@@ -321,3 +321,232 @@ def test_plot_into_a_missing_or_read_only_folder(tmp_path: Path) -> None:
         assert res.exit_code == 2 and "cannot create the sweep's folder" in res.output
     finally:
         release(folder)
+
+
+# --- run files that lie --------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def good_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return gc.save(
+        gc.simulate(gc.Scene(width=60, height=60, alpha=0.9, beta=0.25, seed=2, max_avalanches=80)),
+        tmp_path_factory.mktemp("good") / "good.h5",
+    )
+
+
+def tampered(good: Path, tmp_path: Path, change) -> Path:  # type: ignore[no-untyped-def]
+    import shutil
+
+    import h5py
+
+    path = tmp_path / "bad.h5"
+    shutil.copy(good, path)
+    with h5py.File(path, "r+") as h5:
+        change(h5)
+    return path
+
+
+def _replace(name: str, data: object):  # type: ignore[no-untyped-def]
+    def change(h5) -> None:  # type: ignore[no-untyped-def]
+        del h5[name]
+        h5.create_dataset(name, data=data)
+
+    return change
+
+
+def _attr(name: str, value: object):  # type: ignore[no-untyped-def]
+    def change(h5) -> None:  # type: ignore[no-untyped-def]
+        h5.attrs[name] = value
+
+    return change
+
+
+def _crack_time(h5) -> np.ndarray:  # type: ignore[no-untyped-def]
+    return np.asarray(h5["crack_time"][()])
+
+
+def _soft_loop(h5) -> None:  # type: ignore[no-untyped-def]
+    import h5py
+
+    del h5["avalanches/force"]
+    h5["avalanches/force"] = h5py.SoftLink("/avalanches/force")
+
+
+DAMAGE = {
+    "map reshaped to (3600,)": (
+        lambda h5: _replace("crack_time", _crack_time(h5).reshape(-1))(h5),
+        "shape (3600,)",
+    ),
+    "map reshaped to (30, 120)": (
+        lambda h5: _replace("crack_time", _crack_time(h5).reshape(30, 120))(h5),
+        "(30, 120)",
+    ),
+    "scene says width 30": (
+        lambda h5: _attr("scene_toml", h5.attrs["scene_toml"].replace("width = 60", "width = 30"))(h5),
+        "over the 1800 grains of the stored scene",
+    ),
+    "negative crack times": (lambda h5: _replace("crack_time", -_crack_time(h5))(h5), "crack_time"),
+    "NaN force": (lambda h5: _replace("avalanches/force", np.full(80, np.nan))(h5), "avalanches/force"),
+    "2-D force": (
+        lambda h5: _replace("avalanches/force", np.ones((80, 2)))(h5),
+        "avalanches/force has the shape",
+    ),
+    "unknown stop reason": (_attr("stop_reason", "launched-rockets"), "stop_reason='launched-rockets'"),
+    "format_version 1.9": (_attr("format_version", 1.9), "format_version=1.9 is not an integer"),
+    "format_version -5": (_attr("format_version", -5), "format_version=-5 is outside"),
+    "a string for a number": (_attr("n_avalanches", "eighty"), "n_avalanches='eighty' is not an integer"),
+    "a number for a string": (_attr("backend", 7), "expected a string attribute"),
+    "soft-link loop": (_soft_loop, "damaged run file"),
+    "seed differs from the scene's": (_attr("seed", 3), "seed=3 but the stored scene has seed=2"),
+    "a group for a dataset": (
+        lambda h5: (h5.__delitem__("crack_time"), h5.create_group("crack_time")),
+        "not a dataset",
+    ),
+}
+
+
+@pytest.mark.parametrize("kind", list(DAMAGE))
+def test_a_run_file_that_contradicts_itself_is_refused_naming_it(
+    good_run: Path, tmp_path: Path, kind: str
+) -> None:
+    change, words = DAMAGE[kind]
+    bad = tampered(good_run, tmp_path, change)
+    with pytest.raises(ValueError) as info:
+        gc.load(bad)
+    message = str(info.value)
+    assert message.startswith(str(bad)) and "\n" not in message and words in message, message
+    res = CliRunner().invoke(main, ["plot", str(bad), "--out", str(tmp_path / "x.png")])
+    assert res.exit_code == 2 and str(bad) in res.output and not (tmp_path / "x.png").exists()
+
+
+def test_a_small_file_claiming_a_huge_map_is_refused_before_it_is_read(
+    good_run: Path, tmp_path: Path
+) -> None:
+    import time
+
+    def huge(h5) -> None:  # type: ignore[no-untyped-def]
+        h5.attrs["scene_toml"] = h5.attrs["scene_toml"].replace("width = 60", "width = 20000")
+        h5.attrs["scene_toml"] = h5.attrs["scene_toml"].replace("height = 60", "height = 20000")
+        del h5["crack_time"]
+        h5.create_dataset(
+            "crack_time", shape=(20000, 20000), dtype=np.int64, compression="gzip", chunks=(1000, 1000)
+        )
+
+    bad = tampered(good_run, tmp_path, huge)
+    assert bad.stat().st_size < 1_000_000
+    start = time.perf_counter()
+    with pytest.raises(ValueError, match="over the 400000000 grains of the stored scene"):
+        gc.load(bad)
+    # Refused before the map is read (reading its 3.2 GB took 14 s).
+    assert time.perf_counter() - start < 5
+
+
+def test_a_map_shaped_as_the_scene_but_huge_is_refused_unread(good_run: Path, tmp_path: Path) -> None:
+    def huge(h5) -> None:  # type: ignore[no-untyped-def]
+        del h5["crack_time"]
+        h5.create_dataset(
+            "crack_time", shape=(20000, 20000), dtype=np.int64, compression="gzip", chunks=(1000, 1000)
+        )
+
+    bad = tampered(good_run, tmp_path, huge)
+    with pytest.raises(ValueError, match=r"crack_time has the shape \(20000, 20000\), expected \(60, 60\)"):
+        gc.load(bad)
+
+
+def test_a_newer_format_names_both_versions(good_run: Path, tmp_path: Path) -> None:
+    bad = tampered(good_run, tmp_path, _attr("format_version", 7))
+    with pytest.raises(ValueError, match=r"format_version=7 is newer than this package reads \(<= 1\)"):
+        gc.load(bad)
+
+
+# --- checkpoints that lie --------------------------------------------------------------------
+
+CKPT_SCENE = gc.Scene(width=30, height=20, alpha=0.8, beta=0.3, seed=4, max_avalanches=70)
+
+
+@pytest.fixture(scope="module")
+def good_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from granular_crack.engine.checkpoint import Checkpointed
+
+    run = Checkpointed(CKPT_SCENE)
+    run.advance(30)
+    return run.save(tmp_path_factory.mktemp("ckpt") / "x.h5.ckpt")
+
+
+CKPT_DAMAGE = {
+    "scalar f": (_replace("state/f", 1.0), "state/f has the shape ()"),
+    "length-1 f": (_replace("state/f", np.ones(1)), "state/f has the shape (1,)"),
+    "NaN f": (lambda h5: _replace("state/f", np.full(h5["state/f"].shape, np.nan))(h5), "not finite"),
+    "all-false cracked": (
+        lambda h5: _replace("state/cracked", np.zeros(h5["state/cracked"].shape, dtype=bool))(h5),
+        "state/cracked",
+    ),
+    "empty variates": (_replace("state/variates", np.zeros(0)), "do not match its checksum"),
+    "tampered stop_reason": (_attr("stop_reason", "all_cracked"), "do not match its checksum"),
+    "unknown stop_reason": (_attr("stop_reason", "launched-rockets"), "stop_reason='launched-rockets'"),
+    "bad random state": (
+        lambda h5: (_attr("rng_state", '{"bit_generator": "MT19937"}')(h5), _attr("checksum", "x")(h5)),
+        "do not match its checksum",
+    ),
+    "avalanches beyond the run": (_attr("avalanches", 10**9), "avalanches=1000000000 is not an integer in"),
+}
+
+
+@pytest.mark.parametrize("kind", list(CKPT_DAMAGE))
+def test_a_damaged_checkpoint_never_resumes_into_another_run(
+    good_checkpoint: Path, tmp_path: Path, kind: str
+) -> None:
+    from granular_crack.engine.checkpoint import Checkpointed, CheckpointError
+
+    change, words = CKPT_DAMAGE[kind]
+    bad = tampered(good_checkpoint, tmp_path, change)
+    with pytest.raises(CheckpointError) as info:
+        Checkpointed.restore(bad, CKPT_SCENE)
+    message = str(info.value)
+    assert message.startswith(f"{bad}: damaged checkpoint") and words in message, message
+
+
+def test_a_random_state_error_names_the_file(good_checkpoint: Path, tmp_path: Path) -> None:
+    from granular_crack.engine.checkpoint import Checkpointed, CheckpointError, _checksum, _read_checked
+
+    def change(h5) -> None:  # type: ignore[no-untyped-def]
+        h5.attrs["rng_state"] = '{"bit_generator": "MT19937"}'
+        stored = _read_checked(h5, Checkpointed(CKPT_SCENE))
+        del stored["checksum"]
+        h5.attrs["checksum"] = _checksum(stored)  # a consistent file whose random state is wrong
+
+    bad = tampered(good_checkpoint, tmp_path, change)
+    with pytest.raises(
+        CheckpointError, match=rf"{bad}: damaged checkpoint: its random state is not one of PCG64"
+    ):
+        Checkpointed.restore(bad, CKPT_SCENE)
+
+
+def test_a_good_checkpoint_resumes_bit_for_bit(good_checkpoint: Path) -> None:
+    from granular_crack.engine.checkpoint import Checkpointed
+
+    run = Checkpointed.restore(good_checkpoint, CKPT_SCENE)
+    while not run.done:
+        run.advance(100)
+    direct = gc.simulate(CKPT_SCENE)
+    assert np.array_equal(run.result().crack_time, direct.crack_time)
+    assert np.array_equal(run.result().force, direct.force)
+
+
+def test_a_newer_checkpoint_is_not_blamed_on_a_scene_key(good_checkpoint: Path, tmp_path: Path) -> None:
+    import shutil
+
+    from granular_crack.scenefile import write_scene
+
+    scene_path = tmp_path / "s.toml"
+    write_scene(CKPT_SCENE, scene_path)
+    out = tmp_path / "x.h5"
+    shutil.copy(good_checkpoint, f"{out}.ckpt")
+    tampered_path = tampered(Path(f"{out}.ckpt"), tmp_path, _attr("format_version", 99))
+    shutil.move(tampered_path, f"{out}.ckpt")
+    res = CliRunner().invoke(
+        main, ["run", str(scene_path), "--out", str(out), "--checkpoint-every", "10", "--quiet"]
+    )
+    assert res.exit_code == 2
+    assert f"Error: {out}.ckpt: checkpoint format_version=99 is newer" in res.output, res.output
+    assert "s.toml:" not in res.output

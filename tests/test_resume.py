@@ -72,7 +72,7 @@ def test_a_newer_checkpoint_format_names_both_versions(tmp_path: Path) -> None:
     Checkpointed(scene).save(path)
     with h5py.File(path, "a") as h5:
         h5.attrs["format_version"] = 99
-    with pytest.raises(CheckpointError, match=r"format_version=99 is newer .*\(<= 1\)"):
+    with pytest.raises(CheckpointError, match=r"format_version=99 is newer .*\(<= 2\)"):
         Checkpointed.restore(path, scene)
 
 

@@ -16,6 +16,7 @@ either the previous checkpoint or the new one, never half of one.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 import warnings
@@ -35,7 +36,8 @@ from granular_crack.result import Result, Snapshots
 from granular_crack.scene import Scene
 
 FORMAT = "granular-crack-checkpoint"
-FORMAT_VERSION = 1
+#: 2: a checksum of the state (version 1 files, which have none, still resume).
+FORMAT_VERSION = 2
 _STATE = ("f", "share", "thresholds", "cracked", "crack_time")
 
 
@@ -153,30 +155,45 @@ class Checkpointed:
         from granular_crack.io import write_hdf5
         from granular_crack.scenefile import scene_to_toml
 
+        stored: dict[str, Any] = {
+            "avalanches": self.t,
+            "stop_reason": self.stop_reason,
+            "elapsed": self.elapsed,
+            "rng_state": json.dumps(self.stream.rng.bit_generator.state),
+            **{f"state/{name}": getattr(self.state, name) for name in _STATE},
+            "state/variates": self.stream.buffer[self.stream.pos :],
+            **{f"trace/{name}": getattr(self.trace, name)[: self.t] for name in columns.NAMES},
+        }
+        if self.snapshots:
+            stored["snapshots/avalanche"] = np.array([t for t, _ in self.snapshots], dtype=np.int64)
+            stored["snapshots/stress"] = np.stack([w for _, w in self.snapshots])
+
         def fill(h5: Any) -> None:
             h5.attrs["format"] = FORMAT
             h5.attrs["format_version"] = FORMAT_VERSION
             h5.attrs["version"] = __version__
             h5.attrs["scene_toml"] = scene_to_toml(self.scene)
             h5.attrs["backend"] = self.backend
-            h5.attrs["avalanches"] = self.t
-            h5.attrs["stop_reason"] = self.stop_reason
-            h5.attrs["elapsed"] = self.elapsed
-            h5.attrs["rng_state"] = json.dumps(self.stream.rng.bit_generator.state)
-            for name in _STATE:
-                h5.create_dataset(f"state/{name}", data=getattr(self.state, name))
-            h5.create_dataset("state/variates", data=self.stream.buffer[self.stream.pos :])
-            for name in columns.NAMES:
-                h5.create_dataset(f"trace/{name}", data=getattr(self.trace, name)[: self.t])
-            if self.snapshots:
-                h5.create_dataset("snapshots/avalanche", data=[t for t, _ in self.snapshots])
-                h5.create_dataset("snapshots/stress", data=np.stack([w for _, w in self.snapshots]))
+            # A checksum of everything the rest of the run depends on: a damaged file
+            # must not resume silently into another run.
+            h5.attrs["checksum"] = _checksum(stored)
+            for key, value in stored.items():
+                if isinstance(value, np.ndarray):
+                    h5.create_dataset(key, data=value)
+                else:
+                    h5.attrs[key] = value
 
         return write_hdf5(path, fill)
 
     @classmethod
     def restore(cls, path: str | Path, scene: Scene, backend: str | None = None) -> Checkpointed:
-        """Resume ``scene`` from the checkpoint at ``path``; it must be a checkpoint of that scene."""
+        """Resume ``scene`` from the checkpoint at ``path``; it must be a checkpoint of that scene.
+
+        Nothing in the file is trusted: every array must have the shape this
+        run's own has, the stored checksum must match what was read, and the
+        random state must be one the generator accepts; otherwise a
+        :class:`CheckpointError` names the file and what is wrong.
+        """
         import h5py
 
         from granular_crack.scenefile import scene_to_toml
@@ -192,11 +209,13 @@ class Checkpointed:
             if fmt != FORMAT:
                 raise CheckpointError(f"{path}: not a granular-crack checkpoint (format={fmt!r})")
             try:
-                version = int(h5.attrs["format_version"])
+                version = h5.attrs["format_version"]
                 made_by = h5.attrs.get("version", "?")
                 same_scene = h5.attrs["scene_toml"] == scene_to_toml(scene)
             except (KeyError, ValueError, TypeError) as exc:
                 raise CheckpointError(f"{path}: damaged checkpoint: {exc!r}") from None
+            if not isinstance(version, int | np.integer) or version < 1:
+                raise CheckpointError(f"{path}: damaged checkpoint: format_version={version!r}")
             if version > FORMAT_VERSION:
                 raise CheckpointError(
                     f"{path}: checkpoint format_version={version} is newer than this package reads "
@@ -207,28 +226,105 @@ class Checkpointed:
                     f"{path}: the checkpoint belongs to another scene; remove it to start afresh"
                 )
             try:
-                for name in _STATE:
-                    getattr(run.state, name)[...] = h5[f"state/{name}"][()]
-                t = int(h5.attrs["avalanches"])
-                for name in columns.NAMES:
-                    getattr(run.trace, name)[:t] = h5[f"trace/{name}"][()]
-                variates = np.asarray(h5["state/variates"][()], dtype=np.float64)
-                rng_state = json.loads(h5.attrs["rng_state"])
-                stop_reason = str(h5.attrs["stop_reason"])
-                elapsed = float(h5.attrs["elapsed"])
-                if "snapshots" in h5:
-                    stacked = np.asarray(h5["snapshots/stress"][()], dtype=np.float64)
-                    taken = [int(k) for k in h5["snapshots/avalanche"][()]]
-                    run.snapshots = list(zip(taken, stacked, strict=True))
-            except (KeyError, ValueError, TypeError, OSError) as exc:
+                stored = _read_checked(h5, run)
+            except CheckpointError as exc:
                 raise CheckpointError(f"{path}: damaged checkpoint: {exc}") from None
+            except (KeyError, ValueError, TypeError, OSError, RuntimeError, AttributeError) as exc:
+                raise CheckpointError(f"{path}: damaged checkpoint: {exc!r}") from None
+            checksum = stored.pop("checksum")
+            if version >= 2 and checksum != _checksum(stored):
+                raise CheckpointError(
+                    f"{path}: damaged checkpoint: its contents do not match its checksum; "
+                    "remove it to start afresh"
+                )
+        t = int(stored["avalanches"])
+        for name in _STATE:
+            getattr(run.state, name)[...] = stored[f"state/{name}"]
+        for name in columns.NAMES:
+            getattr(run.trace, name)[:t] = stored[f"trace/{name}"]
+        if "snapshots/avalanche" in stored:
+            taken = [int(k) for k in stored["snapshots/avalanche"]]
+            run.snapshots = list(zip(taken, stored["snapshots/stress"], strict=True))
         run.t = t
-        run.stop_reason = stop_reason
-        run.elapsed = elapsed
-        run.stream.rng.bit_generator.state = rng_state
-        run.stream.buffer = variates
+        run.stop_reason = str(stored["stop_reason"])
+        run.elapsed = float(stored["elapsed"])
+        try:
+            run.stream.rng.bit_generator.state = json.loads(str(stored["rng_state"]))
+        except (ValueError, TypeError, KeyError) as exc:
+            raise CheckpointError(
+                f"{path}: damaged checkpoint: its random state is not one of PCG64: {exc}"
+            ) from None
+        run.stream.buffer = np.asarray(stored["state/variates"], dtype=np.float64)
         run.stream.pos = 0
         return run
+
+
+def _checksum(stored: dict[str, Any]) -> str:
+    """SHA-256 of a checkpoint's contents: every array's name, type, shape and bytes, every number's text."""
+    digest = hashlib.sha256()
+    for key in sorted(stored):
+        value = stored[key]
+        digest.update(key.encode())
+        if isinstance(value, np.ndarray):
+            value = np.ascontiguousarray(value)
+            digest.update(f"{value.dtype.str}{value.shape}".encode())
+            digest.update(value.tobytes())
+        else:
+            digest.update(repr(value).encode())
+    return digest.hexdigest()
+
+
+def _read_checked(h5: Any, run: Checkpointed) -> dict[str, Any]:
+    """A checkpoint's contents, each array checked against ``run``'s own shapes before it is read."""
+    import h5py
+
+    from granular_crack.engine.trace import STOP_REASONS
+
+    def number(value: Any) -> Any:
+        return value.item() if isinstance(value, np.generic) else value
+
+    def dataset(key: str, shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+        ds = h5[key]
+        if not isinstance(ds, h5py.Dataset) or ds.shape != shape:
+            found = ds.shape if isinstance(ds, h5py.Dataset) else "a group"
+            raise CheckpointError(f"{key} has the shape {found}, this run's is {shape}")
+        return np.asarray(ds[()], dtype=dtype)
+
+    capacity = run.trace.force.shape[0]
+    t = number(h5.attrs["avalanches"])
+    if not isinstance(t, int) or not 0 <= t <= capacity:
+        raise CheckpointError(f"avalanches={t!r} is not an integer in [0, {capacity}]")
+    stop_reason = h5.attrs["stop_reason"]
+    stop_reason = stop_reason.decode() if isinstance(stop_reason, bytes) else stop_reason
+    if stop_reason not in ("", *STOP_REASONS):
+        raise CheckpointError(f"stop_reason={stop_reason!r} is not one of {', '.join(STOP_REASONS)}")
+    stored: dict[str, Any] = {
+        "avalanches": t,
+        "stop_reason": stop_reason,
+        "elapsed": float(h5.attrs["elapsed"]),
+        "rng_state": str(h5.attrs["rng_state"]),
+        "checksum": h5.attrs.get("checksum"),
+    }
+    for name in _STATE:
+        own = getattr(run.state, name)
+        stored[f"state/{name}"] = dataset(f"state/{name}", own.shape, own.dtype)
+    n_variates = h5["state/variates"].shape
+    stored["state/variates"] = dataset(
+        "state/variates", n_variates if len(n_variates) == 1 else (-1,), np.float64
+    )
+    for name in columns.NAMES:
+        stored[f"trace/{name}"] = dataset(f"trace/{name}", (t,), getattr(run.trace, name).dtype)
+    if "snapshots" in h5:
+        k = h5["snapshots/avalanche"].shape
+        stored["snapshots/avalanche"] = dataset("snapshots/avalanche", k if len(k) == 1 else (-1,), np.int64)
+        shape = (len(stored["snapshots/avalanche"]), *run.state.graph.shape)
+        stored["snapshots/stress"] = dataset("snapshots/stress", shape, np.float64)
+    f = stored["state/f"]
+    if not (np.isfinite(f).all() and (f >= 0).all()):
+        raise CheckpointError("state/f holds values that are not finite and >= 0")
+    if int(stored["state/cracked"].sum()) != int(stored["trace/sizes"].sum()):
+        raise CheckpointError("state/cracked does not hold as many cracked grains as the avalanches cracked")
+    return stored
 
 
 def run_with_checkpoints(
