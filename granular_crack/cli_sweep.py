@@ -52,20 +52,27 @@ def sweep_command(
     the sweep skips the runs already complete. The per-run statistics go to
     summary.csv and the seeds pooled per grid point to pooled.csv.
     """
-    from granular_crack.sweep import Sweep, SweepError, execute
+    from granular_crack.scenefile import scene_to_toml
+    from granular_crack.sweep import Sweep, SweepError, execute, existing_run
 
     try:
         sweep = Sweep.load(sweep_file, directory=Path(out) if out else None)
         runs = sweep.check()
     except SweepError as err:
         raise click.UsageError(str(err)) from None
-    done = sum(r.path.exists() for r in runs)
-    click.echo(f"{sweep_file}: {len(runs)} runs ({done} already done) into {sweep.directory}")
     if dry_run:
+        # What a real start would do with each run file: the same check (existing_run).
+        status = {r.id: existing_run(r.path, scene_to_toml(r.scene))[1] for r in runs}
+        done = sum(s == "done" for s in status.values())
+        click.echo(f"{sweep_file}: {len(runs)} runs ({done} already done) into {sweep.directory}")
         for r in runs:
             point = ", ".join(f"{k}={v}" for k, v in r.point)
-            click.echo(f"  {r.id}  seed={r.scene.seed}  {point}  {'done' if r.path.exists() else 'to run'}")
+            why = status[r.id]
+            label = why if why in ("done", "to run") else f"to run again ({why})"
+            click.echo(f"  {r.id}  seed={r.scene.seed}  {point}  {label}")
         return
+    done = sum(r.path.exists() for r in runs)
+    click.echo(f"{sweep_file}: {len(runs)} runs ({done} with a run file) into {sweep.directory}")
     bar = None
     if not quiet and sys.stderr.isatty():
         from tqdm import tqdm
@@ -79,10 +86,13 @@ def sweep_command(
 
     try:
         rows = execute(sweep, workers=workers, scheduler=scheduler, timeout=timeout, on_done=on_done)
-    except SweepError as err:
-        raise click.UsageError(str(err)) from None
+    except SweepError as err:  # the sweep was fine; running it was not (a scheduler, a full disk)
+        raise click.ClickException(str(err)) from None
     finally:
         if bar is not None:
             bar.close()
     ran = sum(not row["skipped"] for row in rows)
+    redone = [row for row in rows if "redone" in row]
+    for row in redone:
+        click.echo(f"redone {Path(row['file']).name}: {row['redone']}", err=True)
     click.echo(f"ran {ran}, skipped {len(rows) - ran}; summary: {sweep.directory / 'summary.csv'}")

@@ -38,6 +38,8 @@ import hashlib
 import itertools
 import math
 import os
+import secrets
+import threading
 import tomllib
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -257,25 +259,79 @@ def run_one(scene_toml: str, path: str) -> dict[str, Any]:
     """Run one scene (given as scene-file text) into ``path`` unless it is there; its statistics.
 
     A module-level function of plain arguments, so that a process pool or a
-    Dask worker can call it.
+    Dask worker can call it. The run is claimed first (a lock on
+    ``runs/.claims/<id>``, released by the system when its holder ends, even
+    killed), so that two sweeps writing into one folder never compute a run
+    twice: the second waits, then finds the file. A file already there is
+    used only if it is a whole run of this very scene; a damaged one, or one
+    of another scene copied over this id, is moved aside (``<id>.h5.damaged-<hex>``)
+    and the run is done again. A run whose file cannot be written (a full
+    disk) is reported in the row's ``error``; nothing half-written is left.
     """
     from granular_crack.engine import simulate
-    from granular_crack.io import load, save
+    from granular_crack.io import remove_stale_temporaries, save
     from granular_crack.recorder import build_recorders
     from granular_crack.scenefile import scene_from_toml
 
     target = Path(path)
-    if target.exists():
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with _claim(target):
+        remove_stale_temporaries(target)  # ours to remove: this run is claimed
+        result, status = existing_run(target, scene_toml)
+        row: dict[str, Any] = {"file": str(target), "skipped": result is not None}
+        if result is None:
+            if target.exists():  # damaged or another scene's: keep it for a look, out of the way
+                aside = target.with_name(f"{target.name}.damaged-{secrets.token_hex(4)}")
+                os.replace(target, aside)
+                row["redone"] = f"{status}; the old file is kept as {aside.name}"
+            scene = scene_from_toml(scene_toml)
+            recorders = build_recorders((), scene)
+            result = simulate(scene)
+            try:
+                save(result, target, records={name: r.record(result) for name, r in recorders.items()})
+            except OSError as exc:
+                return {**row, "error": str(exc)}
+    return {**run_statistics(result), **row}
+
+
+def existing_run(target: Path, scene_toml: str) -> tuple[Any, str]:
+    """``(result, "done")`` if ``target`` is a whole run of the scene ``scene_toml``, else ``(None, why)``."""
+    from granular_crack.io import load
+    from granular_crack.scenefile import scene_to_toml
+
+    if not target.exists():
+        return None, "to run"
+    try:
         result = load(target)
-        skipped = True
-    else:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        scene = scene_from_toml(scene_toml)
-        recorders = build_recorders((), scene)
-        result = simulate(scene)
-        save(result, target, records={name: r.record(result) for name, r in recorders.items()})
-        skipped = False
-    return {**run_statistics(result), "file": str(target), "skipped": skipped}
+    except (ValueError, OSError, MemoryError) as exc:
+        return None, f"damaged run file: {str(exc).removeprefix(f'{target}: ')}"
+    if scene_to_toml(result.scene) != scene_toml:
+        return None, f"the file holds another scene (id {scene_id(result.scene)}), not this run's"
+    return result, "done"
+
+
+@contextlib.contextmanager
+def _claim(target: Path) -> Iterator[None]:
+    """Hold the claim on the run ``target``: wait while another process holds it.
+
+    A POSIX record lock (``fcntl.lockf``), which works on NFS and is released
+    by the system when its holder ends however it ends, so that a claim is
+    never stale. The claim files (empty) stay in ``runs/.claims``: removing
+    one while another process waits on it would let a third claim the run too.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no claims, as before
+        yield
+        return
+    claims = target.parent / ".claims"
+    claims.mkdir(exist_ok=True)
+    fd = os.open(claims / target.stem, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.lockf(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def run_statistics(result: Any) -> dict[str, Any]:
@@ -323,9 +379,12 @@ def execute(
         on_done: called with ``(done, total)`` after each run, for progress bars.
         pooled: also write ``pooled.csv`` (a bootstrap per grid point: seconds).
     """
-    runs = sweep.check()
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise SweepError(f"workers={workers!r} is not allowed: workers must be an integer >= 1")
+    # Workers elsewhere (a cluster) would resolve a relative folder against their own
+    # working directory: every path sent out is absolute.
+    sweep = attrs.evolve(sweep, directory=sweep.directory.resolve())
+    runs = sweep.check()
     # Connect first: an unreachable scheduler must leave nothing behind.
     client = _connect(scheduler, timeout) if scheduler is not None else None
     try:
@@ -337,23 +396,48 @@ def execute(
         if not os.access(runs_dir, os.W_OK):
             raise SweepError(f"{sweep.directory}: the sweep's folder is not writable")
         _clean_stale_temporaries(runs_dir)
+        # "skipped" means done before this sweep started: a run retried after a lost
+        # worker, or finished meanwhile by another sweep, is not one this sweep skipped.
+        there_before = {str(r.path) for r in runs if r.path.exists()}
         jobs = [(scene_to_toml(r.scene), str(r.path)) for r in runs]
         rows_by_file: dict[str, dict[str, Any]] = {}
-        for row in _map(jobs, workers=workers, client=client):
-            rows_by_file[row["file"]] = row
-            if on_done:
-                on_done(len(rows_by_file), len(runs))
+        try:
+            for row in _map(jobs, workers=workers, client=client):
+                row["skipped"] = bool(row["skipped"]) and row["file"] in there_before
+                rows_by_file[row["file"]] = row
+                if on_done:
+                    on_done(len(rows_by_file), len(runs))
+        except _LostWorkersError as exc:
+            kept = sum("error" not in row for row in rows_by_file.values())
+            raise SweepError(
+                f"{exc}: {kept} of {len(runs)} runs finished and are kept in {runs_dir}; "
+                "start the sweep again to run the rest"
+            ) from None
     finally:
         if client is not None:
-            client.close()
+            with contextlib.suppress(Exception):
+                client.close(timeout=2)
     rows = []
+    failed = []
     for run in runs:
         row = rows_by_file[str(run.path)]
+        if "error" in row:
+            failed.append(row["error"])
+            continue
         rows.append({"id": run.id, "seed": run.scene.seed, **dict(run.point), **row})
     write_summary(rows, sweep.directory / "summary.csv")
+    if failed:
+        raise SweepError(
+            f"{len(failed)} of {len(runs)} runs could not be written ({failed[0]}); the other "
+            f"{len(runs) - len(failed)} are kept and in summary.csv: start the sweep again once there is room"
+        )
     if pooled:
         write_summary(pool_sweep(sweep), sweep.directory / "pooled.csv")
     return rows
+
+
+class _LostWorkersError(Exception):
+    """The processes running the sweep are gone (a worker killed, the scheduler lost)."""
 
 
 def pool_sweep(sweep: Sweep, *, n_boot: int = 200) -> list[dict[str, Any]]:
@@ -368,34 +452,122 @@ def pool_sweep(sweep: Sweep, *, n_boot: int = 200) -> list[dict[str, Any]]:
 def _map(jobs: list[tuple[str, str]], *, workers: int | None, client: Any) -> Iterator[dict[str, Any]]:
     if client is not None:
         scenes, paths = zip(*jobs, strict=True)
-        # All runs are submitted at once and run concurrently; results are
-        # collected in submission order.
-        for future in client.map(run_one, scenes, paths, pure=False):
-            yield future.result()
+        # All runs are submitted at once and run concurrently (Dask retries a task
+        # whose worker died elsewhere); results are collected in submission order.
+        futures = client.map(run_one, scenes, paths, pure=False)
+        try:
+            for future in futures:
+                yield future.result()
+        except (OSError, TimeoutError) as exc:  # CommClosedError is an OSError
+            raise _LostWorkersError(
+                f"the connection to the scheduler was lost ({type(exc).__name__})"
+            ) from None
         return
     workers = workers or os.cpu_count() or 1
     if workers == 1:
         for job in jobs:
             yield run_one(*job)
         return
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    from concurrent.futures.process import BrokenProcessPool
+
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=get_context("spawn"),
+        initializer=_exit_with_parent,
+        initargs=(os.getpid(),),
+    ) as pool:
         futures = [pool.submit(run_one, *job) for job in jobs]
-        for future in as_completed(futures):
-            yield future.result()
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        except BrokenProcessPool:
+            raise _LostWorkersError("a worker process died (killed, or out of memory)") from None
+
+
+def _exit_with_parent(parent: int) -> None:
+    """In a pool worker: end this process once the sweep that started it is gone.
+
+    A sweep killed with SIGKILL cannot stop its workers; without this they
+    (and multiprocessing's resource tracker, which waits for them) would sit
+    idle under PID 1. A run in progress is lost, as the parent's would be.
+    On Linux the kernel ends the worker at once (``PR_SET_PDEATHSIG``: a
+    compiled kernel holding the interpreter cannot delay it); elsewhere a
+    thread watches the parent between kernel calls.
+    """
+    import signal
+    import sys
+
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the parent died before the above took effect
+        os._exit(1)
+
+    def watch() -> None:
+        import time
+
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="granular-crack-parent-watch", daemon=True).start()
+
+
+#: The address schemes a sweep can reach a scheduler by (Dask's own comms).
+SCHEMES = ("tcp", "tls", "inproc")
 
 
 def _connect(scheduler: str, timeout: float) -> Any:
-    """A Dask client of the scheduler at ``scheduler``, or a SweepError saying why not."""
+    """A Dask client of the scheduler at ``scheduler``, or a SweepError saying why not.
+
+    The connection is made in a helper thread and given up after ``timeout``
+    seconds whatever happens: an open port that is not a Dask scheduler (an
+    HTTP server, the dashboard's 8787) accepts the connection and then never
+    answers the handshake, which Dask's own timeout does not cover.
+    """
     try:
         from dask.distributed import Client
     except ImportError:  # pragma: no cover - depends on the install
         raise SweepError(
             "--scheduler needs dask.distributed: pip install 'granular-crack[cluster]'"
         ) from None
-    try:
-        return Client(scheduler, timeout=timeout, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise SweepError(f"scheduler={scheduler!r} cannot be reached within {timeout:g} s: {exc}") from None
+    scheme = scheduler.split("://", 1)[0] if "://" in scheduler else "tcp"
+    if scheme not in SCHEMES:
+        raise SweepError(
+            f"scheduler={scheduler!r} is not allowed: the address must start with "
+            f"{', '.join(s + '://' for s in SCHEMES)} (or be host:port)"
+        )
+    _quiet_dask()
+    box: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            box["client"] = Client(scheduler, timeout=timeout, set_as_default=False)
+        except BaseException as exc:
+            box["error"] = exc
+
+    thread = threading.Thread(target=connect, name="granular-crack-connect", daemon=True)
+    thread.start()
+    thread.join(timeout + 1.0)
+    if "client" in box:
+        return box["client"]
+    if thread.is_alive():
+        raise SweepError(
+            f"scheduler={scheduler!r} did not answer as a Dask scheduler within {timeout:g} s "
+            "(is the port a scheduler's? the dashboard's 8787 is not)"
+        )
+    exc = box.get("error")
+    raise SweepError(f"scheduler={scheduler!r} cannot be reached within {timeout:g} s: {exc}") from None
+
+
+def _quiet_dask() -> None:
+    """Dask logs a failed connection's retries and its client's cleanup; the SweepError says it once."""
+    import logging
+
+    for name in ("distributed", "distributed.client", "distributed.comm", "distributed.core"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def write_summary(rows: Iterable[Mapping[str, Any]], path: Path) -> Path:

@@ -550,3 +550,212 @@ def test_a_newer_checkpoint_is_not_blamed_on_a_scene_key(good_checkpoint: Path, 
     assert res.exit_code == 2
     assert f"Error: {out}.ckpt: checkpoint format_version=99 is newer" in res.output, res.output
     assert "s.toml:" not in res.output
+
+
+# --- sweeps: files trusted by name, processes that die, ports that are not schedulers -------
+
+SWEEP = """[scene]
+width = 12
+height = 10
+alpha = 0.8
+max_avalanches = 30
+
+[grid]
+beta = [0.25, 1.0]
+
+[seeds]
+count = 2
+"""
+
+
+def make_sweep(folder: Path, text: str = SWEEP):  # type: ignore[no-untyped-def]
+    from granular_crack.sweep import Sweep
+
+    return Sweep.from_toml(text, directory=folder)
+
+
+def test_a_truncated_run_file_is_redone_and_kept_aside(tmp_path: Path) -> None:
+    from granular_crack.sweep import execute
+
+    sweep = make_sweep(tmp_path / "o")
+    first = execute(sweep, workers=1, pooled=False)
+    victim = sweep.runs()[1].path
+    good = victim.read_bytes()
+    victim.write_bytes(good[: len(good) // 3])
+    (tmp_path / "s.toml").write_text(SWEEP + '\n[output]\ndirectory = "o"\n')
+    dry = CliRunner().invoke(main, ["sweep", str(tmp_path / "s.toml"), "--dry-run"])
+    assert dry.exit_code == 0 and "4 runs (3 already done)" in dry.output
+    assert f"{victim.stem}" in dry.output and "to run again (damaged run file" in dry.output
+    res = CliRunner().invoke(main, ["sweep", str(tmp_path / "s.toml"), "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    assert "ran 1, skipped 3" in res.output and f"redone {victim.name}: damaged run file" in res.output
+    aside = list(victim.parent.glob(f"{victim.name}.damaged-*"))
+    assert len(aside) == 1 and aside[0].read_bytes() == good[: len(good) // 3]
+    assert victim.read_bytes() != aside[0].read_bytes()
+    assert gc.load(victim).n_avalanches == first[1]["avalanches"]
+
+
+def test_another_runs_file_copied_over_an_id_is_not_taken_for_it(tmp_path: Path) -> None:
+    import shutil
+
+    from granular_crack.sweep import execute, read_summary
+
+    sweep = make_sweep(tmp_path)
+    execute(sweep, workers=1, pooled=False)
+    a, b = sweep.runs()[0], sweep.runs()[3]  # beta 0.25 and beta 1.0
+    shutil.copy(b.path, a.path)
+    rows = execute(sweep, workers=1, pooled=False)
+    assert [r["skipped"] for r in rows] == [False, True, True, True]
+    assert "another scene" in rows[0]["redone"]
+    assert gc.load(a.path).scene == a.scene
+    summary = read_summary(tmp_path / "summary.csv")
+    assert [float(r["beta"]) for r in summary] == [0.25, 0.25, 1.0, 1.0]
+    assert summary[0]["F_av"] != summary[3]["F_av"]
+
+
+def test_a_run_that_cannot_be_written_keeps_the_others(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    import granular_crack.io as gio
+    from granular_crack.sweep import SweepError, execute, read_summary
+
+    sweep = make_sweep(tmp_path)
+    unlucky = sweep.runs()[2].path
+    real_save = gio.save
+
+    def save(result, path, **kw):  # type: ignore[no-untyped-def]
+        if Path(path) == unlucky:
+            raise OSError(errno.ENOSPC, f"cannot write {path}: No space left on device")
+        return real_save(result, path, **kw)
+
+    monkeypatch.setattr(gio, "save", save)
+    with pytest.raises(
+        SweepError, match=r"1 of 4 runs could not be written \(.*No space left on device\); the other 3"
+    ):
+        execute(sweep, workers=1, pooled=False)
+    assert len(read_summary(tmp_path / "summary.csv")) == 3
+    assert not unlucky.exists() and leftovers(unlucky.parent) == []
+    monkeypatch.setattr(gio, "save", real_save)
+    rows = execute(sweep, workers=1, pooled=False)
+    assert [r["skipped"] for r in rows] == [True, True, False, True]
+
+
+def test_two_sweeps_into_one_folder_compute_each_run_once(tmp_path: Path) -> None:
+    script = textwrap.dedent(
+        f"""
+        import sys
+        import granular_crack.engine as engine
+        from granular_crack.sweep import Sweep, execute, scene_id
+        real = engine.simulate
+        def simulate(scene, *args, **kwargs):
+            with open({str(tmp_path / "computed.log")!r}, "a") as log:
+                log.write(scene_id(scene) + "\\n")
+            return real(scene, *args, **kwargs)
+        engine.simulate = simulate
+        text = {SWEEP.replace("count = 2", "count = 3")!r}
+        sweep = Sweep.from_toml(text, directory=__import__("pathlib").Path({str(tmp_path / "o")!r}))
+        rows = execute(sweep, workers=1, pooled=False)
+        print(len(rows))
+        """
+    )
+    procs = [
+        subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True) for _ in range(2)
+    ]
+    outs = [p.communicate(timeout=300)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0] and [o.strip() for o in outs] == ["6", "6"]
+    computed = (tmp_path / "computed.log").read_text().split()
+    assert len(computed) == 6 and len(set(computed)) == 6  # each run once, by one of the two
+
+
+def test_paths_sent_to_workers_are_absolute(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from granular_crack.sweep import execute
+
+    monkeypatch.chdir(tmp_path)
+    rows = execute(make_sweep(Path("rel")), workers=1, pooled=False)
+    assert all(Path(r["file"]).is_absolute() and Path(r["file"]).is_relative_to(tmp_path) for r in rows)
+
+
+def test_a_port_that_is_not_a_dask_scheduler_times_out(tmp_path: Path) -> None:
+    import http.server
+    import threading
+    import time
+
+    pytest.importorskip("distributed")
+    from granular_crack.sweep import SweepError, execute
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        address = f"tcp://127.0.0.1:{server.server_address[1]}"
+        start = time.perf_counter()
+        with pytest.raises(
+            SweepError, match=rf"scheduler='{address}' did not answer as a Dask scheduler within 1 s"
+        ):
+            execute(make_sweep(tmp_path / "o"), scheduler=address, timeout=1.0)
+        assert time.perf_counter() - start < 10  # it hung forever
+    finally:
+        server.shutdown()
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("address", ["ucx://127.0.0.1:8786", "http://127.0.0.1:8787"])
+def test_scheduler_addresses_of_other_protocols_are_refused(tmp_path: Path, address: str) -> None:
+    pytest.importorskip("distributed")
+    from granular_crack.sweep import SweepError, execute
+
+    with pytest.raises(SweepError, match=r"is not allowed: the address must start with tcp://"):
+        execute(make_sweep(tmp_path / "o"), scheduler=address)
+    assert not (tmp_path / "o").exists()
+
+
+def _marked(marker: str) -> list[int]:
+    """Processes whose environment holds ``marker`` (Linux /proc)."""
+    found = []
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                if marker.encode() in (proc / "environ").read_bytes():
+                    found.append(int(proc.name))
+            except OSError:
+                continue
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs Linux /proc")
+def test_killing_the_sweep_leaves_no_workers_behind(tmp_path: Path) -> None:
+    import secrets
+    import signal
+    import time
+
+    marker = f"GC_FAULT_TEST={secrets.token_hex(8)}"
+    path = tmp_path / "s.toml"
+    path.write_text(
+        SWEEP.replace("width = 12", "width = 200")
+        .replace("height = 10", "height = 200")
+        .replace("max_avalanches = 30", "max_avalanches = 100000")
+        .replace("count = 2", "count = 4")
+    )
+    env = {**os.environ, marker.split("=")[0]: marker.split("=")[1]}
+    proc = subprocess.Popen(
+        [*CLI, "sweep", str(path), "--workers", "2", "--quiet"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    claims = tmp_path / "sweep-out" / "runs" / ".claims"
+    deadline = time.monotonic() + 120
+    while len(list(claims.glob("*"))) < 2 and time.monotonic() < deadline:  # both workers are in a run
+        time.sleep(0.2)
+    assert len(_marked(marker)) >= 3  # the parent, its workers, the resource tracker
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 20  # without the fix they stayed for more than 60 s
+    while _marked(marker) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = _marked(marker)
+    for pid in left:  # do not leave them to the next test if the check fails
+        with __import__("contextlib").suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+    assert left == []
