@@ -17,13 +17,18 @@ from granular_crack.validation import (
     is_bool,
     one_of,
     optional_at_least,
-    positive_finite,
 )
 
 __all__ = ["BACKENDS", "Scene"]
 
 BACKENDS = ("numba", "reference")
 _ALWAYS_SHOWN = ("width", "height", "alpha", "beta", "seed")
+
+#: The thresholds a run can take (``w_thr``, per grain too): the model is scale-invariant
+#: in the threshold, and inside this range every run is the run at threshold 1 scaled
+#: (tested at both ends); beyond it loads overflow or underflow float64 (1e307 stopped
+#: early with an infinite force, 5e-324 recorded forces of 0).
+THRESHOLD_RANGE = (1e-300, 1e300)
 
 #: The largest seed: scene files (TOML) and run files (HDF5) hold 64-bit signed integers.
 MAX_SEED = 2**63 - 1
@@ -66,7 +71,8 @@ class Scene:
         beta: disorder, q uniform on ``((1-beta)/2, (1+beta)/2)``, in [0, 1].
         seed: seed of the run's ``numpy.random.Generator`` (PCG64), in
             ``[0, 2**63 - 1]`` (what scene and run files can store).
-        threshold: crack threshold ``w_thr`` (> 0, finite; default 1).
+        threshold: crack threshold ``w_thr``, in ``[1e-300, 1e300]`` (default
+            1); outside it the loads would overflow or underflow float64.
         tie_tol: grains within ``tie_tol`` (relative) of the threshold crack
             in the same sweep, in [0, 1e-3] (default 1e-12).
         max_avalanches: stop after this many avalanches (>= 1), or None.
@@ -138,7 +144,11 @@ class Scene:
         default=0,
         validator=int_in("seed", 0, MAX_SEED, " (a 64-bit signed integer, as scene and run files store it)"),
     )
-    threshold: float = attrs.field(converter=as_float, default=1.0, validator=positive_finite("threshold"))
+    threshold: float = attrs.field(
+        converter=as_float,
+        default=1.0,
+        validator=in_interval("threshold", THRESHOLD_RANGE[0], THRESHOLD_RANGE[1]),
+    )
     tie_tol: float = attrs.field(
         converter=as_float, default=1e-12, validator=in_interval("tie_tol", 0.0, 1e-3)
     )

@@ -759,3 +759,33 @@ def test_killing_the_sweep_leaves_no_workers_behind(tmp_path: Path) -> None:
         with __import__("contextlib").suppress(OSError):
             os.kill(pid, signal.SIGKILL)
     assert left == []
+
+
+# --- extremes: the accepted range, at its ends ----------------------------------------------------
+
+EXTREME = {"width": 30, "height": 30, "alpha": 0.9, "beta": 0.25, "seed": 2}
+
+
+@pytest.fixture(scope="module")
+def unit_threshold_runs() -> dict[str, gc.Result]:
+    return {b: gc.simulate(gc.Scene(**EXTREME, backend=b)) for b in ("numba", "reference")}
+
+
+@pytest.mark.parametrize("backend", ["numba", "reference"])
+@pytest.mark.parametrize("threshold", [1e-300, 2.0**-996, 1e-150, 1e150, 2.0**996, 1e300])
+def test_thresholds_across_the_accepted_range_give_the_run_at_threshold_1_scaled(
+    unit_threshold_runs: dict[str, gc.Result], backend: str, threshold: float
+) -> None:
+    """docs/model.md: the rule compares stress with w_thr, so the run scales with it."""
+    unit = unit_threshold_runs[backend]
+    run = gc.simulate(gc.Scene(**EXTREME, threshold=threshold, backend=backend))
+    assert run.stop_reason == unit.stop_reason == "all_cracked"
+    assert np.array_equal(run.crack_time, unit.crack_time) and np.array_equal(run.sizes, unit.sizes)
+    np.testing.assert_allclose(run.force / threshold, unit.force, rtol=1e-14)
+    np.testing.assert_allclose(run.force_after / threshold, unit.force_after, rtol=1e-14)
+
+
+@pytest.mark.parametrize("threshold", [5e-324, 1e-310, 9e-301, 1.1e300, 1e307, 1e308])
+def test_thresholds_outside_the_range_are_refused_naming_it(threshold: float) -> None:
+    with pytest.raises(ValueError, match=r"threshold must be a finite number in \[1e-300, 1e\+300\]"):
+        gc.Scene(**EXTREME, threshold=threshold)

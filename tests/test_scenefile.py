@@ -57,7 +57,7 @@ def test_integers_are_accepted_for_floats() -> None:
         (BASE + "seed = -1\n", "seed", 5, ["seed=-1", "[0, 9223372036854775807]"]),
         (BASE + "max_avalanches = 0\n", "max_avalanches", 5, ["max_avalanches=0", ">= 1"]),
         (BASE + "max_cracked_fraction = 0.0\n", "max_cracked_fraction", 5, ["(0.0, 1.0]"]),
-        (BASE + "threshold = -1.0\n", "threshold", 5, ["threshold=-1.0", "> 0"]),
+        (BASE + "threshold = -1.0\n", "threshold", 5, ["threshold=-1.0", "[1e-300, 1e+300]"]),
         (BASE + "tie_tol = 0.5\n", "tie_tol", 5, ["tie_tol=0.5"]),
         (BASE + 'backend = "gpu"\n', "backend", 5, ["backend='gpu'", "numba, reference"]),
         (BASE + "lattice = 3\n", "lattice", 5, ["lattice", "string", "integer"]),

@@ -20,7 +20,7 @@ from granular_crack.engine.trace import Limits, Trace
 from granular_crack.lattice import LatticeGraph
 from granular_crack.registry import Registry
 from granular_crack.result import Result
-from granular_crack.scene import BACKENDS, Scene
+from granular_crack.scene import BACKENDS, THRESHOLD_RANGE, Scene
 
 __all__ = [
     "BackendFallbackWarning",
@@ -119,12 +119,11 @@ def initial_state(scene: Scene, components: Components) -> tuple[PileState, Vari
     graph = components.lattice.graph()
     share = components.transfer.initial_shares(graph, rng)
     thresholds = np.ascontiguousarray(components.crack.thresholds(graph, rng), dtype=np.float64)
-    if thresholds.shape != (graph.n_grains,) or not (
-        np.isfinite(thresholds).all() and (thresholds > 0).all()
-    ):
+    low, high = THRESHOLD_RANGE  # beyond it float64 loads overflow or underflow
+    if thresholds.shape != (graph.n_grains,) or not ((thresholds >= low) & (thresholds <= high)).all():
         raise ValueError(
-            f"crack rule {components.crack.name!r}: thresholds must be finite, > 0 and of shape "
-            f"({graph.n_grains},)"
+            f"crack rule {components.crack.name!r}: thresholds must be in [{low:g}, {high:g}] "
+            f"and of shape ({graph.n_grains},)"
         )
     state = PileState(
         graph=graph,
