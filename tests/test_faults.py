@@ -44,7 +44,12 @@ def file_size_limit(limit: int):  # type: ignore[no-untyped-def]
 @pytest.fixture(scope="module")
 def warm_kernels() -> None:
     """Compile (and cache) the kernels here: a child under a file-size limit must not write a cache."""
+    from granular_crack.engine.checkpoint import Checkpointed
+
     gc.simulate(SMALL)
+    run = Checkpointed(SMALL)  # the chunked path's kernels too (run --checkpoint-every)
+    while not run.done:
+        run.advance(20)
 
 
 # --- full disk / file-size limit -----------------------------------------------------
@@ -112,7 +117,8 @@ def test_checkpoint_past_a_file_size_limit_warns_and_the_run_goes_on(
     )
     assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
     warnings = [line for line in proc.stderr.splitlines() if line.startswith("warning:")]
-    assert warnings and all("x.h5.ckpt" in w and "previous checkpoint is kept" in w for w in warnings)
+    assert warnings, proc.stderr
+    assert all("x.h5.ckpt" in w and "previous checkpoint is kept" in w for w in warnings)
     assert "avalanches   : 751" in proc.stdout  # the run went on to its end
     assert leftovers(tmp_path) == []
 
