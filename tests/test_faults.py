@@ -324,7 +324,7 @@ def test_plot_into_a_missing_or_read_only_folder(tmp_path: Path) -> None:
         assert res.exit_code == 2 and "is not writable" in res.output
         path = sweep_file(tmp_path, "alpha = 0.5\n")
         res = CliRunner().invoke(main, ["sweep", str(path), "--out", str(folder / "sw"), "--workers", "1"])
-        assert res.exit_code == 2 and "cannot create the sweep's folder" in res.output
+        assert res.exit_code == 1 and "cannot create the sweep's folder" in res.output
     finally:
         release(folder)
 
