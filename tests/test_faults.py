@@ -561,10 +561,10 @@ def test_a_newer_checkpoint_is_not_blamed_on_a_scene_key(good_checkpoint: Path, 
 # --- sweeps: files trusted by name, processes that die, ports that are not schedulers -------
 
 SWEEP = """[scene]
-width = 12
-height = 10
+width = 24
+height = 24
 alpha = 0.8
-max_avalanches = 30
+max_avalanches = 100
 
 [grid]
 beta = [0.25, 1.0]
@@ -738,9 +738,9 @@ def test_killing_the_sweep_leaves_no_workers_behind(tmp_path: Path) -> None:
     marker = f"GC_FAULT_TEST={secrets.token_hex(8)}"
     path = tmp_path / "s.toml"
     path.write_text(
-        SWEEP.replace("width = 12", "width = 200")
-        .replace("height = 10", "height = 200")
-        .replace("max_avalanches = 30", "max_avalanches = 100000")
+        SWEEP.replace("width = 24", "width = 200")
+        .replace("height = 24", "height = 200")
+        .replace("max_avalanches = 100", "max_avalanches = 100000")
         .replace("count = 2", "count = 4")
     )
     env = {**os.environ, marker.split("=")[0]: marker.split("=")[1]}
