@@ -115,6 +115,7 @@ def run(
     import attrs
 
     from granular_crack import simulate
+    from granular_crack.engine.checkpoint import CheckpointError
     from granular_crack.scene import Scene
     from granular_crack.scenefile import load_scene, locate
 
@@ -139,6 +140,12 @@ def run(
         _check_writable(out)
     recorders = _recorders(records, scene, out)
     every = _checkpoint_every(checkpoint_every, out)
+    if out is not None:
+        from granular_crack.io import remove_stale_temporaries
+
+        # What a writer of this output killed mid-write left (never a complete file).
+        remove_stale_temporaries(out)
+        remove_stale_temporaries(f"{out}.ckpt")
     import warnings
 
     from granular_crack.engine import BackendFallbackError, BackendFallbackWarning
@@ -146,6 +153,7 @@ def run(
     with (
         _progress_bar(enabled=not quiet and sys.stderr.isatty()) as progress,
         _kernel_clock(scene.backend == "numba") as kernels,
+        _one_line_warnings(),
         warnings.catch_warnings(record=True) as caught,
     ):
         warnings.simplefilter("always", BackendFallbackWarning)
@@ -158,20 +166,28 @@ def run(
             raise click.UsageError(str(err)) from None
         except BackendFallbackError as err:
             raise click.ClickException(f"{err} (drop --strict to let it fall back)") from None
+        except CheckpointError as err:  # names the checkpoint, not a key of the scene file
+            raise click.UsageError(str(err)) from None
         except ValueError as err:  # a component rejects its parameters: name the file's line
             raise click.UsageError(str(err if scene_file is None else locate(err, scene_file))) from None
-    for w in caught:  # one readable line per fallback, not a warnings dump
+    for w in caught:  # one readable line per warning (a fallback, a checkpoint not written), no dump
         if issubclass(w.category, BackendFallbackWarning):
             click.echo(f"warning: {w.message} (--strict makes this an error)", err=True)
         else:
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            click.echo(f"warning: {w.message}", err=True)
+    unsaved = None
     if out is not None:
         from granular_crack.io import save
 
-        save(result, out, records={name: rec.record(result) for name, rec in recorders.items()})
-        if every is not None:
-            # Only once the output is safely written: a kill before this resumes again.
-            os.remove(f"{out}.ckpt")
+        try:
+            save(result, out, records={name: rec.record(result) for name, rec in recorders.items()})
+        except OSError as err:  # a full disk: say so after the summary, which keeps the numbers
+            unsaved = err
+        else:
+            if every is not None:
+                # Only once the output is safely written: a kill before this resumes again.
+                with contextlib.suppress(FileNotFoundError):  # the run ended before its first one
+                    os.remove(f"{out}.ckpt")
     summary = result.summary()
     # The run's own time and the kernels' compilation (or cache loads), told apart.
     kernel_seconds = kernels.seconds if kernels else 0.0
@@ -180,10 +196,11 @@ def run(
     summary["seed"] = scene.seed
     summary["backend"] = result.backend
     summary["update"] = result.update
-    if out is not None:
+    if out is not None and unsaved is None:
         summary["out"] = out
     if as_json:
         click.echo(json.dumps(summary))
+        _fail_unsaved(unsaved, every is not None and os.path.exists(f"{out}.ckpt"))
         return
     lo, hi = cast(tuple[int, int], summary["mean_force_window"])
     click.echo(
@@ -196,8 +213,34 @@ def run(
     click.echo(f"mean force   : {summary['mean_force']:.4f} (stationary window: avalanches {lo}..{hi})")
     click.echo(f"stop reason  : {summary['stop_reason']}")
     click.echo(f"wall time    : {summary['run_time']:.2f} s{_kernel_note(kernels)}")
-    if out is not None:
+    if out is not None and unsaved is None:
         click.echo(f"written      : {out}")
+    _fail_unsaved(unsaved, every is not None and os.path.exists(f"{out}.ckpt"))
+
+
+def _fail_unsaved(err: OSError | None, checkpoint_kept: bool) -> None:
+    """The run finished but its file could not be written: one line saying what to do."""
+    if err is None:
+        return
+    kept = (
+        " (its checkpoint is kept: run the same command again once there is room)" if checkpoint_kept else ""
+    )
+    raise click.ClickException(
+        f"{err}. The run finished (summary above) but was not written{kept}; nothing half-written is left."
+    )
+
+
+@contextlib.contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """Warnings (a checkpoint that could not be written) as one line on stderr, not a source excerpt."""
+    import warnings
+
+    def show(message: Any, category: Any, *_args: Any, **_kwargs: Any) -> None:
+        click.echo(f"warning: {message}", err=True)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        yield
 
 
 @contextlib.contextmanager
@@ -329,8 +372,10 @@ def scene() -> None:
 @click.option("--print", "show", is_flag=True, help="Print each scene in full (every field).")
 def scene_check(files: tuple[str, ...], show: bool) -> None:
     """Validate scene FILES without running them: keys, types, ranges, components and their lattice."""
+    import warnings
+
     from granular_crack.components import build
-    from granular_crack.engine import paths
+    from granular_crack.engine import BackendFallbackWarning, choose_backend, paths
     from granular_crack.engine.memory import check_memory
     from granular_crack.recorder import build_recorders
     from granular_crack.scenefile import load_scene, locate, scene_to_toml
@@ -342,6 +387,9 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
             s = load_scene(path)
             components = build(s)
             build_recorders((), s)
+            with warnings.catch_warnings():  # a fallback to the reference backend is no error
+                warnings.simplefilter("ignore", BackendFallbackWarning)
+                choose_backend(s, components)  # what run refuses (numba-only options), refused here
             try:
                 check_memory(s)
             except MemoryError as err:  # may be meant for a bigger machine: say so, do not fail
