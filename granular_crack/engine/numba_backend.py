@@ -301,7 +301,10 @@ def run(
     bounds = np.array([incremental.NO_GRAIN, -1], dtype=np.int64)
     candidates = np.empty(n, dtype=np.int64)
     scratch = np.empty(n if check_every else 0, dtype=dtype)
-    width, band, reach = _choose_update(update, g, share, left_edge, one)
+    # A plain-Python component may write splits that are not (q, 1 - q), which the square rows
+    # cannot read: such runs take the band rows of the lattice's stencil from the start.
+    mode = "band" if (py_crack or py_load) and update == "auto" and g.stencil is not None else update
+    width, band, reach = _choose_update(mode, g, share, left_edge, one)
     # Square rows: q[p], the share of p's load to its left child; the right one
     # gets 1.0 - q[p], which _choose_update checked is the stored share bit for bit.
     q = np.zeros(n if width and not band else 0, dtype=dtype)
