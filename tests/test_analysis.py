@@ -527,3 +527,11 @@ def test_every_claim_has_a_measurement_key_and_a_known_test() -> None:
     }
     assert all(c.err > 0 for c in CLAIMS if c.test == "equal")
     assert set(PREVIOUS) == set(keys) == set(REASONS)
+
+
+def test_blocking_of_a_series_shorter_than_min_blocks_is_its_naive_error() -> None:
+    # Two and three values: no blocking level beyond the first, whose error is sd / sqrt(n - 1).
+    for x in ([1.0, 3.0], [1.0, 2.0, 6.0]):
+        b = an.blocking(x)
+        v = np.asarray(x)
+        assert b.err == pytest.approx(np.sqrt(v.var() / (v.size - 1))) and b.level == 0

@@ -101,7 +101,9 @@ def blocking(x: ArrayLike, *, min_blocks: int = 4) -> BlockingError:
     mean = float(v.mean())
     naive_levels = []
     level = v
-    while level.size >= max(min_blocks, 2):
+    # Level 0 always (a series shorter than min_blocks still has its naive error); coarser
+    # levels while they keep min_blocks blocks.
+    while level.size >= (2 if not naive_levels else max(min_blocks, 2)):
         m = level.size
         naive_levels.append(math.sqrt(float(level.var()) / (m - 1)))
         level = 0.5 * (level[0 : m - 1 : 2] + level[1:m:2])  # pairs; an odd last value is dropped

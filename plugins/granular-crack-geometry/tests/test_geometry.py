@@ -131,7 +131,7 @@ def test_uniform_additive_loading_brings_exactly_one_grain_to_threshold() -> Non
     scene = gc.Scene(width=8, height=8, alpha=0.9, beta=0.5, seed=5, max_avalanches=1,
                      loading="uniform-additive")  # fmt: skip
     result = gc.simulate(scene, strict=True)  # load() runs in Python, on the compiled engine
-    assert result.backend == "numba" and result.update == "square, python load()"
+    assert result.backend == "numba" and result.update == "band, python load()"
     # From zero force, the first avalanche starts when f reaches 1 / max(unit stress).
     unit = gc.stress_field(scene)
     assert result.force[0] == pytest.approx(1.0 / unit.max(), rel=1e-12)
@@ -144,10 +144,8 @@ def test_each_component_conforms(name: str) -> None:
         width=12, height=12, alpha=0.9, beta=0.25, seed=4, max_avalanches=60, **ALTERNATIVES[name]
     )
     report = check_scene(scene)
-    if name.startswith("uniform-additive"):
-        assert "python and compiled paths agree" in report.skipped
-    else:
-        assert "python and compiled paths agree" in report.passed
+    # Every component runs on the compiled engine now, a plain-Python load() included.
+    assert "python and compiled paths agree" in report.passed
 
 
 @settings(max_examples=15, deadline=None)
@@ -165,7 +163,7 @@ def test_a_scene_with_each_component_runs_to_its_stop_rule(name: str) -> None:
         result = gc.simulate(scene)
     assert result.stop_reason == "max_cracked_fraction"
     assert result.cracked_fraction[-1] >= 0.3
-    assert result.backend == ("reference" if name.startswith("uniform-additive") else "numba")
+    assert result.backend == "numba"
 
 
 @pytest.mark.parametrize(
