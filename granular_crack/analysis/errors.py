@@ -99,7 +99,7 @@ def blocking(x: ArrayLike, *, min_blocks: int = 4) -> BlockingError:
     if not np.isfinite(v).all():
         raise ValueError("the series has a NaN or an infinity: blocking needs finite values")
     mean = float(v.mean())
-    naive_levels = []
+    naive_levels: list[float] = []
     level = v
     # Level 0 always (a series shorter than min_blocks still has its naive error); coarser
     # levels while they keep min_blocks blocks.
