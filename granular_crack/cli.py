@@ -153,7 +153,6 @@ def run(
     with (
         _progress_bar(enabled=not quiet and sys.stderr.isatty()) as progress,
         _kernel_clock(scene.backend == "numba") as kernels,
-        _one_line_warnings(),
         warnings.catch_warnings(record=True) as caught,
     ):
         warnings.simplefilter("always", BackendFallbackWarning)
@@ -228,19 +227,6 @@ def _fail_unsaved(err: OSError | None, checkpoint_kept: bool) -> None:
     raise click.ClickException(
         f"{err}. The run finished (summary above) but was not written{kept}; nothing half-written is left."
     )
-
-
-@contextlib.contextmanager
-def _one_line_warnings() -> Iterator[None]:
-    """Warnings (a checkpoint that could not be written) as one line on stderr, not a source excerpt."""
-    import warnings
-
-    def show(message: Any, category: Any, *_args: Any, **_kwargs: Any) -> None:
-        click.echo(f"warning: {message}", err=True)
-
-    with warnings.catch_warnings():
-        warnings.showwarning = show
-        yield
 
 
 @contextlib.contextmanager
