@@ -36,12 +36,17 @@ __all__ = [
 class Column:
     """One per-avalanche quantity.
 
-    Attributes:
-        name: attribute of ``Trace`` and ``Result``, dataset in a run file.
-        dtype: ``numpy.float64`` or ``numpy.int64``.
-        unit: the unit of the values (``w_thr``: the crack threshold's); ``"1"`` for
-            a pure number, ``""`` for an index.
-        description: what the value of row ``t - 1`` is.
+    Attributes
+    ----------
+    name : str
+        Attribute of ``Trace`` and ``Result``, dataset in a run file.
+    dtype : type
+        ``numpy.float64`` or ``numpy.int64``.
+    unit : str
+        The unit of the values (``w_thr``: the crack threshold's); ``"1"`` for
+        a pure number, ``""`` for an index.
+    description : str
+        What the value of row ``t - 1`` is.
     """
 
     name: str
@@ -82,12 +87,24 @@ def coerce(columns: Mapping[str, object]) -> dict[str, NDArray[Any]]:
     return {c.name: np.asarray(columns[c.name], dtype=c.dtype) for c in AVALANCHE_COLUMNS}
 
 
-def docstring(indent: int = 8) -> str:
-    """The columns as ``name: ndarray(dtype, (T,)), description [unit]`` lines, for docstrings."""
+def docstring(indent: int = 4) -> str:
+    """The columns as numpydoc entries, for an ``Attributes`` section of a docstring.
+
+    Parameters
+    ----------
+    indent : int, default 4
+        Spaces before each ``name : ndarray of dtype, shape (T,)`` line; the
+        description (``description [unit].``) is indented four more.
+
+    Returns
+    -------
+    str
+        One entry per column, in order, joined by newlines.
+    """
     pad = " " * indent
     return "\n".join(
-        f"{pad}{c.name}: ``ndarray({np.dtype(c.dtype).name}, (T,))``, {c.description}"
-        + (f" [{c.unit}]." if c.unit else ".")
+        f"{pad}{c.name} : ndarray of {np.dtype(c.dtype).name}, shape (T,)\n"
+        f"{pad}    {c.description[0].upper()}{c.description[1:]}" + (f" [{c.unit}]." if c.unit else ".")
         for c in AVALANCHE_COLUMNS
     )
 

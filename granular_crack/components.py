@@ -60,10 +60,13 @@ def _make(registry: Registry, key: str, scene: Scene) -> Any:
 def build(scene: Scene, registry: Registry | None = None) -> Components:
     """The components a scene names, with the scene's parameters.
 
-    Args:
-        scene: names the components (``scene.lattice``, ...) and their parameters.
-        registry: where names are looked up; by default the process-wide
-            :func:`~granular_crack.registry.get_registry`.
+    Parameters
+    ----------
+    scene : Scene
+        Names the components (``scene.lattice``, ...) and their parameters.
+    registry : Registry or None, default None
+        Where names are looked up; None: the process-wide
+        :func:`~granular_crack.registry.get_registry`.
     """
     registry = get_registry() if registry is None else registry
     for name in scene.record:  # a misspelt recorder must not be ignored until the file lacks it

@@ -147,11 +147,15 @@ def _run_files(folder: Path) -> list[Path]:
 def load_ensemble(folder: str | Path) -> pd.DataFrame:
     """A sweep's runs as one tidy table: one row per avalanche of every run.
 
-    Args:
-        folder: a sweep's output folder (the one holding ``runs/``, see
-            :mod:`granular_crack.sweep`), or any folder of run files (``*.h5``).
+    Parameters
+    ----------
+    folder : str or path-like
+        A sweep's output folder (the one holding ``runs/``, see
+        :mod:`granular_crack.sweep`), or any folder of run files (``*.h5``).
 
-    Returns:
+    Returns
+    -------
+    DataFrame
         A :class:`pandas.DataFrame` with a default integer index and the
         columns ``run`` (the run file's name without ``.h5``), the scene
         fields ``width``, ``height``, ``alpha``, ``beta``, ``seed`` and any
@@ -161,9 +165,12 @@ def load_ensemble(folder: str | Path) -> pd.DataFrame:
         then ``t``. For example
         ``df.groupby(["beta", "seed"]).force.mean()``.
 
-    Raises:
-        FileNotFoundError: ``folder`` is not a folder or holds no run files.
-        ValueError: a file is not a readable run file (the message names it).
+    Raises
+    ------
+    FileNotFoundError
+        ``folder`` is not a folder or holds no run files.
+    ValueError
+        A file is not a readable run file (the message names it).
     """
     pd = require("pandas", "load_ensemble()")
     from granular_crack.io import load

@@ -280,12 +280,17 @@ ANIMATION_FORMATS = {".gif": "pillow", ".mp4": "ffmpeg"}
 def growth_image(crack_time: np.ndarray, t: int) -> np.ndarray:
     """The crack map after avalanche ``t`` in the lattice's geometry, for :func:`animate_run`.
 
-    Args:
-        crack_time: ``(H, W)``, the avalanche that cracked each grain (0 intact).
-        t: the avalanche after which to draw the pile.
+    Parameters
+    ----------
+    crack_time : ndarray of int, shape (H, W)
+        The avalanche that cracked each grain (0 intact).
+    t : int
+        The avalanche after which to draw the pile.
 
-    Returns:
-        ``float64 (H, 2W)``: each grain two pixels wide, odd rows shifted by
+    Returns
+    -------
+    ndarray of float64, shape (H, 2W)
+        Each grain two pixels wide, odd rows shifted by
         one pixel (as :func:`brick_image`); the crack time of the grains
         cracked by avalanche ``t``, NaN for the others (drawn blank).
     """
@@ -308,18 +313,26 @@ def animation_times(n_avalanches: int, frames: int) -> np.ndarray:
 def crack_animation(result: Result, *, frames: int = 60, fps: int = 10) -> Any:
     """The crack map growing, coloured by crack time, with ``F(t)`` beside it.
 
-    Args:
-        result: a run with a crack map on a grid lattice (``crack_time`` of shape ``(H, W)``).
-        frames: how many frames (at most one per avalanche), evenly spread over the run.
-        fps: frames per second when played (an integer >= 1).
+    Parameters
+    ----------
+    result : Result
+        A run with a crack map on a grid lattice (``crack_time`` of shape ``(H, W)``).
+    frames : int, default 60
+        How many frames (at most one per avalanche), evenly spread over the run.
+    fps : int, default 10
+        Frames per second when played (an integer >= 1).
 
-    Returns:
-        A :class:`matplotlib.animation.FuncAnimation`; ``.save(...)`` writes
+    Returns
+    -------
+    matplotlib.animation.FuncAnimation
+        The animation; ``.save(...)`` writes
         it, ``.to_jshtml()`` shows it in a notebook.
 
-    Raises:
-        ValueError: the run kept no crack map, its crack map is not a grid,
-            it has no avalanches, or ``frames`` / ``fps`` are out of range.
+    Raises
+    ------
+    ValueError
+        The run kept no crack map, its crack map is not a grid,
+        it has no avalanches, or ``frames`` / ``fps`` are out of range.
     """
     from matplotlib.animation import FuncAnimation
 
@@ -385,21 +398,32 @@ def animate_run(
 ) -> Path:
     """Write :func:`crack_animation` to an MP4 (with ffmpeg) or GIF (with Pillow) file, atomically.
 
-    Args:
-        result: the run (see :func:`crack_animation`).
-        path: ``*.mp4`` (needs ``ffmpeg`` on the PATH) or ``*.gif``.
-        frames, fps: see :func:`crack_animation`.
-        dpi: resolution of the frames (the figure is 11 x 4.2 inches).
-        progress: called as ``progress(frame, total)`` after each frame is drawn.
+    Parameters
+    ----------
+    result : Result
+        The run (see :func:`crack_animation`).
+    path : str or path-like
+        ``*.mp4`` (needs ``ffmpeg`` on the PATH) or ``*.gif``.
+    frames, fps : int, optional
+        See :func:`crack_animation` (defaults 60 and 10).
+    dpi : int, default 100
+        Resolution of the frames (the figure is 11 x 4.2 inches).
+    progress : callable or None, default None
+        Called as ``progress(frame, total)`` after each frame is drawn.
 
-    Returns:
+    Returns
+    -------
+    pathlib.Path
         ``path``. It appears only once complete: an error or an interrupt
         leaves no file (and no half file) under that name.
 
-    Raises:
-        ValueError: a suffix other than ``.mp4`` or ``.gif``, an MP4 without
-            ffmpeg, or a run :func:`crack_animation` refuses.
-        FileNotFoundError: the folder of ``path`` does not exist.
+    Raises
+    ------
+    ValueError
+        A suffix other than ``.mp4`` or ``.gif``, an MP4 without
+        ffmpeg, or a run :func:`crack_animation` refuses.
+    FileNotFoundError
+        The folder of ``path`` does not exist.
     """
     import os
 

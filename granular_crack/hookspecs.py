@@ -67,7 +67,7 @@ def register_transfer_rules() -> list[type[TransferRule]]:
 
 @hookspec
 def register_q_distributions() -> list[type[QDistribution]]:
-    """q distributions of the q-model: subclasses of :class:`granular_crack.transfer.QDistribution`.
+    """Q distributions of the q-model: subclasses of :class:`granular_crack.transfer.QDistribution`.
 
     Selected by ``Scene(q_distribution=name, q_params={...})``.
     """

@@ -76,7 +76,7 @@ def to_params(value: Mapping[str, Any] | None) -> Params:
 
 
 def params_validator(name: str) -> Any:
-    """attrs validator: string keys and scalar values."""
+    """An attrs validator: string keys and scalar values."""
 
     def check(_inst: Any, _attr: Any, value: Any) -> None:
         if not isinstance(value, Mapping):
@@ -109,12 +109,17 @@ def accepted_parameters(cls: type) -> tuple[str, ...]:
 class Configurable:
     """Mixin of every component base class: a registry name and construction from a scene.
 
-    Attributes:
-        name: the unique name a scene uses for this component (a class attribute, as are the others).
-        interface: the interface's name in messages ("lattice", "q distribution", ...).
-        params_field: the scene field holding this interface's parameters.
-        scene_parameters: scene fields passed to the constructor (for example
-            ``("width", "height")`` for a lattice, ``("beta",)`` for a q law).
+    Attributes
+    ----------
+    name : str
+        The unique name a scene uses for this component (a class attribute, as are the others).
+    interface : str
+        The interface's name in messages ("lattice", "q distribution", ...).
+    params_field : str
+        The scene field holding this interface's parameters.
+    scene_parameters : tuple of str
+        Scene fields passed to the constructor (for example
+        ``("width", "height")`` for a lattice, ``("beta",)`` for a q law).
     """
 
     name: ClassVar[str]

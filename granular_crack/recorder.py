@@ -43,6 +43,7 @@ class SummaryRecorder(Recorder):
     name = "summary"
 
     def record(self, result: Result) -> dict[str, Any]:
+        """:meth:`Result.summary` of ``result``."""
         return dict(result.summary())
 
 
@@ -53,6 +54,7 @@ class AvalancheRecorder(Recorder):
     name = "avalanches"
 
     def record(self, result: Result) -> dict[str, Any]:
+        """The columns of ``result``, name -> ``ndarray, shape (T,)``."""
         return columns.of(result)
 
 
@@ -63,6 +65,7 @@ class CrackMapRecorder(Recorder):
     name = "crack-map"
 
     def record(self, result: Result) -> dict[str, Any]:
+        """``{"crack_time": result.crack_time}``."""
         return {"crack_time": result.crack_time}
 
 

@@ -66,6 +66,7 @@ class Interface:
     label: str
 
     def base_class(self) -> type:
+        """The base class a component of this interface subclasses (imported on first use)."""
         module, _, name = self.base.rpartition(".")
         return getattr(__import__(module, fromlist=[name]), name)
 
@@ -137,10 +138,12 @@ class Entry:
 
     @property
     def distribution(self) -> str:
+        """The name of the distribution that registered it."""
         return self.source.distribution
 
     @property
     def version(self) -> str:
+        """That distribution's version."""
         return self.source.version
 
 
@@ -157,10 +160,13 @@ def _distributions() -> Iterable[importlib.metadata.Distribution]:
 class Registry:
     """Plugins and the components they register.
 
-    Args:
-        load_entry_points: load the ``granular_crack`` entry points; by default
-            unless ``GRANULAR_CRACK_DISABLE_PLUGINS=1``.
-        builtins: register the built-in components (default True).
+    Parameters
+    ----------
+    load_entry_points : bool or None, default None
+        Load the ``granular_crack`` entry points; None: load them
+        unless ``GRANULAR_CRACK_DISABLE_PLUGINS=1``.
+    builtins : bool, default True
+        Register the built-in components.
     """
 
     def __init__(self, *, load_entry_points: bool | None = None, builtins: bool = True) -> None:

@@ -24,10 +24,13 @@ __all__ = ["Result", "Snapshots"]
 class Snapshots:
     """Stress fields kept during a run (``Scene.snapshot_every``).
 
-    Attributes:
-        avalanche: ``ndarray(int64, (K,))``, the avalanche after which each was taken.
-        stress: ``ndarray(float64, (K, *lattice shape))``, the true stress
-            (units of the threshold) of every grain, cracked ones included.
+    Attributes
+    ----------
+    avalanche : ndarray of int64, shape (K,)
+        The avalanche after which each was taken.
+    stress : ndarray of float64, shape (K, ...)
+        The true stress (units of the threshold) of every grain, cracked
+        ones included; ``...`` is the lattice shape.
     """
 
     avalanche: NDArray[np.int64]
@@ -46,21 +49,30 @@ class Result:
     The per-avalanche columns are those of
     :data:`granular_crack.columns.AVALANCHE_COLUMNS`.
 
-    Attributes:
-        scene: the scene that was run (its ``seed`` reproduces the run).
-        backend: the backend that ran it.
-        {columns}
-        crack_time: ``ndarray(int64, lattice shape)``, e.g. ``(H, W)``: the
-            avalanche that cracked each grain, 0 if intact.
-        stop_reason: ``all_cracked``, ``max_cracked_fraction``, ``max_avalanches`` or ``no_load``.
-        wall_time: seconds the run took (set-up and compilation included).
-        version: package version that produced it.
-        snapshots: stress fields kept during the run (``Scene.snapshot_every``), or None.
-        update: how the field was kept up to date: ``"square"``, ``"band"``
-            or ``"graph"`` (the compiled engine's incremental update modes),
-            ``"full"`` (the reference backend), with ``", python crack()"``,
-            ``", python load()"`` where a plain-Python component ran at its
-            events; ``""`` for a run file written before it was recorded.
+    Attributes
+    ----------
+    scene : Scene
+        The scene that was run (its ``seed`` reproduces the run).
+    backend : str
+        The backend that ran it.
+    {columns}
+    crack_time : ndarray of int64, lattice shape
+        The avalanche that cracked each grain, 0 if intact; e.g. of shape
+        ``(H, W)``.
+    stop_reason : str
+        ``all_cracked``, ``max_cracked_fraction``, ``max_avalanches`` or ``no_load``.
+    wall_time : float
+        Seconds the run took (set-up and compilation included).
+    version : str
+        Package version that produced it.
+    snapshots : Snapshots or None
+        Stress fields kept during the run (``Scene.snapshot_every``), or None.
+    update : str
+        How the field was kept up to date: ``"square"``, ``"band"``
+        or ``"graph"`` (the compiled engine's incremental update modes),
+        ``"full"`` (the reference backend), with ``", python crack()"``,
+        ``", python load()"`` where a plain-Python component ran at its
+        events; ``""`` for a run file written before it was recorded.
     """
 
     scene: Scene
@@ -143,14 +155,18 @@ class Result:
     def to_dataframe(self) -> pd.DataFrame:
         """The per-avalanche columns as a :class:`pandas.DataFrame`.
 
-        Returns:
+        Returns
+        -------
+        DataFrame
             One row per avalanche, indexed by ``t`` (the avalanche number,
             ``1..T``), one column per per-avalanche quantity: ``force``,
             ``force_after``, ``cracked_fraction`` (float64), ``sizes``,
             ``sweeps``, ``trigger`` (int64), as described in :class:`Result`.
 
-        Raises:
-            ImportError: pandas is not installed (the ``data`` extra installs it).
+        Raises
+        ------
+        ImportError
+            pandas is not installed (the ``data`` extra installs it).
         """
         from granular_crack.data import to_dataframe
 
@@ -159,7 +175,9 @@ class Result:
     def to_xarray(self) -> xr.Dataset:
         """The run as an :class:`xarray.Dataset`.
 
-        Returns:
+        Returns
+        -------
+        Dataset
             The per-avalanche columns as variables on the dimension ``t``
             (coordinate ``1..T``); ``crack_time`` on ``(row, col)`` (the
             lattice shape; absent when the scene kept no crack map); with
@@ -170,8 +188,10 @@ class Result:
             and the run's ``backend``, ``stop_reason``, ``wall_time`` and
             ``version``.
 
-        Raises:
-            ImportError: xarray is not installed (the ``data`` extra installs it).
+        Raises
+        ------
+        ImportError
+            xarray is not installed (the ``data`` extra installs it).
         """
         from granular_crack.data import to_xarray
 
@@ -188,9 +208,11 @@ class Result:
         return self.scene.seed
 
     def stationary_window(self) -> tuple[int, int]:
-        """The stationary window (first, last avalanche), as detected by
-        :func:`granular_crack.analysis.stationary_window`; the last 80 % of the
-        run where it is too short for the detection."""
+        """The stationary window (first, last avalanche).
+
+        As detected by :func:`granular_crack.analysis.stationary_window`; the
+        last 80 % of the run where it is too short for the detection.
+        """
         from granular_crack.analysis import stationary_window
 
         t = self.n_avalanches
@@ -203,8 +225,18 @@ class Result:
     def summary(self, window: tuple[int, int] | None = None) -> dict[str, object]:
         """Headline numbers: avalanches, final ``nu``, mean force over ``window``, stop reason.
 
-        ``window`` is an inclusive range of avalanche numbers; by default the
-        detected stationary window (:meth:`stationary_window`).
+        Parameters
+        ----------
+        window : tuple of (int, int) or None, default None
+            An inclusive range of avalanche numbers; None: the detected
+            stationary window (:meth:`stationary_window`).
+
+        Returns
+        -------
+        dict of str to object
+            ``avalanches``, ``cracked_fraction`` (final ``nu``), ``mean_force``
+            (NaN over an empty window), ``mean_force_window`` (the window used,
+            clipped to the run), ``stop_reason`` and ``wall_time``.
         """
         t = self.n_avalanches
         lo, hi = window if window else self.stationary_window()
@@ -220,5 +252,5 @@ class Result:
 
 
 # The columns' documentation comes from the schema, and the declared attributes must match it.
-Result.__doc__ = (Result.__doc__ or "").replace("        {columns}", columns.docstring(indent=8))
+Result.__doc__ = (Result.__doc__ or "").replace("    {columns}", columns.docstring(indent=4))
 columns.check_fields(Result, tuple(f.name for f in attrs.fields(Result) if f.name in columns.NAMES))

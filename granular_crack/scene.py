@@ -65,78 +65,99 @@ class Scene:
     naming the parameter, the value and what is allowed. Derive a changed
     copy with ``attrs.evolve(scene, alpha=0.5)``.
 
-    Args:
-        width: grains per row ``L`` (>= 3).
-        height: rows ``H`` (>= 1).
-        alpha: ductility, ``f -> alpha f`` on a crack, in [0, 1].
-        beta: disorder, q uniform on ``((1-beta)/2, (1+beta)/2)``, in [0, 1].
-        seed: seed of the run's ``numpy.random.Generator`` (PCG64), in
-            ``[0, 2**63 - 1]`` (what scene and run files can store).
-        threshold: crack threshold ``w_thr``, in ``[1e-300, 1e300]`` (default
-            1); outside it the loads would overflow or underflow float64.
-        tie_tol: grains within ``tie_tol`` (relative) of the threshold crack
-            in the same sweep, in [0, 1e-3] (default 1e-12).
-        max_avalanches: stop after this many avalanches (>= 1), or None.
-        max_cracked_fraction: stop once the cracked fraction ``nu`` reaches
-            this, in (0, 1], or None. With neither limit a run goes on until
-            every grain is cracked or no intact grain carries load.
-        backend: ``"numba"`` (default, compiled) or ``"reference"`` (NumPy oracle).
-        check_every: debug option of the ``numba`` backend, an integer >= 1 or
-            None (default). Every that many sweeps the incrementally updated
-            stress field is compared with a full recomputation, and the run
-            raises ``RuntimeError`` naming the grain and both values on any
-            difference. Costs one full recomputation per check; the run is
-            otherwise the same. The ``reference`` backend ignores it (it
-            always recomputes the whole field).
-        tolerance: speed against accuracy (``numba`` backend): 0 (default)
-            is exact; a positive value in [0, 1e-2] lets the incremental
-            update drop changes of the stress up to ``tolerance`` times the
-            threshold, so updates stop earlier below a crack. The field then
-            drifts from the exact one (see ``docs/tradeoffs.md``); the
-            ``reference`` backend refuses a scene that sets it.
-        recompute_every: ``numba`` backend: recompute the whole field at the
-            end of the first avalanche after every this many sweeps (an
-            integer >= 1, or None for never), which bounds the drift of
-            ``tolerance > 0``; with ``tolerance = 0`` it changes nothing but
-            the time.
-        precision: ``"float64"`` (default, exact) or ``"float32"``
-            (``numba`` backend): the stress field and the shares are stored
-            in single precision, which halves the memory traffic and lets
-            rounding stop updates sooner; row totals are then conserved to
-            about 1e-7 instead of 1e-15 (see ``docs/tradeoffs.md``). The
-            ``reference`` backend refuses a scene that sets it.
-        force_step: ``numba`` backend: 0 (default) is the exact extremal
-            loading; a positive value in (0, 1] raises the piston in finite
-            steps of that relative size (from the second avalanche on), so
-            that it overshoots and several grains start an avalanche
-            together (avalanches merge). The ``reference`` backend refuses a
-            scene that sets it.
-        crack_map: keep the crack map ``Result.crack_time`` (default True).
-            False: the run neither writes nor stores it (``crack_time`` is
-            then an empty array), for scenes that need only the avalanche
-            table, e.g. the force trace; 8 bytes per grain saved.
-        snapshot_every: keep a snapshot of the stress field (true units,
-            lattice shape) after every this many avalanches, and after the
-            last, in ``Result.snapshots``; None (default) keeps none. Each
-            costs ``8 N`` bytes. Exact runs only (``tolerance`` and
-            ``force_step`` 0): the run is the same with or without them.
-        lattice, transfer, q_distribution, crack, loading: component names,
-            resolved through the plugin registry (``granular-crack plugins``
-            lists them), or component objects (``crack=MyRule(alpha=0.9)``),
-            used as they are (their ``*_params`` and ``scene_parameters`` do
-            not apply; a scene holding an object cannot be written to a
-            scene file).
-        lattice_params, transfer_params, q_params, crack_params, loading_params: each
-            component's own parameters, a mapping of
-            names to str, int, float, bool or None, stored as an immutable,
-            hashable :class:`~granular_crack.parameters.Params` (a ``dict``).
-            The component checks them when the scene is run, for example
-            ``q_distribution="beta", q_params={"a": 2.0}``.
-        record: names of recorders whose output the run file keeps besides
-            the per-avalanche table and the crack map (``granular-crack
-            plugins`` lists them; built-ins ``summary``, ``avalanches``,
-            ``crack-map``). They run only when named here (or with ``run
-            --record``).
+    Parameters
+    ----------
+    width : int
+        Grains per row ``L`` (>= 3).
+    height : int
+        Rows ``H`` (>= 1).
+    alpha : float
+        Ductility, ``f -> alpha f`` on a crack, in [0, 1].
+    beta : float
+        Disorder, q uniform on ``((1-beta)/2, (1+beta)/2)``, in [0, 1].
+    seed : int, default 0
+        Seed of the run's ``numpy.random.Generator`` (PCG64), in
+        ``[0, 2**63 - 1]`` (what scene and run files can store).
+    threshold : float, default 1.0
+        Crack threshold ``w_thr``, in ``[1e-300, 1e300]``; outside it the
+        loads would overflow or underflow float64.
+    tie_tol : float, default 1e-12
+        Grains within ``tie_tol`` (relative) of the threshold crack
+        in the same sweep, in [0, 1e-3].
+    max_avalanches : int or None, default None
+        Stop after this many avalanches (>= 1), or None.
+    max_cracked_fraction : float or None, default None
+        Stop once the cracked fraction ``nu`` reaches
+        this, in (0, 1], or None. With neither limit a run goes on until
+        every grain is cracked or no intact grain carries load.
+    backend : {"numba", "reference"}, default "numba"
+        ``"numba"`` (compiled) or ``"reference"`` (NumPy oracle).
+    check_every : int or None, default None
+        Debug option of the ``numba`` backend, an integer >= 1 or
+        None. Every that many sweeps the incrementally updated
+        stress field is compared with a full recomputation, and the run
+        raises ``RuntimeError`` naming the grain and both values on any
+        difference. Costs one full recomputation per check; the run is
+        otherwise the same. The ``reference`` backend ignores it (it
+        always recomputes the whole field).
+    tolerance : float, default 0.0
+        Speed against accuracy (``numba`` backend): 0 is exact; a positive
+        value in [0, 1e-2] lets the incremental update drop changes of the
+        stress up to ``tolerance`` times the threshold, so updates stop
+        earlier below a crack. The field then
+        drifts from the exact one (see ``docs/tradeoffs.md``); the
+        ``reference`` backend refuses a scene that sets it.
+    recompute_every : int or None, default None
+        ``numba`` backend: recompute the whole field at the
+        end of the first avalanche after every this many sweeps (an
+        integer >= 1, or None for never), which bounds the drift of
+        ``tolerance > 0``; with ``tolerance = 0`` it changes nothing but
+        the time.
+    precision : {"float64", "float32"}, default "float64"
+        ``"float64"`` (exact) or ``"float32"``
+        (``numba`` backend): the stress field and the shares are stored
+        in single precision, which halves the memory traffic and lets
+        rounding stop updates sooner; row totals are then conserved to
+        about 1e-7 instead of 1e-15 (see ``docs/tradeoffs.md``). The
+        ``reference`` backend refuses a scene that sets it.
+    force_step : float, default 0.0
+        ``numba`` backend: 0 is the exact extremal
+        loading; a positive value in (0, 1] raises the piston in finite
+        steps of that relative size (from the second avalanche on), so
+        that it overshoots and several grains start an avalanche
+        together (avalanches merge). The ``reference`` backend refuses a
+        scene that sets it.
+    crack_map : bool, default True
+        Keep the crack map ``Result.crack_time``.
+        False: the run neither writes nor stores it (``crack_time`` is
+        then an empty array), for scenes that need only the avalanche
+        table, e.g. the force trace; 8 bytes per grain saved.
+    snapshot_every : int or None, default None
+        Keep a snapshot of the stress field (true units,
+        lattice shape) after every this many avalanches, and after the
+        last, in ``Result.snapshots``; None keeps none. Each
+        costs ``8 N`` bytes. Exact runs only (``tolerance`` and
+        ``force_step`` 0): the run is the same with or without them.
+    lattice, transfer, q_distribution, crack, loading : str or component, optional
+        Component names (defaults ``"rotated-square"``, ``"q-model"``,
+        ``"uniform"``, ``"threshold"``, ``"extremal"``: the paper's model),
+        resolved through the plugin registry (``granular-crack plugins``
+        lists them), or component objects (``crack=MyRule(alpha=0.9)``),
+        used as they are (their ``*_params`` and ``scene_parameters`` do
+        not apply; a scene holding an object cannot be written to a
+        scene file).
+    lattice_params, transfer_params, q_params, crack_params, loading_params : mapping, optional
+        Each component's own parameters (default empty), a mapping of
+        names to str, int, float, bool or None, stored as an immutable,
+        hashable :class:`~granular_crack.parameters.Params` (a ``dict``).
+        The component checks them when the scene is run, for example
+        ``q_distribution="beta", q_params={"a": 2.0}``.
+    record : sequence of str, default ()
+        Names of recorders whose output the run file keeps besides
+        the per-avalanche table and the crack map (``granular-crack
+        plugins`` lists them; built-ins ``summary``, ``avalanches``,
+        ``crack-map``). They run only when named here (or with ``run
+        --record``).
     """
 
     width: int = attrs.field(converter=as_int, validator=at_least("width", 3))

@@ -42,10 +42,14 @@ _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 class SceneFileError(ValueError):
     """A scene file that cannot be a scene: names the key and, where known, the line.
 
-    Attributes:
-        key: the offending key (``"q_params.lo"`` for a key in a table), or None.
-        line: 1-based line number in the file, or None where it is not known.
-        source: the file name or ``"<string>"``.
+    Attributes
+    ----------
+    key : str or None
+        The offending key (``"q_params.lo"`` for a key in a table), or None.
+    line : int or None
+        1-based line number in the file, or None where it is not known.
+    source : str
+        The file name or ``"<string>"``.
     """
 
     def __init__(
@@ -237,8 +241,10 @@ def _located(message: str, keys: Iterable[str], text: str, source: str) -> Scene
 
 
 def locate(error: ValueError, path: str | Path) -> ValueError:
-    """An error raised by a scene read from ``path`` (a component rejecting its parameters, say),
-    as a :class:`SceneFileError` naming the file, the key and its line.
+    """An error raised by a scene read from ``path`` as a :class:`SceneFileError`.
+
+    The error (a component rejecting its parameters, say) then names the
+    file, the key and its line.
 
     For errors found after the file was read, when the components are built:
     ``q_params={'nope': 1} is not allowed: ...`` becomes

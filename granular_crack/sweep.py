@@ -85,6 +85,7 @@ class Run:
 
     @property
     def id(self) -> str:
+        """The run's id: its file name without ``.h5``."""
         return self.path.stem
 
 
@@ -97,12 +98,18 @@ def scene_id(scene: Scene) -> str:
 class Sweep:
     """A parsed sweep file.
 
-    Attributes:
-        base: the ``[scene]`` table.
-        grid: ``{key: values}``, each a non-empty list, in file order.
-        seeds: the seeds, each grid point is run once per seed.
-        directory: where run files and the summary go.
-        source: the sweep file's name, for messages.
+    Attributes
+    ----------
+    base : mapping of str to object
+        The ``[scene]`` table.
+    grid : mapping of str to tuple of object
+        ``{key: values}``, each a non-empty list, in file order.
+    seeds : tuple of int
+        The seeds, each grid point is run once per seed.
+    directory : path-like
+        Where run files and the summary go.
+    source : str
+        The sweep file's name, for messages.
     """
 
     base: Mapping[str, Any]
@@ -372,13 +379,21 @@ def execute(
 ) -> list[dict[str, Any]]:
     """Run every run of ``sweep`` not already done; write and return the summary rows.
 
-    Args:
-        workers: processes on this machine (default: its cores); 1 runs in this process.
-        scheduler: address of an existing Dask distributed scheduler
-            (``tcp://host:8786``); runs go there instead of to local processes.
-        timeout: seconds to wait for the scheduler before giving up.
-        on_done: called with ``(done, total)`` after each run, for progress bars.
-        pooled: also write ``pooled.csv`` (a bootstrap per grid point: seconds).
+    Parameters
+    ----------
+    sweep : Sweep
+        The parsed sweep file (:meth:`Sweep.from_toml`).
+    workers : int or None, default None
+        Processes on this machine (None: its cores); 1 runs in this process.
+    scheduler : str or None, default None
+        Address of an existing Dask distributed scheduler
+        (``tcp://host:8786``); runs go there instead of to local processes.
+    timeout : float, default 10.0
+        Seconds to wait for the scheduler before giving up.
+    on_done : callable or None, default None
+        Called with ``(done, total)`` after each run, for progress bars.
+    pooled : bool, default True
+        Also write ``pooled.csv`` (a bootstrap per grid point: seconds).
     """
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise SweepError(f"workers={workers!r} is not allowed: workers must be an integer >= 1")

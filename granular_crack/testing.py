@@ -187,10 +187,13 @@ def _same(a: Result, b: Result) -> str:
 def check_scene(scene: Scene, *, registry: Registry | None = None) -> ConformanceReport:
     """Run the conformance checks on the components ``scene`` names (keep it small: ~20 x 20).
 
-    Args:
-        scene: a scene using the component under test; give it a stop rule
-            (``max_avalanches`` or ``max_cracked_fraction``) to keep it short.
-        registry: where the components are looked up (default: the process-wide one).
+    Parameters
+    ----------
+    scene : Scene
+        A scene using the component under test; give it a stop rule
+        (``max_avalanches`` or ``max_cracked_fraction``) to keep it short.
+    registry : Registry or None, default None
+        Where the components are looked up (None: the process-wide one).
     """
     passed: list[str] = []
     skipped: dict[str, str] = {}
@@ -367,8 +370,23 @@ def make_distribution(
     ``importlib.metadata`` finds it, as it finds a pip-installed one; tests
     of entry-point loading use it with pytest's ``monkeypatch.syspath_prepend``.
 
-    Returns:
-        The ``importlib.metadata.Distribution`` of it.
+    Parameters
+    ----------
+    root : str or path-like
+        The folder to write into (created if missing).
+    name : str
+        The distribution's name.
+    version : str, default "0.1.0"
+        Its version.
+    entry_points : dict of str to str or None, default None
+        Entry point name -> ``"module:object"``, in the group ``granular_crack``.
+    files : dict of str to str or None, default None
+        Source files to write under ``root``, relative path -> text.
+
+    Returns
+    -------
+    importlib.metadata.Distribution
+        The distribution written.
     """
     import importlib.metadata
     from pathlib import Path
