@@ -41,6 +41,10 @@ autodoc_class_signature = "separated"
 napoleon_numpy_docstring = True
 napoleon_google_docstring = True
 napoleon_use_rtype = False
+# Types as numpydoc writes them ("ndarray of float64, shape (T,)"): each name a class reference of
+# its own. Left as plain text, Sphinx would cross-reference every word of a type by suffix (the
+# "n" of "shape (n,)" would match every attribute named n).
+napoleon_preprocess_types = True
 # Annotations such as NDArray[np.bool_] would be read as RST (bool_ a link): the docstrings give the types.
 napoleon_attr_annotations = False
 # Attributes sections as fields of the class: autodoc documents the attrs fields themselves too.

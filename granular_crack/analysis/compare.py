@@ -45,14 +45,22 @@ _TERMS = 100_000
 class Comparison:
     """The power law against one alternative on the same tail.
 
-    Attributes:
-        alternative: its name (one of :data:`ALTERNATIVES`).
-        ratio: ``R``, the log-likelihood ratio; > 0 favours the power law.
-        normalized_ratio: ``R / sqrt(n var)``.
-        p_value: the significance of the sign of ``R`` (small: trust it).
-        nested: the power law is a special case of the alternative.
-        params: the alternative's fitted parameters.
-        x_min, n_tail: the tail compared.
+    Attributes
+    ----------
+    alternative : str
+        Its name (one of :data:`ALTERNATIVES`).
+    ratio : float
+        ``R``, the log-likelihood ratio; > 0 favours the power law.
+    normalized_ratio : float
+        ``R / sqrt(n var)``.
+    p_value : float
+        The significance of the sign of ``R`` (small: trust it).
+    nested : bool
+        The power law is a special case of the alternative.
+    params : dict of str to float
+        The alternative's fitted parameters.
+    x_min, n_tail : int
+        The tail compared.
     """
 
     alternative: str
@@ -200,15 +208,22 @@ def compare_alternatives(
 ) -> dict[str, Comparison]:
     """The power law against each alternative on ``s >= x_min``; see the module docstring.
 
-    Args:
-        sizes: avalanche sizes (whole numbers >= 1).
-        x_min: start of the tail; default the KS choice of
-            :func:`~granular_crack.analysis.powerlaw.fit_power_law`.
-        tau: the power law's exponent; default its maximum-likelihood fit on the tail.
-        alternatives: a subset of :data:`ALTERNATIVES`.
+    Parameters
+    ----------
+    sizes : array_like
+        Avalanche sizes (whole numbers >= 1).
+    x_min : int or None, optional
+        Start of the tail; default the KS choice of
+        :func:`~granular_crack.analysis.powerlaw.fit_power_law`.
+    tau : float or None, optional
+        The power law's exponent; default its maximum-likelihood fit on the tail.
+    alternatives : tuple of str, optional
+        A subset of :data:`ALTERNATIVES`.
 
-    Raises:
-        ValueError: an unknown alternative, or fewer than 10 sizes in the tail.
+    Raises
+    ------
+    ValueError
+        An unknown alternative, or fewer than 10 sizes in the tail.
     """
     unknown = [a for a in alternatives if a not in ALTERNATIVES]
     if unknown:
@@ -241,10 +256,14 @@ def compare_alternatives(
 class XminSensitivity:
     """``tau`` fitted with ``x_min`` held at each of several values.
 
-    Attributes:
-        x_min, tau, sigma, n_tail, ks: per ``x_min``, ``(k,)``.
-        best: the KS choice of ``x_min``.
-        spread: ``(min, max)`` of ``tau`` over ``x_min`` in ``[best / 2, 2 best]``.
+    Attributes
+    ----------
+    x_min, tau, sigma, n_tail, ks : ndarray, shape (k,)
+        Per ``x_min`` (``x_min`` and ``n_tail`` int64, the others float64).
+    best : int
+        The KS choice of ``x_min``.
+    spread : tuple of (float, float)
+        ``(min, max)`` of ``tau`` over ``x_min`` in ``[best / 2, 2 best]``.
     """
 
     x_min: NDArray[np.int64]

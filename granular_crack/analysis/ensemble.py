@@ -116,15 +116,22 @@ def pool(
 ) -> list[dict[str, Any]]:
     """Pool runs by the scene values ``by``; one row per group, in first-seen order.
 
-    Args:
-        results: the runs.
-        by: scene fields that define a group.
-        window: where ``tau`` takes its avalanches: ``"detected"`` (each
-            run's stationary window), ``"nu"`` (``nu_range``) or ``"auto"``
-            (``"nu"`` when the runs have different sizes, else ``"detected"``).
-        nu_range: the nu window.
-        n_boot: bootstrap resamples for ``tau`` and ``nu_max``.
-        seed: seed of the bootstraps.
+    Parameters
+    ----------
+    results : iterable of Result
+        The runs.
+    by : sequence of str, optional
+        Scene fields that define a group.
+    window : {"auto", "detected", "nu"}, optional
+        Where ``tau`` takes its avalanches: ``"detected"`` (each
+        run's stationary window), ``"nu"`` (``nu_range``) or ``"auto"``
+        (``"nu"`` when the runs have different sizes, else ``"detected"``).
+    nu_range : tuple of (float, float), optional
+        The nu window.
+    n_boot : int, optional
+        Bootstrap resamples for ``tau`` and ``nu_max``.
+    seed : int, optional
+        Seed of the bootstraps.
 
     Each row has the group's values, ``runs``; ``F_av`` and ``F_nu`` (means
     over runs) with ``*_err`` (time noise and disorder, see the module

@@ -51,19 +51,29 @@ NAN = float("nan")
 class BlockingError:
     """The mean of a correlated series and its blocking error.
 
-    Attributes:
-        mean: the mean of the series.
-        err: the standard error of the mean (blocking).
-        naive_err: ``std / sqrt(n)``, the error if the values were independent.
-        tau_int: the integrated autocorrelation time ``g / 2``, in steps.
-        inefficiency: ``g = n err^2 / var``: values per independent value.
-        level: the chosen blocking level (blocks of ``2**level`` values).
-        converged: False when no level passed the test (too short a series
-            for its correlation; ``err`` is then the coarsest level's and a
-            lower bound).
-        n: values in the series.
-        levels: the naive error at every level, ``(levels,)``: it grows and
-            levels off at ``err`` when the blocks outgrow the correlation.
+    Attributes
+    ----------
+    mean : float
+        The mean of the series.
+    err : float
+        The standard error of the mean (blocking).
+    naive_err : float
+        ``std / sqrt(n)``, the error if the values were independent.
+    tau_int : float
+        The integrated autocorrelation time ``g / 2``, in steps.
+    inefficiency : float
+        ``g = n err^2 / var``: values per independent value.
+    level : int
+        The chosen blocking level (blocks of ``2**level`` values).
+    converged : bool
+        False when no level passed the test (too short a series
+        for its correlation; ``err`` is then the coarsest level's and a
+        lower bound).
+    n : int
+        Values in the series.
+    levels : tuple of float
+        The naive error at every level, ``(levels,)``: it grows and
+        levels off at ``err`` when the blocks outgrow the correlation.
     """
 
     mean: float
@@ -85,12 +95,17 @@ class BlockingError:
 def blocking(x: ArrayLike, *, min_blocks: int = 4) -> BlockingError:
     """The blocking (Flyvbjerg-Petersen) error of the mean of ``x``; see the module docstring.
 
-    Args:
-        x: the series, ``(n,)``, in time order (finite values).
-        min_blocks: the coarsest level kept has at least this many blocks.
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        The series, in time order (finite values).
+    min_blocks : int, default 4
+        The coarsest level kept has at least this many blocks.
 
-    Raises:
-        ValueError: fewer than 2 values, or a value that is not finite.
+    Raises
+    ------
+    ValueError
+        Fewer than 2 values, or a value that is not finite.
     """
     v = np.asarray(x, dtype=np.float64).ravel()
     n = v.size
@@ -134,15 +149,22 @@ def blocking(x: ArrayLike, *, min_blocks: int = 4) -> BlockingError:
 class EnsembleMean:
     """A number averaged over runs (seeds), with an error that holds both the time noise and the disorder.
 
-    Attributes:
-        mean: the mean over runs.
-        err: the error of ``mean``: ``max(seed sd, rms run error) / sqrt(runs)``;
-            the run's own error for a single run.
-        seed_sd: the seed-to-seed standard deviation (NaN for one run).
-        run_err: the root mean square of the runs' own (blocking) errors.
-        disorder_sd: the part of ``seed_sd`` the time noise does not explain,
-            ``sqrt(max(seed_sd^2 - run_err^2, 0))`` (NaN for one run).
-        runs: the runs averaged (finite values only).
+    Attributes
+    ----------
+    mean : float
+        The mean over runs.
+    err : float
+        The error of ``mean``: ``max(seed sd, rms run error) / sqrt(runs)``;
+        the run's own error for a single run.
+    seed_sd : float
+        The seed-to-seed standard deviation (NaN for one run).
+    run_err : float
+        The root mean square of the runs' own (blocking) errors.
+    disorder_sd : float
+        The part of ``seed_sd`` the time noise does not explain,
+        ``sqrt(max(seed_sd^2 - run_err^2, 0))`` (NaN for one run).
+    runs : int
+        The runs averaged (finite values only).
     """
 
     mean: float
@@ -181,13 +203,20 @@ def ensemble_mean(values: ArrayLike, errors: ArrayLike | None = None) -> Ensembl
 class Drift:
     """A linear trend over a window and whether it is significant.
 
-    Attributes:
-        change: the fitted change of the series over the window (slope times its length).
-        err: its error, allowing for the correlation of the residuals.
-        z: ``change / err``.
-        p_value: two-sided (normal) p-value of ``z``.
-        tau_int: integrated autocorrelation time of the residuals (steps).
-        mean: the mean of the series.
+    Attributes
+    ----------
+    change : float
+        The fitted change of the series over the window (slope times its length).
+    err : float
+        Its error, allowing for the correlation of the residuals.
+    z : float
+        ``change / err``.
+    p_value : float
+        Two-sided (normal) p-value of ``z``.
+    tau_int : float
+        Integrated autocorrelation time of the residuals (steps).
+    mean : float
+        The mean of the series.
     """
 
     change: float

@@ -37,16 +37,22 @@ __all__ = [
 class ExponentialFit:
     """``P(x) = exp(-x / scale) / scale``, ``x > 0``, fitted by maximum likelihood (``scale = mean``).
 
-    Attributes:
-        scale: the mean change.
-        n: changes fitted.
-        ks: Kolmogorov-Smirnov distance to the fitted exponential.
-        p_value: Lilliefors-corrected p-value of ``ks``: the scale is fitted on
-            the same data, so the distance is compared with that of samples
-            drawn from the fitted law and refitted
-            (:func:`scipy.stats.goodness_of_fit`, ``n_mc`` samples; its
-            smallest value is ``1 / (n_mc + 1)``).
-        n_mc: the Monte Carlo samples of the test (0: not tested).
+    Attributes
+    ----------
+    scale : float
+        The mean change.
+    n : int
+        Changes fitted.
+    ks : float
+        Kolmogorov-Smirnov distance to the fitted exponential.
+    p_value : float
+        Lilliefors-corrected p-value of ``ks``: the scale is fitted on
+        the same data, so the distance is compared with that of samples
+        drawn from the fitted law and refitted
+        (:func:`scipy.stats.goodness_of_fit`, ``n_mc`` samples; its
+        smallest value is ``1 / (n_mc + 1)``).
+    n_mc : int
+        The Monte Carlo samples of the test (0: not tested).
     """
 
     scale: float
@@ -59,10 +65,14 @@ class ExponentialFit:
 def fit_exponential(x: ArrayLike, *, n_mc: int = 999, seed: int = 0) -> ExponentialFit:
     """Fit an exponential with its origin at 0 to positive values ``x``, with the Lilliefors test.
 
-    Args:
-        x: positive values, ``(n,)``.
-        n_mc: Monte Carlo samples of the Lilliefors test (0: only the distance).
-        seed: seed of the test's generator.
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        Positive values.
+    n_mc : int, optional
+        Monte Carlo samples of the Lilliefors test (0: only the distance).
+    seed : int, optional
+        Seed of the test's generator.
     """
     from scipy import stats
 
@@ -89,11 +99,16 @@ def fit_exponential(x: ArrayLike, *, n_mc: int = 999, seed: int = 0) -> Exponent
 class ForceChanges:
     """Up and down changes of the force between consecutive avalanches.
 
-    Attributes:
-        up: ``dF > 0``, ``(n_up,)``.
-        down: ``-dF`` for ``dF < 0`` (magnitudes), ``(n_down,)``.
-        up_fit: the exponential fit of ``up`` (the paper's).
-        down_fit: the same fit of ``down``, for comparison (the paper finds none fits).
+    Attributes
+    ----------
+    up : ndarray of float64, shape (n_up,)
+        ``dF > 0``.
+    down : ndarray of float64, shape (n_down,)
+        ``-dF`` for ``dF < 0`` (magnitudes).
+    up_fit : ExponentialFit
+        The exponential fit of ``up`` (the paper's).
+    down_fit : ExponentialFit
+        The same fit of ``down``, for comparison (the paper finds none fits).
     """
 
     up: NDArray[np.float64]
@@ -123,14 +138,22 @@ def force_changes(
 class Oscillation:
     """The oscillation measure of a force series.
 
-    Attributes:
-        strength: highest autocorrelation after its first zero crossing (in [-1, 1]).
-        period: the lag of that peak, in avalanches.
-        amplitude: ``std`` of the detrended force over its mean, the size of the swings.
-        noise: ``2 / sqrt(n)``, the size of a peak noise would give.
-        n: avalanches used.
-        window: first and last avalanche used (inclusive).
-        acf: the autocorrelation, lags ``0 .. max_lag``.
+    Attributes
+    ----------
+    strength : float
+        Highest autocorrelation after its first zero crossing (in [-1, 1]).
+    period : int
+        The lag of that peak, in avalanches.
+    amplitude : float
+        ``std`` of the detrended force over its mean, the size of the swings.
+    noise : float
+        ``2 / sqrt(n)``, the size of a peak noise would give.
+    n : int
+        Avalanches used.
+    window : tuple of (int, int)
+        First and last avalanche used (inclusive).
+    acf : ndarray of float64
+        The autocorrelation, lags ``0 .. max_lag``.
     """
 
     strength: float
@@ -173,12 +196,17 @@ def oscillation(
 ) -> Oscillation:
     """The oscillation measure of ``F(t)`` over the early stage (see the module docstring).
 
-    Args:
-        force: ``F(t)``, ``(T,)``.
-        cracked_fraction: ``nu(t)``; the avalanches with ``nu`` in
-            ``nu_range`` are used (all if None).
-        window: inclusive avalanche numbers to use instead of ``nu_range``.
-        max_lag: longest lag looked at (default a quarter of the series).
+    Parameters
+    ----------
+    force : array_like, shape (T,)
+        ``F(t)``.
+    cracked_fraction : array_like or None, optional
+        ``nu(t)``; the avalanches with ``nu`` in
+        ``nu_range`` are used (all if None).
+    window : tuple of (int, int) or None, optional
+        Inclusive avalanche numbers to use instead of ``nu_range``.
+    max_lag : int or None, optional
+        Longest lag looked at (default a quarter of the series).
     """
     f = np.asarray(force, dtype=np.float64)
     if window is not None:

@@ -84,12 +84,16 @@ def cluster_labels(
 ) -> NDArray[np.int64]:
     """Label the clusters of cracked grains (``crack_time > 0``), lattice shape.
 
-    Args:
-        crack_time: the crack map, ``(H, W)`` for grid lattices (any shape for
-            ``method="networkx"``, as long as its size is the lattice's).
-        lattice: the lattice; None means the rotated square lattice of that shape.
-        method: ``"auto"`` (fast path for the rotated square lattice, else
-            networkx), ``"fast"`` or ``"networkx"``.
+    Parameters
+    ----------
+    crack_time : array_like
+        The crack map, ``(H, W)`` for grid lattices (any shape for
+        ``method="networkx"``, as long as its size is the lattice's).
+    lattice : Lattice or None, optional
+        The lattice; None means the rotated square lattice of that shape.
+    method : {"auto", "fast", "networkx"}, optional
+        ``"auto"`` (fast path for the rotated square lattice, else
+        networkx), ``"fast"`` or ``"networkx"``.
     """
     from granular_crack.lattice.rotated_square import RotatedSquareLattice
 
@@ -139,18 +143,23 @@ def mean_crack_depth(crack_time: ArrayLike) -> float:
 def morphology(run: Result | ArrayLike, lattice: Lattice | None = None) -> dict[str, Any]:
     """Headline morphology numbers of a run: clusters, their sizes, where cracks sit.
 
-    Args:
-        run: a :class:`~granular_crack.Result`, or its crack map
-            (``crack_time``, ``(H, W)`` for the rotated square lattice; any
-            shape of the lattice's size with ``lattice``).
-        lattice: whose contacts join grains into clusters. For a result it
-            defaults to the lattice its scene names (so a plugin lattice's
-            own contacts are used), built alone through the registry: the
-            scene's other components (a plugin q law, say) need not be
-            installed. For an array it defaults to the rotated square lattice
-            of the array's shape.
+    Parameters
+    ----------
+    run : Result or array_like
+        A :class:`~granular_crack.Result`, or its crack map
+        (``crack_time``, ``(H, W)`` for the rotated square lattice; any
+        shape of the lattice's size with ``lattice``).
+    lattice : Lattice or None, optional
+        Whose contacts join grains into clusters. For a result it
+        defaults to the lattice its scene names (so a plugin lattice's
+        own contacts are used), built alone through the registry: the
+        scene's other components (a plugin q law, say) need not be
+        installed. For an array it defaults to the rotated square lattice
+        of the array's shape.
 
-    Returns:
+    Returns
+    -------
+    dict of str to object
         ``cracked`` (grains), ``clusters``, ``largest`` (grains),
         ``largest_fraction``, ``mean_size``, ``weighted_mean_size`` (the
         size of the cluster a random cracked grain belongs to) and

@@ -89,17 +89,28 @@ def size_distributions(
 class PowerLawFit:
     """A discrete power-law fit ``P(s) = s^-tau / zeta(tau, x_min)``, ``s >= x_min``.
 
-    Attributes:
-        tau: the maximum-likelihood exponent.
-        x_min: where the power law starts.
-        n_tail: sizes ``>= x_min`` used in the fit.
-        n: all sizes given.
-        ks: Kolmogorov-Smirnov distance of the tail to the fitted model.
-        sigma: the asymptotic standard error ``(tau - 1) / sqrt(n_tail)``.
-        ci: ``(low, high)`` bootstrap interval of ``tau`` (NaN without bootstrap).
-        ci_level: its confidence level.
-        boot_std: standard deviation of the bootstrap ``tau`` values.
-        n_boot: bootstrap resamples.
+    Attributes
+    ----------
+    tau : float
+        The maximum-likelihood exponent.
+    x_min : int
+        Where the power law starts.
+    n_tail : int
+        Sizes ``>= x_min`` used in the fit.
+    n : int
+        All sizes given.
+    ks : float
+        Kolmogorov-Smirnov distance of the tail to the fitted model.
+    sigma : float
+        The asymptotic standard error ``(tau - 1) / sqrt(n_tail)``.
+    ci : tuple of (float, float)
+        ``(low, high)`` bootstrap interval of ``tau`` (NaN without bootstrap).
+    ci_level : float
+        Its confidence level.
+    boot_std : float
+        Standard deviation of the bootstrap ``tau`` values.
+    n_boot : int
+        Bootstrap resamples.
     """
 
     tau: float
@@ -190,15 +201,24 @@ def fit_power_law(
 ) -> PowerLawFit:
     """Fit ``tau`` (and ``x_min``) to avalanche sizes; see the module docstring.
 
-    Args:
-        sizes: positive integers.
-        x_min: fix ``x_min`` instead of choosing it by the KS distance.
-        min_tail: the fewest sizes a tail may have when choosing ``x_min``.
-        max_candidates: ``x_min`` candidates (log-spaced among the distinct sizes).
-        n_boot: bootstrap resamples (0: no interval).
-        ci_level: confidence level of the interval.
-        tau_bounds: where ``tau`` is looked for.
-        seed: seed of the bootstrap's ``numpy.random.Generator``.
+    Parameters
+    ----------
+    sizes : array_like
+        Positive integers.
+    x_min : int or None, optional
+        Fix ``x_min`` instead of choosing it by the KS distance.
+    min_tail : int, optional
+        The fewest sizes a tail may have when choosing ``x_min``.
+    max_candidates : int, optional
+        ``x_min`` candidates (log-spaced among the distinct sizes).
+    n_boot : int, optional
+        Bootstrap resamples (0: no interval).
+    ci_level : float, optional
+        Confidence level of the interval.
+    tau_bounds : tuple of (float, float), optional
+        Where ``tau`` is looked for.
+    seed : int, optional
+        Seed of the bootstrap's ``numpy.random.Generator``.
     """
     raw = np.asarray(sizes)
     if raw.dtype.kind == "f" and not (np.isfinite(raw).all() and (raw == np.round(raw)).all()):
@@ -265,12 +285,17 @@ def sample_power_law(
 class TailComparison:
     """Power law against exponential on the same tail ``s >= x_min`` (Vuong's likelihood-ratio test).
 
-    Attributes:
-        ratio: log-likelihood ratio ``sum(log P_power - log P_exp)``: > 0
-            favours the power law, < 0 the exponential (discrete: geometric).
-        p_value: two-sided p-value of the sign of ``ratio`` (small: the sign is meaningful).
-        x_min: start of the tail compared.
-        n_tail: sizes compared.
+    Attributes
+    ----------
+    ratio : float
+        Log-likelihood ratio ``sum(log P_power - log P_exp)``: > 0
+        favours the power law, < 0 the exponential (discrete: geometric).
+    p_value : float
+        Two-sided p-value of the sign of ``ratio`` (small: the sign is meaningful).
+    x_min : int
+        Start of the tail compared.
+    n_tail : int
+        Sizes compared.
     """
 
     ratio: float

@@ -82,17 +82,27 @@ __all__ = [
 class StationaryWindow:
     """The stationary window of one run.
 
-    Attributes:
-        start, stop: first and last avalanche of the window (1-based, inclusive).
-        force_mean: ``F_av``, the mean force over the window.
-        force_err: its blocking error (see the module docstring).
-        force_std: the standard deviation of ``F`` over the window (the fluctuations).
-        nu_start, nu_end: cracked fraction after avalanches ``start`` and ``stop``.
-        reaches_end: True when the window runs to the last block of the run:
-            ``nu_end`` is then a lower bound of where the regime ends.
-        block, smooth, rel_tol: the detection settings (0 for a window by nu).
-        tau_int: the integrated autocorrelation time of ``F`` in the window (avalanches).
-        drift: the linear trend of ``F`` over the window (:class:`~granular_crack.analysis.errors.Drift`).
+    Attributes
+    ----------
+    start, stop : int
+        First and last avalanche of the window (1-based, inclusive).
+    force_mean : float
+        ``F_av``, the mean force over the window.
+    force_err : float
+        Its blocking error (see the module docstring).
+    force_std : float
+        The standard deviation of ``F`` over the window (the fluctuations).
+    nu_start, nu_end : float
+        Cracked fraction after avalanches ``start`` and ``stop``.
+    reaches_end : bool
+        True when the window runs to the last block of the run:
+        ``nu_end`` is then a lower bound of where the regime ends.
+    block, smooth, rel_tol : int, int, float
+        The detection settings (0 for a window by nu).
+    tau_int : float
+        The integrated autocorrelation time of ``F`` in the window (avalanches).
+    drift : Drift or None
+        The linear trend of ``F`` over the window (:class:`~granular_crack.analysis.errors.Drift`).
     """
 
     start: int
@@ -196,20 +206,30 @@ def stationary_window(
 ) -> StationaryWindow:
     """Find the stationary window of a force series (see the module docstring).
 
-    Args:
-        force: ``F(t)``, ``(T,)``, the force when avalanche ``t`` starts.
-        cracked_fraction: ``nu(t)``, ``(T,)``; needed for ``nu_start``,
-            ``nu_end`` (NaN without it).
-        block: avalanches per block; default ``clip(T // 20, 10, 100)``.
-        smooth: blocks in the running mean (odd is centred; 1: none).
-        rel_tol: half-width of the band, relative to the window's mean force.
-        min_blocks: the fewest blocks a window may have.
-        check: refuse a drifting window; with False, when every window in
-            the band drifts, the longest is returned and ``stationary`` is False.
+    Parameters
+    ----------
+    force : array_like, shape (T,)
+        ``F(t)``, the force when avalanche ``t`` starts.
+    cracked_fraction : array_like, shape (T,), or None, optional
+        ``nu(t)``; needed for ``nu_start``, ``nu_end`` (NaN without it).
+    block : int or None, optional
+        Avalanches per block; default ``clip(T // 20, 10, 100)``.
+    smooth : int, optional
+        Blocks in the running mean (odd is centred; 1: none).
+    rel_tol : float, optional
+        Half-width of the band, relative to the window's mean force.
+    min_blocks : int, optional
+        The fewest blocks a window may have.
+    check : bool, optional
+        Refuse a drifting window; with False, when every window in
+        the band drifts, the longest is returned and ``stationary`` is False.
 
-    Raises:
-        NonStationaryError: ``check`` and every candidate window drifts significantly.
-        ValueError: fewer than ``min_blocks`` blocks, or bad settings.
+    Raises
+    ------
+    NonStationaryError
+        ``check`` and every candidate window drifts significantly.
+    ValueError
+        Fewer than ``min_blocks`` blocks, or bad settings.
     """
     f = np.asarray(force, dtype=np.float64)
     t = f.size
@@ -280,18 +300,26 @@ def nu_window(
 ) -> StationaryWindow:
     """``F_av`` over the avalanches whose cracked fraction ``nu(t)`` lies in ``nu_range`` (inclusive).
 
-    Args:
-        force: ``F(t)``, ``(T,)``.
-        cracked_fraction: ``nu(t)``, ``(T,)``, after avalanche ``t`` (non-decreasing).
-        nu_range: ``(lo, hi)`` with ``0 <= lo < hi <= 1``.
-        check: raise when ``F`` drifts significantly over the window
-            (:data:`DRIFT_LEVEL`); with False the window is returned and
-            ``stationary`` says so.
+    Parameters
+    ----------
+    force : array_like, shape (T,)
+        ``F(t)``.
+    cracked_fraction : array_like, shape (T,)
+        ``nu(t)``, after avalanche ``t`` (non-decreasing).
+    nu_range : tuple of (float, float), optional
+        ``(lo, hi)`` with ``0 <= lo < hi <= 1``.
+    check : bool, optional
+        Raise when ``F`` drifts significantly over the window
+        (:data:`DRIFT_LEVEL`); with False the window is returned and
+        ``stationary`` says so.
 
-    Raises:
-        ValueError: the run does not reach ``hi`` (the window would be cut
-            short), fewer than 8 avalanches fall in the window, or a bad range.
-        NonStationaryError: ``check`` and the force drifts over the window.
+    Raises
+    ------
+    ValueError
+        The run does not reach ``hi`` (the window would be cut
+        short), fewer than 8 avalanches fall in the window, or a bad range.
+    NonStationaryError
+        ``check`` and the force drifts over the window.
     """
     lo, hi = (float(v) for v in nu_range)
     if not 0 <= lo < hi <= 1:
@@ -350,15 +378,24 @@ def force_by_nu(force: ArrayLike, cracked_fraction: ArrayLike, edges: ArrayLike)
 class RiseOnset:
     """``nu_max``: the onset of the final rise of ``<F>(nu)``, from a two-segment fit.
 
-    Attributes:
-        nu_max: the breakpoint of the fit.
-        err: its bootstrap standard error over runs (NaN for one run).
-        ci: 68 % bootstrap interval ``(lo, hi)`` (NaN for one run).
-        force_at: the fitted ``<F>`` at the breakpoint.
-        slopes: ``d<F>/dnu`` before and after it.
-        runs: the runs averaged.
-        nu_range: the range of nu fitted.
-        centers, mean: the binned curve that was fitted, ``(bins,)``.
+    Attributes
+    ----------
+    nu_max : float
+        The breakpoint of the fit.
+    err : float
+        Its bootstrap standard error over runs (NaN for one run).
+    ci : tuple of (float, float)
+        68 % bootstrap interval ``(lo, hi)`` (NaN for one run).
+    force_at : float
+        The fitted ``<F>`` at the breakpoint.
+    slopes : tuple of (float, float)
+        ``d<F>/dnu`` before and after it.
+    runs : int
+        The runs averaged.
+    nu_range : tuple of (float, float)
+        The range of nu fitted.
+    centers, mean : ndarray of float64, shape (bins,)
+        The binned curve that was fitted.
     """
 
     nu_max: float
@@ -414,15 +451,23 @@ def rise_onset(
     runs (with replacement), so it holds the run-to-run (disorder) scatter;
     a single run gets no error.
 
-    Args:
-        forces, cracked_fractions: one ``F(t)`` and one ``nu(t)`` per run.
-        nu_range: where to fit; every run must reach its end.
-        bins: nu bins in ``nu_range``.
-        n_boot: bootstrap resamples of the runs.
-        seed: seed of the bootstrap's generator.
+    Parameters
+    ----------
+    forces, cracked_fractions : sequence of array_like
+        One ``F(t)`` and one ``nu(t)`` per run.
+    nu_range : tuple of (float, float), optional
+        Where to fit; every run must reach its end.
+    bins : int, optional
+        nu bins in ``nu_range``.
+    n_boot : int, optional
+        Bootstrap resamples of the runs.
+    seed : int, optional
+        Seed of the bootstrap's generator.
 
-    Raises:
-        ValueError: no run, a run that ends before ``nu_range[1]``, or too few bins.
+    Raises
+    ------
+    ValueError
+        No run, a run that ends before ``nu_range[1]``, or too few bins.
     """
     lo, hi = nu_range
     if not 0 <= lo < hi <= 1:

@@ -37,16 +37,21 @@ class ThresholdCrackRule(CrackRule):
     square lattice this is: left-top gets ``q = 1`` if ``(i, k-1)`` is intact,
     right-top ``q = 0`` if ``(i, k+1)`` is intact, otherwise a new ``q``.
 
-    Args:
-        alpha: ductility, in [0, 1].
-        threshold: ``w_thr``, finite and > 0 (stress units of the piston force).
-        tie_tol: relative tolerance that makes grains within rounding of the
-            threshold crack together, in [0, 1e-3].
-        schedule: the update order (docs/model.md, "Update order"):
-            ``"parallel"`` (default) cracks every grain at threshold in one
-            sweep; ``"sequential"`` only the most loaded one (largest
-            ``stress / threshold``, the lowest grain on a tie), then the
-            field is updated; ``"random"`` a uniformly chosen one of them.
+    Parameters
+    ----------
+    alpha : float
+        Ductility, in [0, 1].
+    threshold : float, default 1.0
+        ``w_thr``, finite and > 0 (stress units of the piston force).
+    tie_tol : float, default 1e-12
+        Relative tolerance that makes grains within rounding of the
+        threshold crack together, in [0, 1e-3].
+    schedule : {"parallel", "sequential", "random"}, default "parallel"
+        The update order (docs/model.md, "Update order"):
+        ``"parallel"`` cracks every grain at threshold in one
+        sweep; ``"sequential"`` only the most loaded one (largest
+        ``stress / threshold``, the lowest grain on a tie), then the
+        field is updated; ``"random"`` a uniformly chosen one of them.
     """
 
     name = "threshold"
@@ -58,9 +63,11 @@ class ThresholdCrackRule(CrackRule):
     schedule: str = attrs.field(default="parallel", validator=one_of("schedule", SCHEDULES), kw_only=True)
 
     def thresholds(self, graph: LatticeGraph, rng: np.random.Generator) -> NDArray[np.float64]:
+        """``threshold`` for every grain, ``ndarray(float64, (N,))`` (``rng`` is not used)."""
         return np.full(graph.n_grains, float(self.threshold))
 
     def at_threshold(self, state: PileState) -> NDArray[np.bool_]:
+        """Mask ``(N,)`` of the intact grains whose true stress reaches ``threshold * (1 - tie_tol)``."""
         limit = state.thresholds * (1.0 - self.tie_tol)
         return ~state.cracked & (state.scale * state.stress >= limit)
 
@@ -83,6 +90,7 @@ class ThresholdCrackRule(CrackRule):
         return grains[j : j + 1]
 
     def crack(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> None:
+        """Apply ``f -> alpha f`` in each cracked grain's column and reroute its load (see the class)."""
         # The state applies it: plain Python on the reference backend (the oracle,
         # engine.state.crack_threshold), compiled inside the compiled engine, where a
         # subclass's crack() calling super().crack() gets it at compiled speed.

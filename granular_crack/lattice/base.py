@@ -90,24 +90,35 @@ class LatticeGraph:
     ``g`` are ``child_idx[child_ptr[g]:child_ptr[g+1]]``, and the share of
     ``g``'s load that edge ``e`` carries is ``share[e]`` in the engine's state.
 
-    Attributes:
-        shape: grid shape of per-grain outputs; ``prod(shape) == N``.
-        n_columns: number of piston segments ``L`` (length of ``f``).
-        child_ptr: ``ndarray(int64, (N+1,))`` CSR offsets of the children.
-        child_idx: ``ndarray(int64, (E,))`` child grain of each edge.
-        parent_ptr: ``ndarray(int64, (N+1,))`` CSR offsets of the parents.
-        parent_idx: ``ndarray(int64, (E,))`` parent grains, each grain's in
-            the lattice's own order (the crack rule visits them in it).
-        parent_edge: ``ndarray(int64, (E,))`` edge from that parent to the grain.
-        column: ``ndarray(int64, (N,))`` piston segment of each grain: a top
-            grain is loaded by ``f[column]``, a cracked grain lowers it.
-        level: ``ndarray(int64, (N,))`` generation: top grains 0, every other
-            grain one more than its deepest parent (rows, for a grid).
-        stencil: ``None``, or the :class:`~granular_crack.lattice.rows.RowStencil`
-            of a lattice of rows with ``shape == (H, L)`` (build such a graph
-            with :meth:`from_rows`). The compiled engine picks its row updates
-            from it; a graph whose arrays differ from what its stencil gives
-            raises ``ValueError``.
+    Attributes
+    ----------
+    shape : tuple of int
+        Grid shape of per-grain outputs; ``prod(shape) == N``.
+    n_columns : int
+        Number of piston segments ``L`` (length of ``f``).
+    child_ptr : ndarray of int64, shape (N+1,)
+        CSR offsets of the children.
+    child_idx : ndarray of int64, shape (E,)
+        Child grain of each edge.
+    parent_ptr : ndarray of int64, shape (N+1,)
+        CSR offsets of the parents.
+    parent_idx : ndarray of int64, shape (E,)
+        Parent grains, each grain's in
+        the lattice's own order (the crack rule visits them in it).
+    parent_edge : ndarray of int64, shape (E,)
+        Edge from that parent to the grain.
+    column : ndarray of int64, shape (N,)
+        Piston segment of each grain: a top
+        grain is loaded by ``f[column]``, a cracked grain lowers it.
+    level : ndarray of int64, shape (N,)
+        Generation: top grains 0, every other
+        grain one more than its deepest parent (rows, for a grid).
+    stencil : RowStencil or None
+        ``None``, or the :class:`~granular_crack.lattice.rows.RowStencil`
+        of a lattice of rows with ``shape == (H, L)`` (build such a graph
+        with :meth:`from_rows`). The compiled engine picks its row updates
+        from it; a graph whose arrays differ from what its stencil gives
+        raises ``ValueError``.
     """
 
     shape: tuple[int, ...]
@@ -164,11 +175,15 @@ class LatticeGraph:
         Vectorised (a 1000 x 1000 lattice in well under a second); the graph
         carries ``stencil``, so the compiled engine runs its row updates on it.
 
-        Args:
-            height: rows ``H`` (>= 1).
-            width: cells per row ``L`` (>= 1; periodic stencils need more
-                cells than their children span).
-            stencil: who loads whom (:class:`~granular_crack.lattice.rows.RowStencil`).
+        Parameters
+        ----------
+        height : int
+            Rows ``H`` (>= 1).
+        width : int
+            Cells per row ``L`` (>= 1; periodic stencils need more
+            cells than their children span).
+        stencil : RowStencil
+            Who loads whom (:class:`~granular_crack.lattice.rows.RowStencil`).
         """
         for name, value in (("height", height), ("width", width)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
@@ -199,18 +214,26 @@ class LatticeGraph:
         shape: tuple[int, ...] | None = None,
         parent_order: list[list[int]] | None = None,
     ) -> LatticeGraph:
-        """Build the arrays from a list of child lists (vectorised; for a lattice of rows prefer
-        :meth:`from_rows`, which also declares its stencil).
+        """Build the arrays from a list of child lists (vectorised).
 
-        Args:
-            children: ``children[g]`` lists the children of grain ``g``, all ``> g``.
-            column: piston segment of each grain, in ``0 .. n_columns-1``.
-            n_columns: number of piston segments.
-            shape: output grid shape (default ``(N,)``).
-            parent_order: optional ``parent_order[g]``, the parents of ``g`` in
-                the order the crack rule must visit them (default: ascending).
-                It must list every parent of ``g``; others are ignored, and
-                of a parent listed twice the last place counts.
+        For a lattice of rows prefer :meth:`from_rows`, which also declares its
+        stencil.
+
+        Parameters
+        ----------
+        children : list of list of int
+            ``children[g]`` lists the children of grain ``g``, all ``> g``.
+        column : list of int or ndarray of int64
+            Piston segment of each grain, in ``0 .. n_columns-1``.
+        n_columns : int
+            Number of piston segments.
+        shape : tuple of int or None, optional
+            Output grid shape (default ``(N,)``).
+        parent_order : list of list of int or None, optional
+            Optional ``parent_order[g]``, the parents of ``g`` in
+            the order the crack rule must visit them (default: ascending).
+            It must list every parent of ``g``; others are ignored, and
+            of a parent listed twice the last place counts.
         """
         n = len(children)
         lengths = np.fromiter(map(len, children), dtype=np.int64, count=n)

@@ -27,10 +27,13 @@ class RotatedSquareLattice(Lattice):
     left-bottom child (share ``q``), edge ``2g + 1`` to the right-bottom one
     (share ``1 - q``). Its parents are listed left-top first.
 
-    Args:
-        width: grains per row ``L`` (>= 3, so that a grain's left and right
-            neighbours in its row are different grains).
-        height: rows ``H`` (>= 1).
+    Parameters
+    ----------
+    width : int
+        Grains per row ``L`` (>= 3, so that a grain's left and right
+        neighbours in its row are different grains).
+    height : int
+        Rows ``H`` (>= 1).
     """
 
     name = "rotated-square"
@@ -39,5 +42,6 @@ class RotatedSquareLattice(Lattice):
     height: int = attrs.field(validator=at_least("height", 1))
 
     def graph(self) -> LatticeGraph:
+        """The ``height x width`` rows of the stencil :data:`~granular_crack.lattice.rows.ROTATED_SQUARE`."""
         # Declared as a stencil: the compiled engine runs its square rows on this declaration.
         return LatticeGraph.from_rows(self.height, self.width, ROTATED_SQUARE)

@@ -49,14 +49,18 @@ def _check_offsets(_inst: Any, attr: attrs.Attribute, value: Any) -> None:  # ty
 class RowStencil:
     """Who loads whom in a lattice of rows: child offsets per row parity.
 
-    Attributes:
-        even: offsets ``d`` of the children ``(i + 1, k + d)`` of a cell of
-            an even row ``i``, strictly increasing; the cell's edges go to
-            them in this order (its first edge to its leftmost child).
-        odd: the same for odd rows.
-        periodic: ``True``: ``k + d`` is taken modulo ``L`` (cylindrical
-            sides); ``False``: children outside ``0 .. L-1`` are dropped (hard
-            side walls; a cell passes all its load to the children it keeps).
+    Attributes
+    ----------
+    even : tuple of int
+        Offsets ``d`` of the children ``(i + 1, k + d)`` of a cell of
+        an even row ``i``, strictly increasing; the cell's edges go to
+        them in this order (its first edge to its leftmost child).
+    odd : tuple of int
+        The same for odd rows.
+    periodic : bool
+        ``True``: ``k + d`` is taken modulo ``L`` (cylindrical
+        sides); ``False``: children outside ``0 .. L-1`` are dropped (hard
+        side walls; a cell passes all its load to the children it keeps).
 
     A cell's parents are listed leftmost first (by their cell offset from
     it, not by grain number, which differs across a periodic seam); that is
@@ -68,14 +72,20 @@ class RowStencil:
     periodic: bool = attrs.field(default=True, validator=attrs.validators.instance_of(bool))
 
     def reach(self) -> IntArray:
-        """``ndarray(int64, (4,))``: the children of cells ``a .. b`` of a row of parity ``o`` lie
-        within cells ``a - reach[2 o] .. b + reach[2 o + 1]`` of the next row."""
+        """How far the children of a row's cells reach, ``ndarray(int64, (4,))``.
+
+        The children of cells ``a .. b`` of a row of parity ``o`` lie within
+        cells ``a - reach[2 o] .. b + reach[2 o + 1]`` of the next row.
+        """
         out = [(max(0, -ds[0]), max(0, ds[-1])) for ds in (self.even, self.odd)]
         return np.array(out, dtype=np.int64).ravel()
 
     def parent_offsets(self, parity: int) -> tuple[int, ...]:
-        """The cell offsets ``e`` of the parents ``(i - 1, k + e)`` of a cell whose row above has
-        ``parity``, leftmost first (the order its stress is summed in)."""
+        """The cell offsets ``e`` of the parents ``(i - 1, k + e)`` of a cell.
+
+        For a cell whose row above has ``parity``; leftmost first (the order
+        its stress is summed in).
+        """
         ds = self.odd if parity else self.even
         return tuple(-d for d in reversed(ds))
 
@@ -107,8 +117,10 @@ class RowStencil:
                 )
 
     def arrays(self, height: int, width: int) -> dict[str, IntArray]:
-        """The :class:`LatticeGraph` arrays of ``height x width`` rows (read-only, shared; see
-        :func:`_row_arrays`)."""
+        """The :class:`LatticeGraph` arrays of ``height x width`` rows.
+
+        Read-only and shared between calls (see :func:`_row_arrays`).
+        """
         return _row_arrays(self, int(height), int(width))
 
 

@@ -25,6 +25,10 @@ class ExtremalLoading(LoadingProtocol):
     name = "extremal"
 
     def load(self, state: PileState) -> int:
+        """Scale the load until the most loaded intact grain is at threshold; return that grain.
+
+        ``-1`` when no intact grain carries load.
+        """
         ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
         trigger = int(np.argmax(ratio))
         peak = ratio[trigger]

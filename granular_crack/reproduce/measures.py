@@ -45,13 +45,20 @@ NAN = float("nan")
 class Claim:
     """One of the paper's claims.
 
-    Attributes:
-        key: the measurement it is tested on (a key of :func:`measure`'s output).
-        text: the claim, as the paper makes it.
-        paper: the paper's value as written.
-        test: ``equal``, ``decreasing``, ``above``, ``not_above``, ``p_value`` or ``not_power_law``.
-        value: the paper's value (``equal``) or the threshold (``above``, ``not_above``).
-        err: the paper's stated or implied uncertainty (``equal``).
+    Attributes
+    ----------
+    key : str
+        The measurement it is tested on (a key of :func:`measure`'s output).
+    text : str
+        The claim, as the paper makes it.
+    paper : str
+        The paper's value as written.
+    test : str
+        ``equal``, ``decreasing``, ``above``, ``not_above``, ``p_value`` or ``not_power_law``.
+    value : float
+        The paper's value (``equal``) or the threshold (``above``, ``not_above``).
+    err : float
+        The paper's stated or implied uncertainty (``equal``).
     """
 
     key: str
@@ -66,11 +73,16 @@ class Claim:
 class Measurement:
     """An ensemble's value of a claim's quantity.
 
-    Attributes:
-        value: the number (or the sequence, for ``decreasing``).
-        err: its standard error (time noise and disorder), or the errors of the sequence.
-        text: what was measured, for the report.
-        extra: anything the test needs beyond the value (the comparison for ``not_power_law``).
+    Attributes
+    ----------
+    value : object
+        The number (or the sequence, for ``decreasing``).
+    err : object
+        Its standard error (time noise and disorder), or the errors of the sequence.
+    text : str
+        What was measured, for the report.
+    extra : object
+        Anything the test needs beyond the value (the comparison for ``not_power_law``).
     """
 
     value: Any

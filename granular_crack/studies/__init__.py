@@ -111,13 +111,21 @@ def run_study(
 ) -> Path:
     """Run study ``name`` (its runs through the sweep engine) and write its page; return the page.
 
-    Args:
-        quick: the small version (fewer sizes and seeds), which the page says.
-        workers, scheduler: as for :func:`granular_crack.sweep.execute`.
-        out: where the runs go (default ``study-runs/NAME`` or ``study-runs/NAME-quick``);
-            a study started again skips the runs found there.
-        docs: folder of the page ``NAME.md`` and its figures (``docs/studies`` for the tracked pages).
-        command: the command line to print on the page.
+    Parameters
+    ----------
+    quick : bool, optional
+        The small version (fewer sizes and seeds), which the page says.
+    workers : int or None, optional
+        As for :func:`granular_crack.sweep.execute`.
+    scheduler : str or None, optional
+        As for :func:`granular_crack.sweep.execute`.
+    out : path-like or None, optional
+        Where the runs go (default ``study-runs/NAME`` or ``study-runs/NAME-quick``);
+        a study started again skips the runs found there.
+    docs : path-like, optional
+        Folder of the page ``NAME.md`` and its figures (``docs/studies`` for the tracked pages).
+    command : str, optional
+        The command line to print on the page.
     """
     from granular_crack.io import atomic_path, load
     from granular_crack.sweep import Sweep, execute

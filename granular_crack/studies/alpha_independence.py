@@ -1,4 +1,4 @@
-"""Alpha-independence study: is tau independent of the ductility alpha, as the paper says?"""
+"""Alpha-independence study: is tau independent of the ductility alpha, as the paper says."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ QUESTION = "The paper says that tau does not depend on the ductility alpha. Is t
 
 
 def plan(quick: bool) -> list[Part]:
+    """Alpha 0.1 to 0.9 at beta 0.25, 200 x 200 and 20 seeds (``quick``: 128 x 128, 6 seeds)."""
     w = 128 if quick else 200
     base = {
         "beta": 0.25,
@@ -24,6 +25,7 @@ def plan(quick: bool) -> list[Part]:
 
 
 def analyse(data: dict[str, list[Group]], report: Report) -> None:
+    """Write the study's tables, figures and answer to ``report`` (``data``: :func:`plan`'s runs, by part)."""
     groups = data["alpha"]
     rows, fits = tau_rows(groups, lambda g: [g.point["alpha"]])
     w = groups[0].results[0].scene.width

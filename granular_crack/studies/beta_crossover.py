@@ -1,4 +1,4 @@
-"""Beta-crossover study: where does the power law of avalanche sizes break down between beta 0.5 and 1?"""
+"""Beta-crossover study: where the power law of avalanche sizes breaks down between beta 0.5 and 1."""
 
 from __future__ import annotations
 
@@ -14,6 +14,10 @@ QUESTION = (
 
 
 def plan(quick: bool) -> list[Part]:
+    """Beta 0.5 to 1 in steps of 0.05 at alpha 0.9, 200 x 200, 20 seeds.
+
+    ``quick``: steps of 0.1, 128 x 128, 6 seeds.
+    """
     betas = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0) if quick else tuple(round(0.5 + 0.05 * i, 2) for i in range(11))
     w = 128 if quick else 200
     base = {
@@ -27,6 +31,7 @@ def plan(quick: bool) -> list[Part]:
 
 
 def analyse(data: dict[str, list[Group]], report: Report) -> None:
+    """Write the study's tables, figures and answer to ``report`` (``data``: :func:`plan`'s runs, by part)."""
     groups = data["beta"]
     rows, fits = tau_rows(groups, lambda g: [g.point["beta"]])
     w = groups[0].results[0].scene.width

@@ -82,6 +82,7 @@ def survival_figure(
 
 
 def window_note() -> str:
+    """The paragraph that says how every number of a study's tables is estimated."""
     return (
         f"Every number uses the avalanches with nu in [{est.NU_WINDOW[0]}, {est.NU_WINDOW[1]}] after them. "
         "tau: discrete MLE of the sizes pooled over runs, above the KS-chosen x_min; its error resamples "

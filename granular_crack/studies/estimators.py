@@ -73,14 +73,23 @@ def sizes_in(results: Sequence[Result], nu: tuple[float, float] = NU_WINDOW) -> 
 class TauFit:
     """``tau`` of the pooled sizes, its error from a bootstrap over runs, and its tail tests.
 
-    Attributes:
-        tau: discrete maximum-likelihood exponent above ``x_min`` (KS-chosen).
-        error: sd of ``tau`` over bootstrap resamples of the runs (``x_min`` kept).
-        x_min: start of the fitted tail.
-        n_tail: sizes in the tail.
-        tau_half, tau_double: ``tau`` with ``x_min`` halved and doubled (its sensitivity).
-        vs_exponential: Vuong's log-likelihood ratio, power law against
-            exponential on the tail (> 0 favours the power law), and its p-value.
+    Attributes
+    ----------
+    tau : float
+        Discrete maximum-likelihood exponent above ``x_min`` (KS-chosen).
+    error : float
+        Sd of ``tau`` over bootstrap resamples of the runs (``x_min`` kept).
+    x_min : int
+        Start of the fitted tail.
+    n_tail : int
+        Sizes in the tail.
+    n_runs : int
+        The runs pooled.
+    tau_half, tau_double : float
+        ``tau`` with ``x_min`` halved and doubled (its sensitivity).
+    ratio, p_value : float
+        Vuong's log-likelihood ratio, power law against
+        exponential on the tail (> 0 favours the power law), and its p-value.
     """
 
     tau: float

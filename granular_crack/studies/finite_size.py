@@ -21,6 +21,7 @@ BASE = {"alpha": 0.9, "beta": 0.25, "max_cracked_fraction": est.NU_WINDOW[1], "c
 
 
 def plan(quick: bool) -> list[Part]:
+    """Squares L = 100 to 1000 and two other aspect ratios, 20 seeds (``quick``: L = 64 to 256, 6 seeds)."""
     squares = (64, 128, 256) if quick else (100, 200, 300, 500, 700, 1000)
     other = ((128, 64), (128, 256)) if quick else ((300, 150), (300, 600))
     seeds = tuple(range(1, 7 if quick else 21))
@@ -61,6 +62,7 @@ SUB_WINDOWS = ((0.15, 0.3), (0.3, 0.5))
 
 
 def analyse(data: dict[str, list[Group]], report: Report) -> None:
+    """Write the study's tables, figures and answer to ``report`` (``data``: :func:`plan`'s runs, by part)."""
     groups = [gs[0] for gs in data.values()]
     rows, fits = tau_rows(groups, lambda g: [g.results[0].scene.width, g.results[0].scene.height])
     report.text(

@@ -16,6 +16,7 @@ NU_EARLY = (0.0, 0.3)
 
 
 def plan(quick: bool) -> list[Part]:
+    """Alpha 0.05 to 0.5 on five shapes L x H, 10 seeds, up to ``NU_EARLY[1]`` (``quick``: fewer, 4 seeds)."""
     alphas = (0.1, 0.2, 0.3, 0.5) if quick else (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
     shapes = (
         ((64, 64), (128, 128), (64, 128))
@@ -31,6 +32,7 @@ def plan(quick: bool) -> list[Part]:
 
 
 def analyse(data: dict[str, list[Group]], report: Report) -> None:
+    """Write the study's tables, figures and answer to ``report`` (``data``: :func:`plan`'s runs, by part)."""
     rows = []
     onset: dict[tuple[int, int], list[float]] = {}
     curves: dict[tuple[int, int], list[tuple[float, float, float]]] = {}

@@ -1,4 +1,4 @@
-"""Update-order study: do the parallel, sequential and random schedules share a universality class?"""
+"""Update-order study: whether the parallel, sequential and random schedules share a universality class."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ SCHEDULES = ("parallel", "sequential", "random")
 
 
 def plan(quick: bool) -> list[Part]:
+    """Each schedule at L = H = 100, 200, 400 with 20 seeds (``quick``: 128, 256 with 6 seeds)."""
     sizes = (128, 256) if quick else (100, 200, 400)
     seeds = tuple(range(1, 7 if quick else 21))
     base = {"alpha": 0.9, "beta": 0.25, "max_cracked_fraction": est.NU_WINDOW[1], "crack_map": False}
@@ -26,6 +27,7 @@ def plan(quick: bool) -> list[Part]:
 
 
 def analyse(data: dict[str, list[Group]], report: Report) -> None:
+    """Write the study's tables, figures and answer to ``report`` (``data``: :func:`plan`'s runs, by part)."""
     groups = [g for gs in data.values() for g in gs]
 
     def label(g: Group) -> list[object]:

@@ -56,6 +56,7 @@ class UniformQ(QDistribution):
     beta: float = attrs.field(validator=in_interval("beta", 0.0, 1.0))
 
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
+        """Draw ``n`` values uniform on ``((1 - beta) / 2, (1 + beta) / 2)``, ``ndarray(float64, (n,))``."""
         low = 0.5 * (1.0 - self.beta)
         return low + self.beta * rng.random(n)
 
@@ -84,4 +85,5 @@ class QModel(TransferRule):
         return construct(cls, scene, {**scene.transfer_params, "distribution": law_object})
 
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
+        """Draw ``n`` q values of :attr:`distribution`, ``ndarray(float64, (n,))``."""
         return self.distribution.sample(rng, n)
