@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -56,3 +57,80 @@ def test_a_first_run_says_it_is_compiling_and_a_second_does_not(tmp_path: Path) 
     second = subprocess.run(cli, env=env, capture_output=True, text=True, check=True, cwd=tmp_path)
     assert "compiling" not in second.stderr + second.stdout, second.stderr
     assert "loading the compiled kernels" in second.stdout
+
+
+# Libraries a simulation has no use for (the analysis, plotting, data and I/O extras).
+HEAVY = ("scipy", "matplotlib", "pandas", "xarray", "dask", "h5py", "networkx", "tqdm")
+_NEW_HEAVY = f"""
+import json, sys
+import numba  # itself imports the top-level scipy package: the baseline
+before = set(sys.modules)
+{{run}}
+new = sorted(m for m in set(sys.modules) - before if m.split(".")[0] in {HEAVY!r})
+print("NEW:", json.dumps(new))
+"""
+
+
+def _new_heavy_modules(run: str) -> list[str]:
+    """The modules of :data:`HEAVY` that ``run`` imports, in a fresh interpreter, beyond ``import numba``."""
+    code = _NEW_HEAVY.format(run=run)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    line = next(x for x in out.splitlines() if x.startswith("NEW:"))
+    return list(json.loads(line[4:]))
+
+
+def test_a_simulation_imports_no_scipy_nor_any_other_heavy_library() -> None:
+    run = (
+        "import granular_crack as gc\n"
+        "r = gc.simulate(gc.Scene(width=6, height=5, alpha=0.9, beta=0.25, seed=1, max_avalanches=5))\n"
+        "assert r.n_avalanches > 0\n"
+        "r.summary()\n"
+    )
+    assert _new_heavy_modules(run) == []
+
+
+def test_the_cli_run_imports_no_scipy_nor_any_other_heavy_library() -> None:
+    run = (
+        "from granular_crack.cli import main\n"
+        "try:\n"
+        f"    main({TINY!r}, prog_name='granular-crack')\n"
+        "except SystemExit as exit:\n"
+        "    assert not exit.code, exit.code\n"
+    )
+    assert _new_heavy_modules(run) == []
+
+
+def test_the_check_sees_a_heavy_import() -> None:
+    # The two tests above can fail: an import of scipy.signal on the way is caught.
+    assert "scipy.signal" in _new_heavy_modules("import granular_crack, scipy.signal")
+
+
+def test_numba_linear_algebra_still_works_after_a_run_and_the_probe_hook_is_gone() -> None:
+    # The run skipped numba's BLAS probe (granular_crack._kernels): numba's linear algebra
+    # imports scipy itself when it is compiled.
+    code = (
+        "import sys, numpy as np, numba, granular_crack as gc\n"
+        "gc.simulate(gc.Scene(width=6, height=5, alpha=0.9, beta=0.25, seed=1, max_avalanches=5))\n"
+        "assert 'scipy.linalg' not in sys.modules\n"
+        "from granular_crack._kernels import _SkipNumbaBlasProbe\n"
+        "assert not any(isinstance(f, _SkipNumbaBlasProbe) for f in sys.meta_path)\n"
+        "@numba.njit\n"
+        "def f(a, b):\n"
+        "    return np.dot(a, b), np.convolve(a, b), np.linalg.solve(np.eye(3), a)\n"
+        "d, c, s = f(np.arange(3.0), np.ones(3))\n"
+        "assert d == 3.0 and list(c) == [0.0, 1.0, 3.0, 3.0, 2.0] and list(s) == [0.0, 1.0, 2.0]\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
+def test_scipy_linalg_imported_first_keeps_numba_s_blas() -> None:
+    code = (
+        "import scipy.linalg, granular_crack as gc\n"
+        "gc.simulate(gc.Scene(width=6, height=5, alpha=0.9, beta=0.25, seed=1, max_avalanches=5))\n"
+        "from numba.np import arraymath\n"
+        "print(arraymath._HAVE_BLAS)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "True"

@@ -584,6 +584,20 @@ def recompute_rows(
     return m
 
 
+@njit(cache=True, nogil=True, inline="always")
+def set_pending(pending, candidates, lo, hi, m):
+    """``pending[:m - (hi - lo)]``: the grains of ``candidates[:m]`` but ``candidates[lo:hi]``, in order.
+
+    Element by element: numba compiles an array slice assignment with a
+    shape-mismatch error message whose string formatting alone took 6 s of
+    a 56 s cold compilation (numba 0.68, measured with its compile events).
+    """
+    for c in range(lo):
+        pending[c] = candidates[c]
+    for c in range(hi, m):
+        pending[lo + c - hi] = candidates[c]
+
+
 @njit(cache=True, nogil=True)
 def keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale, limit_factor):
     """Add to ``candidates[:m]`` the grains of ``pending[:n_pend]`` still at threshold; return the count.
@@ -819,8 +833,7 @@ def run(
             state_i[I_ALL_SWEEPS] += 1
             n_pend = m - (hi - lo)  # left at threshold by a one-grain sweep (schedules)
             if n_pend:
-                pending[:lo] = candidates[:lo]
-                pending[lo:n_pend] = candidates[hi:m]
+                set_pending(pending, candidates, lo, hi, m)
             apply_changes(
                 ch_cols, ch_edges, ch_grains, ch_cracked, width, q, in_share, edge_pos, edge_parent,
                 child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty, seg_lo, seg_hi, bounds,
@@ -965,8 +978,7 @@ def run(
         state_i[I_SWEEPS] += 1
         n_pend = m - (hi - lo)  # the grains left at threshold, before recompute overwrites candidates
         if n_pend:
-            pending[:lo] = candidates[:lo]
-            pending[lo:n_pend] = candidates[hi:m]
+            set_pending(pending, candidates, lo, hi, m)
         state_i[I_ALL_SWEEPS] += 1
         drop = tolerance * thr_ref / scale if tolerance > 0.0 else 0.0
         if width > 0:
