@@ -60,7 +60,8 @@ class Result:
         The avalanche that cracked each grain, 0 if intact; e.g. of shape
         ``(H, W)``.
     stop_reason : str
-        ``all_cracked``, ``max_cracked_fraction``, ``max_avalanches`` or ``no_load``.
+        ``all_cracked``, ``max_cracked_fraction``, ``max_avalanches``, ``no_load``
+        or ``precision_limit`` (docs/model.md, "Stopping").
     wall_time : float
         Seconds the run took (set-up and compilation included).
     version : str

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 import granular_crack as gc
 
-STOP_REASONS = {"all_cracked", "max_cracked_fraction", "max_avalanches", "no_load"}
+STOP_REASONS = {"all_cracked", "max_cracked_fraction", "max_avalanches", "no_load", "precision_limit"}
 
 
 def check_consistent(r: gc.Result) -> None:

@@ -21,7 +21,7 @@ N_STATE_I = 8
 PH_LOAD, PH_FIRST, PH_SWEEP = 0, 1, 2
 
 # f is renormalised by an exact power of two (see engine/state.py, the one definition).
-from granular_crack.engine.state import RENORMALISE_BELOW, RENORMALISE_BY  # noqa: E402
+from granular_crack.engine.state import LOST_BELOW, RENORMALISE_BELOW, RENORMALISE_BY  # noqa: E402
 
 
 @njit(cache=True, nogil=True)
@@ -40,20 +40,30 @@ def propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def stop_code(n_cracked, n, t, max_fraction, max_avalanches):
-    """The stop rule before avalanche ``t + 1``: an index of trace.STOP_REASONS, or -1 to go on."""
+def stop_code(n_cracked, n, t, max_fraction, max_avalanches, f, alpha):
+    """The stop rule before avalanche ``t + 1``: an index of trace.STOP_REASONS, or -1 to go on.
+
+    ``precision_limit`` (4): with ``0 < alpha < 1`` no column force is 0 in
+    exact arithmetic, so an ``f`` below ``LOST_BELOW`` is one that fell out of
+    float64's range and was dropped (:func:`renormalise`); what follows would
+    not be the model's run. The same test as ``ThresholdCrackRule.load_lost``.
+    """
     if n_cracked == n:
         return 0
     if n_cracked / n >= max_fraction:
         return 1
     if t >= max_avalanches:
         return 2
+    if 0.0 < alpha < 1.0:
+        for k in range(f.shape[0]):
+            if f[k] < LOST_BELOW:
+                return 4
     return -1
 
 
 @njit(cache=True, nogil=True)
 def close_avalanche(t, scale, f, n, state_i, out_sizes, out_sweeps, out_nu, out_force_after):
-    """Record the end of avalanche ``t``, set the phase to loading; return the largest ``f``.
+    """Record the end of avalanche ``t`` and set the phase to loading.
 
     Once per avalanche, so a call (not inlined) costs nothing that matters.
     """
@@ -62,10 +72,29 @@ def close_avalanche(t, scale, f, n, state_i, out_sizes, out_sweeps, out_nu, out_
     out_nu[t - 1] = state_i[I_CRACKED] / n
     out_force_after[t - 1] = scale * column_mean(f)
     state_i[I_PHASE] = PH_LOAD
-    peak_f = 0.0
+
+
+@njit(cache=True, nogil=True)
+def renormalise(f, below, by, lost_below):
+    """Keep the piston ``f`` in range after an avalanche; True if it changed (recompute the field).
+
+    The compiled twin of ``engine.state.renormalise``: entries in
+    ``(0, lost_below)`` become 0, then ``f`` is multiplied by ``by`` while its
+    largest entry is below ``below``. Once per avalanche, O(L).
+    """
+    changed = False
+    peak = 0.0
     for k in range(f.shape[0]):
-        peak_f = max(peak_f, f[k])
-    return peak_f
+        if 0.0 < f[k] < lost_below:
+            f[k] = 0.0
+            changed = True
+        peak = max(peak, f[k])
+    while 0.0 < peak < below:
+        for k in range(f.shape[0]):
+            f[k] *= by
+        peak *= by
+        changed = True
+    return changed
 
 
 @njit(cache=True, nogil=True)
@@ -217,7 +246,7 @@ def run(
     while True:
         if state_i[I_PHASE] == PH_LOAD:
             t = state_i[I_T]
-            code = stop_code(state_i[I_CRACKED], n, t, max_fraction, max_avalanches)
+            code = stop_code(state_i[I_CRACKED], n, t, max_fraction, max_avalanches, f, alpha)
             if code >= 0:
                 return code
             peak = 0.0
@@ -252,10 +281,8 @@ def run(
                     p = parent_idx[j]
                     need += child_ptr[p + 1] - child_ptr[p] - 1
         if m == 0:
-            peak_f = close_avalanche(t, scale, f, n, state_i, out_sizes, out_sweeps, out_nu, out_force_after)
-            if 0.0 < peak_f < RENORMALISE_BELOW:
-                for k in range(f.shape[0]):
-                    f[k] *= RENORMALISE_BY
+            close_avalanche(t, scale, f, n, state_i, out_sizes, out_sweeps, out_nu, out_force_after)
+            if renormalise(f, RENORMALISE_BELOW, RENORMALISE_BY, LOST_BELOW):
                 propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)
             continue
         if schedule != PARALLEL and m > 1:  # one grain cracks; the next scan finds the others again

@@ -34,12 +34,14 @@ from numba import njit
 
 from granular_crack._kernels import full
 from granular_crack._kernels.full import (
+    LOST_BELOW,
     PARALLEL,
     RENORMALISE_BY,
     close_avalanche,
     open_avalanche,
     pick,
     propagate,
+    renormalise,
     reroute,
     stop_code,
 )
@@ -95,6 +97,8 @@ NO_GRAIN = np.iinfo(np.int64).max
 # A float32 field underflows below ~1e-38: its piston is renormalised far sooner.
 RENORMALISE_BY_32 = 2.0**32
 RENORMALISE_BELOW_32 = 2.0**-32
+# ... and its precision is lost below float32's smallest normal number (see engine.state.LOST_BELOW).
+LOST_BELOW_32 = float(np.finfo(np.float32).tiny)
 # First-sweep candidates are searched in blocks whose max ratio reaches
 # peak * (1 - tie_tol) * (1 - MARGIN): far wider than the few ulps by which
 # ``scale * stress >= threshold * (1 - tie_tol)`` can differ from it.
@@ -673,9 +677,10 @@ def run(
     through ``edge_pos`` (``in_share[edge_pos[e]]`` is ``share[e]``).
     ``inv`` is as in :func:`block_max`; ``stress_bits``, ``peek`` and
     ``peek_bits`` as in :func:`refresh_blocks`.
-    ``f`` is multiplied by ``renorm_by`` after an avalanche when its largest
-    entry is below ``renorm_below`` (``RENORMALISE_*``, the same in every
-    float64 backend).
+    After an avalanche ``f`` is renormalised by :func:`full.renormalise`:
+    entries below the field's smallest normal number become 0, then ``f`` is
+    multiplied by ``renorm_by`` while its largest entry is below
+    ``renorm_below`` (``RENORMALISE_*``, the same in every float64 backend).
     ``check_every > 0`` compares the field with a full recomputation every
     that many sweeps (``scratch`` is its buffer).
     Approximate settings: ``tolerance > 0`` drops changes of the true stress
@@ -709,7 +714,7 @@ def run(
     while True:
         if state_i[I_PHASE] == PH_LOAD:
             t = state_i[I_T]
-            code = stop_code(state_i[I_CRACKED], n, t, max_fraction, max_avalanches)
+            code = stop_code(state_i[I_CRACKED], n, t, max_fraction, max_avalanches, f, alpha)
             if code >= 0:
                 return code
             refresh_blocks(
@@ -889,15 +894,10 @@ def run(
         t = state_i[I_T]
         m = state_i[I_M]
         if m == 0:
-            peak_f = close_avalanche(t, scale, f, n, state_i, out_sizes, out_sweeps, out_nu, out_force_after)
+            close_avalanche(t, scale, f, n, state_i, out_sizes, out_sweeps, out_nu, out_force_after)
             full_now = recompute_every > 0 and state_i[I_ALL_SWEEPS] - state_i[I_LAST_FULL] >= recompute_every
-            if 0.0 < peak_f < renorm_below:
-                factor = renorm_by
-                if renorm_by != RENORMALISE_BY:  # float32: as often as needed (float64: once, as everywhere)
-                    while peak_f * factor < renorm_below:
-                        factor *= renorm_by
-                for k in range(f.shape[0]):
-                    f[k] *= factor
+            lost_below = LOST_BELOW if renorm_by == RENORMALISE_BY else LOST_BELOW_32
+            if renormalise(f, renorm_below, renorm_by, lost_below):
                 full_now = True
             if full_now:
                 propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)

@@ -81,6 +81,17 @@ class CrackRule(Configurable, ABC):
             if method in vars(cls) and flag not in vars(cls):
                 setattr(cls, flag, False)
 
+    def load_lost(self, state: PileState) -> bool:
+        """True if the run's ``no_load`` stop may come from float64's range, not from the model.
+
+        Asked once, when the loading finds no intact grain it can load. A rule
+        that scales column forces down (the threshold rule's ``f -> alpha f``
+        with ``alpha > 0``) says whether some column's force fell out of range
+        (renormalisation sets such a force to 0, see docs/model.md); the run then
+        stops with ``precision_limit`` instead. The default: False.
+        """
+        return False
+
     def kernel_parameters(self) -> tuple[float, float] | None:
         """``(alpha, tie_tol)`` if the compiled kernel runs this whole rule (both flags), else None."""
         if not (self.compiled_at_threshold and self.compiled_crack):

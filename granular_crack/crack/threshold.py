@@ -96,6 +96,12 @@ class ThresholdCrackRule(CrackRule):
         # subclass's crack() calling super().crack() gets it at compiled speed.
         state.crack_threshold(grains, self.alpha, stream)
 
+    def load_lost(self, state: PileState) -> bool:
+        # With alpha > 0 no column force is 0 in exact arithmetic: a 0 is a force that
+        # fell below float64's range and was dropped (engine.state.renormalise); the
+        # kernels' stop rule (_kernels.full.stop_code) makes the same test.
+        return self.alpha > 0.0 and bool(np.any(state.f < np.finfo(np.float64).tiny))
+
     # The compiled engine runs both methods itself (a subclass that defines its own
     # at_threshold or crack gets False for that one, see CrackRule.__init_subclass__).
     compiled_at_threshold = True

@@ -15,6 +15,7 @@ from granular_crack.engine import reference
 from granular_crack.engine.driver import (
     BackendFallbackError,
     BackendFallbackWarning,
+    PrecisionLimitWarning,
     Run,
     choose_backend,
     compiled_support,
@@ -34,6 +35,7 @@ __all__ = [
     "BackendFallbackError",
     "BackendFallbackWarning",
     "PileState",
+    "PrecisionLimitWarning",
     "Progress",
     "ProgressBar",
     "ProgressCallback",

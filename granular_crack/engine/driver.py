@@ -36,6 +36,17 @@ class BackendFallbackError(ValueError):
     """``strict=True``, and the compiled backend cannot run a scene's components."""
 
 
+class PrecisionLimitWarning(RuntimeWarning):
+    """A run stopped with ``precision_limit``: float64 ran out of range before the model did."""
+
+
+PRECISION_LIMIT = (
+    "stopped with precision_limit at nu={nu:.4g}: a column force fell out of float64's range beside "
+    "the others (alpha^k below about 1e-230 for a column cracked k times more than another); the "
+    "avalanches so far are the model's, the ones after would not be; a larger alpha goes further"
+)
+
+
 def compiled_support(components: Components) -> str:
     """Why the compiled backend cannot run ``components``, or ``""`` if it can.
 
@@ -251,6 +262,11 @@ class Run:
             self.scene.max_avalanches is None or self.t < self.scene.max_avalanches
         )
         self.stop_reason = "" if reached_chunk_end else out.stop_reason
+        if self.stop_reason == "no_load" and self.components.crack.load_lost(self.state):
+            self.stop_reason = "precision_limit"  # a plain-Python rule's forces, seen at the end
+        if self.stop_reason == "precision_limit":
+            nu = float(self.trace.cracked_fraction[self.t - 1]) if self.t else 0.0
+            warnings.warn(PRECISION_LIMIT.format(nu=nu), PrecisionLimitWarning, stacklevel=2)
         self.elapsed += time.perf_counter() - start
 
     def result(self) -> Result:

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from granular_crack.crack.base import CrackRule
-from granular_crack.engine.state import RENORMALISE_BELOW, RENORMALISE_BY, PileState
+from granular_crack.engine.state import LOST_BELOW, RENORMALISE_BELOW, RENORMALISE_BY, PileState, renormalise
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
 from granular_crack.lattice.base import LatticeGraph
@@ -88,6 +88,9 @@ def run(
     t = start
     while True:
         reason = limits.reason(t, int(state.cracked.sum()), n)
+        # A compiled rule's range test runs here too, as in the kernels' stop rule (full.stop_code).
+        if not reason and crack.compiled_crack and crack.load_lost(state):
+            reason = "precision_limit"
         if reason:
             break
         trigger = loading.load(state)
@@ -117,9 +120,7 @@ def run(
             t, force=force, force_after=force_after, sizes=size, sweeps=sweeps,
             cracked_fraction=state.cracked.sum() / n, trigger=trigger,
         )  # fmt: skip
-        peak = state.f.max()
-        if 0.0 < peak < RENORMALISE_BELOW:
-            state.f *= RENORMALISE_BY
+        if renormalise(state.f, RENORMALISE_BELOW, RENORMALISE_BY, LOST_BELOW):
             state.stress = plan.propagate(state.f, state.share)
     return trace.finish(t, reason)
 

@@ -24,6 +24,30 @@ if TYPE_CHECKING:
 #: underflow the whole piston; powers of two keep the arithmetic exact.
 RENORMALISE_BY = 2.0**256
 RENORMALISE_BELOW = 2.0**-256
+#: An entry of ``f`` below the field's smallest normal number has lost its
+#: precision (a column cracked so often, at a small ``alpha``, that its force
+#: fell out of float64's range beside the others): it is set to 0, so the loss
+#: is exact, the same on every backend, and visible (``precision_limit``).
+LOST_BELOW = float(np.finfo(np.float64).tiny)  # 2**-1022
+
+
+def renormalise(f: NDArray[np.float64], below: float, by: float, lost_below: float) -> bool:
+    """Keep the piston ``f`` ``(L,)`` in range after an avalanche; True if it changed.
+
+    Entries in ``(0, lost_below)`` become 0; then, while the largest entry is
+    below ``below``, every entry is multiplied by ``by`` (an exact power of
+    two). The plain version of ``_kernels.full.renormalise``: every backend
+    does exactly this, so they stay identical bit for bit.
+    """
+    lost = (f > 0.0) & (f < lost_below)
+    changed = bool(lost.any())
+    f[lost] = 0.0
+    peak = float(f.max()) if f.size else 0.0
+    while 0.0 < peak < below:
+        f *= by
+        peak *= by
+        changed = True
+    return changed
 
 
 @attrs.define(eq=False)

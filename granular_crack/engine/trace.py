@@ -9,8 +9,10 @@ from numpy.typing import NDArray
 from granular_crack import columns
 
 #: Stop reasons, in the order they are checked before each avalanche; the
-#: integer codes are what the compiled kernels return.
-STOP_REASONS = ("all_cracked", "max_cracked_fraction", "max_avalanches", "no_load")
+#: integer codes are what the compiled kernels return. ``precision_limit`` is a
+#: ``no_load`` that the crack rule puts down to float64's range
+#: (``CrackRule.load_lost``); the engine names it after the kernels return.
+STOP_REASONS = ("all_cracked", "max_cracked_fraction", "max_avalanches", "no_load", "precision_limit")
 
 
 @attrs.frozen
