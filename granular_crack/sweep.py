@@ -424,9 +424,11 @@ def execute(
                 if on_done:
                     on_done(len(rows_by_file), len(runs))
         except _LostWorkersError as exc:
-            kept = sum("error" not in row for row in rows_by_file.values())
+            # Run files are written whole (atomically) or not at all: the ones there are done,
+            # also those whose results never came back.
+            kept = sum(r.path.exists() for r in runs)
             raise SweepError(
-                f"{exc}: {kept} of {len(runs)} runs finished and are kept in {runs_dir}; "
+                f"{exc}: {kept} of {len(runs)} runs are done and kept in {runs_dir}; "
                 "start the sweep again to run the rest"
             ) from None
     finally:
@@ -469,14 +471,26 @@ def _map(jobs: list[tuple[str, str]], *, workers: int | None, client: Any) -> It
     if client is not None:
         scenes, paths = zip(*jobs, strict=True)
         # All runs are submitted at once and run concurrently (Dask retries a task
-        # whose worker died elsewhere); results are collected in submission order.
+        # whose worker died elsewhere); results are collected as they finish.
+        from concurrent.futures import CancelledError
+
+        from distributed import as_completed as dask_as_completed
+        from distributed.scheduler import KilledWorker
+
         futures = client.map(run_one, scenes, paths, pure=False)
         try:
-            for future in futures:
+            for future in dask_as_completed(futures, loop=client.loop):
                 yield future.result()
-        except (OSError, TimeoutError) as exc:  # CommClosedError is an OSError
+        except (OSError, TimeoutError, CancelledError) as exc:
+            # CommClosedError is an OSError; a scheduler that dies cancels the runs in
+            # flight (FutureCancelledError, "scheduler-connection-lost").
             raise _LostWorkersError(
                 f"the connection to the scheduler was lost ({type(exc).__name__})"
+            ) from None
+        except KilledWorker as exc:  # Dask gave up on a run after it took down workers
+            raise _LostWorkersError(
+                f"a run took down every Dask worker that tried it ({exc.args[-1]} tries: "
+                "killed, or out of memory)"
             ) from None
         return
     workers = workers or os.cpu_count() or 1

@@ -8,6 +8,7 @@ runs kept).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
@@ -765,6 +766,161 @@ def test_killing_the_sweep_leaves_no_workers_behind(tmp_path: Path) -> None:
         with __import__("contextlib").suppress(OSError):
             os.kill(pid, signal.SIGKILL)
     assert left == []
+
+
+# --- Dask: a scheduler that dies, a worker that dies, addresses that go nowhere ----------
+
+DASK_SWEEP = """[scene]
+width = 100
+height = 100
+alpha = 0.8
+max_avalanches = 2500
+
+[grid]
+beta = [0.25, 1.0]
+
+[seeds]
+count = 4
+"""
+
+
+@contextlib.contextmanager
+def dask_cluster(folder: Path, workers: int):  # type: ignore[no-untyped-def]
+    """A scheduler and ``workers`` single-threaded worker processes, each its own process group.
+
+    Yields ``(address, scheduler, worker_processes)``; everything is killed on the way out.
+    """
+    import time
+
+    distributed = pytest.importorskip("distributed")
+    del distributed
+    file = folder / "scheduler.json"
+    common = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
+    scheduler = subprocess.Popen(
+        [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+         "--no-dashboard", "--scheduler-file", str(file)], **common,
+    )  # fmt: skip
+    procs = [scheduler]
+    try:
+        deadline = time.monotonic() + 60
+        while not file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(file.read_text())["address"]
+        for _ in range(workers):  # no nanny: a killed worker stays dead
+            procs.append(subprocess.Popen(
+                [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                 "--no-nanny", "--no-dashboard"], **common,
+            ))  # fmt: skip
+        from distributed import Client
+
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(workers, timeout=60)
+        yield address, scheduler, procs[1:]
+    finally:
+        for proc in procs:
+            with contextlib.suppress(OSError):
+                os.killpg(proc.pid, 9)
+            proc.wait()
+
+
+def _run_files(folder: Path, at_least: int, proc: subprocess.Popen, limit: float = 180) -> None:  # type: ignore[type-arg]
+    import time
+
+    deadline = time.monotonic() + limit
+    while len(list(folder.glob("runs/*.h5"))) < at_least and proc.poll() is None:
+        assert time.monotonic() < deadline, "the sweep wrote no run file"
+        time.sleep(0.1)
+
+
+@pytest.mark.slow
+def test_a_scheduler_killed_mid_sweep_is_one_line_and_keeps_the_runs_done(tmp_path: Path) -> None:
+    (tmp_path / "s.toml").write_text(DASK_SWEEP + '\n[output]\ndirectory = "o"\n')
+    with dask_cluster(tmp_path, workers=2) as (address, scheduler, _):
+        sweep = subprocess.Popen(
+            [*CLI, "sweep", str(tmp_path / "s.toml"), "--scheduler", address, "--timeout", "5", "--quiet"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        _run_files(tmp_path / "o", 1, sweep)
+        os.killpg(scheduler.pid, 9)
+        _out, err = sweep.communicate(timeout=120)
+    assert sweep.returncode == 1, err
+    assert "Traceback" not in err and "__del__" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "the connection to the scheduler was lost" in lines[0], err
+    done = sorted((tmp_path / "o" / "runs").glob("*.h5"))
+    assert f"{len(done)} of 8 runs are done and kept" in lines[0]
+    assert 1 <= len(done) < 8
+    for path in done:  # each kept file is a whole run
+        assert gc.load(path).stop_reason == "max_avalanches"
+    assert leftovers(tmp_path / "o" / "runs") == []
+
+
+@pytest.mark.slow
+def test_a_dask_worker_killed_mid_sweep_costs_nothing(tmp_path: Path) -> None:
+    (tmp_path / "s.toml").write_text(DASK_SWEEP + '\n[output]\ndirectory = "o"\n')
+    with dask_cluster(tmp_path, workers=2) as (address, _, workers):
+        sweep = subprocess.Popen(
+            [*CLI, "sweep", str(tmp_path / "s.toml"), "--scheduler", address, "--quiet"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        _run_files(tmp_path / "o", 1, sweep)
+        os.killpg(workers[0].pid, 9)  # mid-run: Dask gives its task to the other worker
+        out, err = sweep.communicate(timeout=300)
+    assert sweep.returncode == 0, err
+    assert "ran 8, skipped 0" in out, out  # was "ran 7, skipped 5"-like counts for fresh runs
+    from granular_crack.sweep import read_summary
+
+    rows = read_summary(tmp_path / "o" / "summary.csv")
+    assert len(rows) == 8 and all(r["skipped"] == "False" for r in rows)
+    assert all(gc.load(p).n_avalanches == 2500 for p in (tmp_path / "o" / "runs").glob("*.h5"))
+
+
+@pytest.mark.parametrize("kind", ["closed port", "http server"])
+def test_a_bad_scheduler_address_is_one_line_on_stderr(tmp_path: Path, kind: str) -> None:
+    import http.server
+    import threading
+
+    pytest.importorskip("distributed")
+    (tmp_path / "s.toml").write_text(SWEEP)
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    address = "tcp://127.0.0.1:9" if kind == "closed port" else f"tcp://127.0.0.1:{server.server_address[1]}"
+    try:
+        proc = subprocess.run(
+            [*CLI, "sweep", str(tmp_path / "s.toml"), "--scheduler", address, "--timeout", "1"],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+    finally:
+        server.shutdown()
+    assert proc.returncode == 1
+    # Nothing from Dask's own logging or from Client.__del__ at exit: the one line says it.
+    assert proc.stderr.strip().count("\n") == 0 and address in proc.stderr, proc.stderr
+    assert not (tmp_path / "sweep-out").exists()
+
+
+def test_a_full_disk_in_a_pool_worker_keeps_the_other_runs(tmp_path: Path, warm_kernels: None) -> None:
+    # Under a 40 kB file-size limit the files of 20 avalanches fit (26 kB), those of 3000 (82 kB) do not.
+    text = SWEEP.replace("[grid]\nbeta = [0.25, 1.0]", "[grid]\nmax_avalanches = [20, 3000]")
+    text = text.replace("width = 24\nheight = 24\n", "width = 80\nheight = 80\nbeta = 0.25\n")
+    text = text.replace("max_avalanches = 100\n", "")
+    (tmp_path / "s.toml").write_text(text + '\n[output]\ndirectory = "o"\n')
+    args = [*CLI, "sweep", str(tmp_path / "s.toml"), "--workers", "2", "--quiet"]
+    proc = subprocess.run(
+        args, capture_output=True, text=True, timeout=300, preexec_fn=file_size_limit(40000)
+    )
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "2 of 4 runs could not be written" in lines[0], proc.stderr
+    assert "the other 2 are kept and in summary.csv" in lines[0]
+    runs = tmp_path / "o" / "runs"
+    kept = sorted(runs.glob("*.h5"))
+    assert [gc.load(p).n_avalanches for p in kept] == [20, 20] and leftovers(runs) == []
+    from granular_crack.sweep import read_summary
+
+    assert [r["max_avalanches"] for r in read_summary(tmp_path / "o" / "summary.csv")] == ["20", "20"]
+    again = subprocess.run(args, capture_output=True, text=True, timeout=300)  # room again
+    assert again.returncode == 0, again.stderr
+    assert len(read_summary(tmp_path / "o" / "summary.csv")) == 4
 
 
 # --- extremes: the accepted range, at its ends ----------------------------------------------------
