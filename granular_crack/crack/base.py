@@ -82,13 +82,24 @@ class CrackRule(Configurable, ABC):
                 setattr(cls, flag, False)
 
     def load_lost(self, state: PileState) -> bool:
-        """True if the run's ``no_load`` stop may come from float64's range, not from the model.
+        """Whether float64's range, not the model, has left the pile without load.
 
-        Asked once, when the loading finds no intact grain it can load. A rule
-        that scales column forces down (the threshold rule's ``f -> alpha f``
-        with ``alpha > 0``) says whether some column's force fell out of range
-        (renormalisation sets such a force to 0, see docs/model.md); the run then
-        stops with ``precision_limit`` instead. The default: False.
+        A rule that scales column forces down (the threshold rule's
+        ``f -> alpha f`` with ``alpha > 0``) says whether some column's force
+        fell out of range (renormalisation sets such a force to 0, see
+        docs/model.md, "Numerical representation"); the run then stops with
+        ``precision_limit``. A compiled rule is asked before every avalanche,
+        a rule with a plain-Python ``crack()`` when the loading finds no load.
+
+        Parameters
+        ----------
+        state : PileState
+            The pile.
+
+        Returns
+        -------
+        bool
+            True if a force was lost to float64's range. The default: False.
         """
         return False
 

@@ -97,6 +97,19 @@ class ThresholdCrackRule(CrackRule):
         state.crack_threshold(grains, self.alpha, stream)
 
     def load_lost(self, state: PileState) -> bool:
+        """Whether a column force fell out of float64's range (see :meth:`CrackRule.load_lost`).
+
+        Parameters
+        ----------
+        state : PileState
+            The pile; its ``f`` ``(L,)`` is read.
+
+        Returns
+        -------
+        bool
+            True if ``alpha > 0`` and some ``f`` is below float64's smallest
+            normal number.
+        """
         # With alpha > 0 no column force is 0 in exact arithmetic: a 0 is a force that
         # fell below float64's range and was dropped (engine.state.renormalise); the
         # kernels' stop rule (_kernels.full.stop_code) makes the same test.

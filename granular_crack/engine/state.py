@@ -32,12 +32,27 @@ LOST_BELOW = float(np.finfo(np.float64).tiny)  # 2**-1022
 
 
 def renormalise(f: NDArray[np.float64], below: float, by: float, lost_below: float) -> bool:
-    """Keep the piston ``f`` ``(L,)`` in range after an avalanche; True if it changed.
+    """Keep the piston ``f`` in range after an avalanche, in place.
 
     Entries in ``(0, lost_below)`` become 0; then, while the largest entry is
     below ``below``, every entry is multiplied by ``by`` (an exact power of
     two). The plain version of ``_kernels.full.renormalise``: every backend
     does exactly this, so they stay identical bit for bit.
+
+    Parameters
+    ----------
+    f : ndarray of float64, shape (L,)
+        The column forces, in reduced units.
+    below, by : float
+        :data:`RENORMALISE_BELOW` and :data:`RENORMALISE_BY` (or a float32
+        field's own).
+    lost_below : float
+        The field's smallest normal number (:data:`LOST_BELOW`).
+
+    Returns
+    -------
+    bool
+        True if ``f`` changed (the field must then be recomputed).
     """
     lost = (f > 0.0) & (f < lost_below)
     changed = bool(lost.any())
