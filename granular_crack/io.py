@@ -387,14 +387,19 @@ def _read(h5: Any, path: Path) -> Result:
     }
     shape = lattice_shape(scene)
     if shape is not None:
-        # cracked_fraction is the running total of the sizes over the grains: a cheap check
-        # of the columns against the scene before the (possibly large) map is read.
+        # cracked_fraction is at least the running total of the sizes over the grains (more
+        # where a crack rule cracks grains its avalanches do not count, a contagious rule),
+        # rising and at most 1: a cheap check of the columns against the scene before the
+        # (possibly large) map is read.
         n_grains = math.prod(shape)
-        expected_nu = np.cumsum(table["sizes"]) / n_grains
-        if not np.allclose(table["cracked_fraction"], expected_nu, rtol=1e-12, atol=0):
+        nu = table["cracked_fraction"]
+        counted = np.cumsum(table["sizes"]) / n_grains
+        whole = np.abs(nu * n_grains - np.round(nu * n_grains)) <= 1e-6  # a number of grains
+        rising = (np.diff(nu) >= 0).all() and (nu <= 1).all()
+        if not (whole.all() and rising and (nu >= counted * (1 - 1e-12)).all()):
             raise RunFileError(
-                f"avalanches/cracked_fraction is not the running total of avalanches/sizes over the "
-                f"{n_grains} grains of the stored scene"
+                "avalanches/cracked_fraction is not a rising count, at least the running total of "
+                f"avalanches/sizes, over the {n_grains} grains of the stored scene"
             )
     check_memory(scene)  # the map is as large as the scene's lattice: refuse one that cannot fit
     ds = h5["crack_time"]
@@ -406,8 +411,12 @@ def _read(h5: Any, path: Path) -> Result:
         expected = ds.shape if len(ds.shape) in (1, 2) else (-1,)
     crack_time = np.asarray(_dataset(h5, "crack_time", expected or (), "i"), dtype=np.int64)
     _check_columns(table, n, crack_time, scene)
-    if np.count_nonzero(crack_time) != table["sizes"].sum() and scene.crack_map:
-        raise RunFileError("the crack map does not match the avalanche sizes")
+    if scene.crack_map:
+        # The grains the avalanches count have crack times; a rule's extra cracks may (up to nu).
+        marked = np.count_nonzero(crack_time)
+        most = round(float(table["cracked_fraction"][-1]) * crack_time.size) if n else 0
+        if not table["sizes"].sum() <= marked <= max(most, int(table["sizes"].sum())):
+            raise RunFileError("the crack map does not match the avalanche sizes")
     snapshots = None
     if "snapshots" in h5:
         k = h5["snapshots/avalanche"].shape

@@ -413,3 +413,13 @@ def test_random_scenes_with_python_components_give_the_reference_run(scene: gc.S
 
 _REGISTRY = Registry(load_entry_points=False)
 _REGISTRY.register(Plugin(), name="python-events")
+
+
+def test_a_contagious_rules_run_file_loads_back(registry: Registry, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Its rule cracks grains its avalanches do not count: the file is whole, not damaged."""
+    scene = gc.Scene(width=20, height=20, alpha=0.8, beta=0.3, seed=1, crack="contagious")
+    run = gc.simulate(scene, registry=registry)
+    assert run.cracked_fraction[-1] * 400 > run.sizes.sum()  # it did crack more than it counted
+    back = gc.load(gc.save(run, tmp_path / "c.h5"))
+    np.testing.assert_array_equal(back.crack_time, run.crack_time)
+    np.testing.assert_array_equal(back.cracked_fraction, run.cracked_fraction)
