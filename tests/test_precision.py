@@ -87,13 +87,13 @@ def run(scene: gc.Scene, backend: str) -> gc.Result:
 
 
 @pytest.mark.parametrize("backend", ["numba", "reference"])
-@pytest.mark.parametrize(("alpha", "seed"), [(1e-300, 1), (1e-300, 2), (1e-100, 3), (1e-40, 4)])
+@pytest.mark.parametrize(("alpha", "seed"), [(5e-324, 5), (1e-300, 1), (1e-300, 2), (1e-100, 3), (1e-40, 4)])
 def test_tiny_alpha_is_exact_up_to_its_stop(alpha: float, seed: int, backend: str) -> None:
     scene = gc.Scene(width=9, height=9, alpha=alpha, beta=1.0, seed=seed)
     r = run(scene, backend)
     sizes, crack_time, reason = exact_run(scene)
     assert reason == "all_cracked"  # in exact arithmetic every grain cracks
-    if alpha == 1e-300:  # two cracks in one column put its force out of float64's range
+    if alpha <= 1e-300:  # two cracks in one column put its force out of float64's range
         assert r.stop_reason == "precision_limit", "a run cut short by float64 must not claim no_load"
     assert r.stop_reason in ("precision_limit", "all_cracked")
     t = len(r.sizes)
