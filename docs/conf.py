@@ -17,7 +17,7 @@ release = version = __version__
 extensions = [
     "myst_parser",  # the guides stay Markdown
     "sphinx.ext.autodoc",
-    "sphinx.ext.napoleon",  # numpydoc (and Google) sections in docstrings
+    "sphinx.ext.napoleon",  # numpydoc sections in docstrings
     "sphinx.ext.viewcode",
 ]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
@@ -38,8 +38,10 @@ autodoc_member_order = "bysource"
 # In the signature: a hint such as NDArray[np.bool_] in a description would be read as RST (bool_ a link).
 autodoc_typehints = "signature"
 autodoc_class_signature = "separated"
+# The package's docstrings are numpydoc (ruff's pydocstyle and tests/test_docstyle.py keep them so);
+# with Google sections off, a stray "Args:" would show as text rather than pass for a parameter list.
 napoleon_numpy_docstring = True
-napoleon_google_docstring = True
+napoleon_google_docstring = False
 napoleon_use_rtype = False
 # Types as numpydoc writes them ("ndarray of float64, shape (T,)"): each name a class reference of
 # its own. Left as plain text, Sphinx would cross-reference every word of a type by suffix (the

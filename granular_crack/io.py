@@ -168,10 +168,35 @@ def save(
 ) -> Path:
     """Write ``result`` to an HDF5 run file at ``path`` (atomically); return the path.
 
-    ``records`` maps recorder names to what they recorded (names to arrays
-    or scalars, see :mod:`granular_crack.recorder`); each goes into the group
-    ``records/<name>``, arrays as datasets, numbers and strings as attributes.
-    Read them back with :func:`load_records`.
+    Parameters
+    ----------
+    result : Result
+        The run to write; :func:`load` reads it back the same.
+    path : str or path-like
+        The run file (``*.h5``). It appears only once complete: an error
+        leaves no half-written file under that name.
+    compression : str or None, default "gzip"
+        HDF5 compression filter of the arrays (h5py's ``compression``), or
+        None for none.
+    records : mapping of str to mapping, or None, default None
+        Recorder names to what they recorded (names to arrays or scalars,
+        see :mod:`granular_crack.recorder`); each goes into the group
+        ``records/<name>``, arrays as datasets, numbers and strings as
+        attributes. Read them back with :func:`load_records`.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    TypeError
+        A recorded value that is neither a number, a string nor a numeric
+        array (the message names the recorder and the key).
+    OSError
+        The file cannot be written (a full disk, say); the message names
+        ``path`` and nothing is left behind.
     """
     path = Path(path)
 
@@ -331,6 +356,24 @@ def load(path: str | Path) -> Result:
     reason, ...), or one of a newer format, is a ``ValueError`` that names
     the file and what is wrong. Shapes are checked before anything is read,
     so a small file that claims a huge map is refused without allocating it.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The run file.
+
+    Returns
+    -------
+    Result
+        The run, its scene included.
+
+    Raises
+    ------
+    FileNotFoundError
+        No file at ``path``.
+    ValueError
+        A file that is not a readable, consistent run file of a known
+        format (:class:`RunFileError` for a damaged one).
     """
     path = Path(path)
     with _open(path) as h5:

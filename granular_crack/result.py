@@ -102,7 +102,30 @@ class Result:
         snapshots: Snapshots | None = None,
         update: str = "",
     ) -> Result:
-        """A result from a backend's finished trace and the pile's crack times (lattice shape)."""
+        """A result from a backend's finished trace and the pile's crack times.
+
+        Parameters
+        ----------
+        scene : Scene
+            The scene that was run.
+        backend : str
+            The backend that ran it.
+        trace : Trace
+            The finished per-avalanche trace (its columns and stop reason).
+        crack_time : ndarray of int64, lattice shape
+            The avalanche that cracked each grain, 0 if intact.
+        wall_time : float
+            Seconds the run took.
+        snapshots : Snapshots or None, default None
+            Stress fields kept during the run.
+        update : str, default ""
+            How the field was kept up to date (see :class:`Result`).
+
+        Returns
+        -------
+        Result
+            The result, stamped with this package's version.
+        """
         from granular_crack._version import __version__
 
         return cls(
@@ -213,6 +236,11 @@ class Result:
 
         As detected by :func:`granular_crack.analysis.stationary_window`; the
         last 80 % of the run where it is too short for the detection.
+
+        Returns
+        -------
+        tuple of (int, int)
+            The first and last avalanche of the window (1-based, inclusive).
         """
         from granular_crack.analysis import stationary_window
 

@@ -127,17 +127,17 @@ class Scene:
         that it overshoots and several grains start an avalanche
         together (avalanches merge). The ``reference`` backend refuses a
         scene that sets it.
-    crack_map : bool, default True
-        Keep the crack map ``Result.crack_time``.
-        False: the run neither writes nor stores it (``crack_time`` is
-        then an empty array), for scenes that need only the avalanche
-        table, e.g. the force trace; 8 bytes per grain saved.
     snapshot_every : int or None, default None
         Keep a snapshot of the stress field (true units,
         lattice shape) after every this many avalanches, and after the
         last, in ``Result.snapshots``; None keeps none. Each
         costs ``8 N`` bytes. Exact runs only (``tolerance`` and
         ``force_step`` 0): the run is the same with or without them.
+    crack_map : bool, default True
+        Keep the crack map ``Result.crack_time``.
+        False: the run neither writes nor stores it (``crack_time`` is
+        then an empty array), for scenes that need only the avalanche
+        table, e.g. the force trace; 8 bytes per grain saved.
     lattice, transfer, q_distribution, crack, loading : str or component, optional
         Component names (defaults ``"rotated-square"``, ``"q-model"``,
         ``"uniform"``, ``"threshold"``, ``"extremal"``: the paper's model),

@@ -24,9 +24,12 @@ from numba.core import event
 class KernelTime:
     """What :func:`kernel_time` measured.
 
-    Attributes:
-        seconds: wall seconds spent compiling kernels or loading them from the cache.
-        compiled: names of the functions numba compiled (not loaded from its cache).
+    Attributes
+    ----------
+    seconds : float
+        Wall seconds spent compiling kernels or loading them from the cache.
+    compiled : list of str
+        Names of the functions numba compiled (not loaded from its cache).
     """
 
     seconds: float = 0.0
@@ -59,14 +62,18 @@ class _Listener(event.Listener):
 def kernel_time(on_first_compile: Callable[[], None] | None = None) -> Iterator[KernelTime]:
     """Measure the kernels' compilation and cache loads inside the ``with`` block.
 
-    Args:
-        on_first_compile: called once, when numba starts compiling a function
-            that its cache did not hold (an empty or stale cache), before the
-            compilation: the moment to tell a user why the run pauses.
+    Parameters
+    ----------
+    on_first_compile : callable or None, default None
+        Called once, when numba starts compiling a function
+        that its cache did not hold (an empty or stale cache), before the
+        compilation: the moment to tell a user why the run pauses.
 
-    Yields the :class:`KernelTime`, filled in when the block ends. numba's
-    events are process-wide: anything compiled in another thread meanwhile
-    counts too.
+    Yields
+    ------
+    KernelTime
+        Filled in when the block ends. numba's events are process-wide:
+        anything compiled in another thread meanwhile counts too.
     """
     out = KernelTime()
 

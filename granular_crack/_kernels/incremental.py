@@ -1142,8 +1142,11 @@ def full_update(parent_ptr, parent_idx, parent_edge, column, f, share, stress, t
 
 @njit(cache=True, nogil=True)
 def add_threshold_candidates(m, ch_grains, scale, limit_factor, stress, thresholds, cracked, candidates):
-    """Add to the sorted ``candidates[:m]`` the grains of ``ch_grains`` (thresholds written) now at
-    threshold; return the new count, sorted, without duplicates."""
+    """Add to the sorted ``candidates[:m]`` the grains of ``ch_grains`` now at threshold.
+
+    ``ch_grains`` are those whose thresholds were written; return the new
+    count, the candidates sorted, without duplicates.
+    """
     if ch_grains.shape[0] == 0:
         return m
     m0 = m
@@ -1168,8 +1171,11 @@ def add_threshold_candidates(m, ch_grains, scale, limit_factor, stress, threshol
 
 @njit(cache=True, nogil=True)
 def threshold_crack_need(grains, parent_ptr, parent_idx, child_ptr):
-    """``(variates, links)``: the most variates :func:`threshold_crack` can take for ``grains`` (every
-    parent redrawn), and the number of (grain, parent) links; their sum bounds the edges it writes."""
+    """``(variates, links)`` of :func:`threshold_crack` for ``grains``.
+
+    The most variates it can take (every parent redrawn), and the number of
+    (grain, parent) links; their sum bounds the edges it writes.
+    """
     need = 0
     links = 0
     for c in range(grains.shape[0]):

@@ -133,12 +133,15 @@ def pool(
     seed : int, optional
         Seed of the bootstraps.
 
-    Each row has the group's values, ``runs``; ``F_av`` and ``F_nu`` (means
-    over runs) with ``*_err`` (time noise and disorder, see the module
-    docstring) and ``*_seed_sd``; ``nu_max`` with ``nu_max_err`` (bootstrap
-    over runs, NaN unless every run reaches nu = 0.95); ``window``; ``tau``
-    with a 95 % bootstrap interval ``tau_lo``, ``tau_hi`` from one fit to
-    every run's window avalanches.
+    Returns
+    -------
+    list of dict of str to object
+        One row per group: the group's values, ``runs``; ``F_av`` and
+        ``F_nu`` (means over runs) with ``*_err`` (time noise and disorder,
+        see the module docstring) and ``*_seed_sd``; ``nu_max`` with
+        ``nu_max_err`` (bootstrap over runs, NaN unless every run reaches
+        nu = 0.95); ``window``; ``tau`` with a 95 % bootstrap interval
+        ``tau_lo``, ``tau_hi`` from one fit to every run's window avalanches.
     """
     if window not in ("auto", "detected", "nu"):
         raise ValueError(f"window={window!r} is not allowed: window must be 'auto', 'detected' or 'nu'")

@@ -203,6 +203,8 @@ def oscillation(
     cracked_fraction : array_like or None, optional
         ``nu(t)``; the avalanches with ``nu`` in
         ``nu_range`` are used (all if None).
+    nu_range : tuple of (float, float), default (0.0, 0.3)
+        The early stage, as an inclusive range of ``nu``.
     window : tuple of (int, int) or None, optional
         Inclusive avalanche numbers to use instead of ``nu_range``.
     max_lag : int or None, optional

@@ -61,24 +61,42 @@ def simulate(
 ) -> Result:
     """Run ``scene`` avalanche by avalanche until its stop rule fires.
 
-    Args:
-        scene: what to run.
-        backend: overrides ``scene.backend`` (``"numba"`` or ``"reference"``).
-            Both give the same crack times and sizes for the same scene. If
-            ``"numba"`` cannot run a component (a crack rule whose
-            ``at_threshold`` is plain Python), the run falls back to
-            ``"reference"`` with a :class:`BackendFallbackWarning`, and
-            ``Result.backend`` says ``"reference"``.
-        progress: called with a :class:`~granular_crack.engine.progress.Progress`
-            at the start, a few times a second from a watcher thread while the
-            run goes on, and once at the end (``done=True``). It only reads
-            the pile: the result is the same with or without it. ``True``
-            draws a :class:`~granular_crack.engine.progress.ProgressBar`
-            (tqdm.auto: a widget in Jupyter, text elsewhere).
-        registry: where component names are looked up (default: the
-            process-wide :func:`granular_crack.registry.get_registry`).
-        strict: make a fallback to the reference backend an error
-            (:class:`BackendFallbackError`) instead of a warning.
+    Parameters
+    ----------
+    scene : Scene
+        What to run.
+    backend : {"numba", "reference"} or None, default None
+        Overrides ``scene.backend``. Both give the same crack times and sizes for the same scene. If
+        ``"numba"`` cannot run a component (a crack rule whose
+        ``at_threshold`` is plain Python), the run falls back to
+        ``"reference"`` with a :class:`BackendFallbackWarning`, and
+        ``Result.backend`` says ``"reference"``.
+    progress : callable or bool or None, default None
+        Called with a :class:`~granular_crack.engine.progress.Progress`
+        at the start, a few times a second from a watcher thread while the
+        run goes on, and once at the end (``done=True``). It only reads
+        the pile: the result is the same with or without it. ``True``
+        draws a :class:`~granular_crack.engine.progress.ProgressBar`
+        (tqdm.auto: a widget in Jupyter, text elsewhere).
+    registry : Registry or None, default None
+        Where component names are looked up (None: the
+        process-wide :func:`granular_crack.registry.get_registry`).
+    strict : bool, default False
+        Make a fallback to the reference backend an error
+        (:class:`BackendFallbackError`) instead of a warning.
+
+    Returns
+    -------
+    Result
+        The run: its per-avalanche columns, crack map and stop reason.
+
+    Raises
+    ------
+    ValueError
+        ``scene.snapshot_every`` set on a scene that is not an exact run, or
+        a component that rejects its parameters (the message names them).
+    BackendFallbackError
+        ``strict`` and the compiled backend cannot run a component.
     """
     start = time.perf_counter()
     if scene.snapshot_every is not None:
@@ -104,6 +122,18 @@ def stress_field(scene: Scene, *, registry: Registry | None = None) -> NDArray[n
     """Stress under ``f_k = 1`` before any crack, ``ndarray(float64, lattice shape)``.
 
     The same initial shares as ``simulate(scene)`` uses.
+
+    Parameters
+    ----------
+    scene : Scene
+        The lattice and the transfer rule (and seed) whose field it is.
+    registry : Registry or None, default None
+        Where component names are looked up (None: the process-wide one).
+
+    Returns
+    -------
+    ndarray of float64, lattice shape
+        The stress of every grain, in units of the piston force per column.
     """
     components = build(scene, registry)
     state, _ = initial_state(scene, components)
@@ -122,9 +152,13 @@ def graph_stress(
     need the field of another force, e.g. the stress per unit force added
     to every column. Plain NumPy, the reference backend's propagation.
 
-    Args:
-        graph: the lattice (``Lattice.graph()`` or ``PileState.graph``).
-        f: ``(L,)`` force on each column's top grain (units of the threshold).
-        share: ``(E,)`` share of its parent's load per edge.
+    Parameters
+    ----------
+    graph : LatticeGraph
+        The lattice (``Lattice.graph()`` or ``PileState.graph``).
+    f : ndarray of float64, shape (L,)
+        Force on each column's top grain (units of the threshold).
+    share : ndarray of float64, shape (E,)
+        Share of its parent's load per edge.
     """
     return reference.stress_field(graph, f, share)

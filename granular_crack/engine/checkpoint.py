@@ -50,12 +50,17 @@ class CheckpointWarning(UserWarning):
 class Checkpointed(Run):
     """A :class:`~granular_crack.engine.driver.Run` that can be saved between chunks and restored.
 
-    Args:
-        scene: what to run.
-        backend: overrides ``scene.backend``; chosen as :func:`simulate` does
-            (a component without a compiled path falls back to ``"reference"``).
-        registry: where component names are looked up (default: the process-wide one).
-        strict: make such a fallback an error.
+    Parameters
+    ----------
+    scene : Scene
+        What to run.
+    backend : str or None, optional
+        Overrides ``scene.backend``; chosen as :func:`simulate` does
+        (a component without a compiled path falls back to ``"reference"``).
+    registry : Registry or None, optional
+        Where component names are looked up (default: the process-wide one).
+    strict : bool, optional
+        Make such a fallback an error.
     """
 
     # --- saving and restoring ---------------------------------------------------
@@ -282,15 +287,42 @@ def run_with_checkpoints(
 ) -> Result:
     """Run ``scene`` to its stop rule, saving ``checkpoint`` as it goes; resume if it exists.
 
-    Args:
-        every_avalanches: save after this many avalanches since the last save.
-        every_seconds: save once this many seconds have passed since the last save.
-        chunk: avalanches per kernel call when saving by time.
-        on_chunk: called after every chunk (for progress reports).
+    Parameters
+    ----------
+    scene : Scene
+        What to run (an exact run: no ``tolerance`` or ``force_step``).
+    checkpoint : str or path-like
+        The checkpoint file: resumed from when it exists, written as the
+        run goes on (atomically).
+    every_avalanches : int or None, default None
+        Save after this many avalanches since the last save.
+    every_seconds : float or None, default None
+        Save once this many seconds have passed since the last save.
+    backend : str or None, default None
+        Overrides ``scene.backend``, as for :func:`~granular_crack.simulate`.
+    chunk : int, default 100
+        Avalanches per kernel call when saving by time.
+    on_chunk : callable or None, default None
+        Called after every chunk (for progress reports).
+    registry : Registry or None, default None
+        Where component names are looked up (None: the process-wide one).
+    strict : bool, default False
+        Make a fallback to the reference backend an error.
 
-    Returns the :class:`~granular_crack.result.Result`, identical, array for
-    array, to an uninterrupted ``simulate(scene)``. The checkpoint is left in
-    place; remove it once the result is safely written.
+    Returns
+    -------
+    Result
+        Identical, array for array, to an uninterrupted ``simulate(scene)``.
+        The checkpoint is left in place; remove it once the result is safely
+        written.
+
+    Raises
+    ------
+    ValueError
+        ``every_avalanches`` < 1 or ``every_seconds`` <= 0.
+    CheckpointError
+        A scene that is not an exact run, or a checkpoint that is damaged,
+        of a newer format or of another scene (the message names the file).
     """
     if every_avalanches is not None and every_avalanches < 1:
         raise ValueError(f"every_avalanches={every_avalanches!r} is not allowed: it must be >= 1")

@@ -189,12 +189,17 @@ def not_chunkable(scene: Scene) -> str:
 class Run:
     """A run of ``scene`` that advances in chunks of avalanches.
 
-    Args:
-        scene: what to run.
-        backend: overrides ``scene.backend``; chosen by :func:`choose_backend`
-            (a crack rule without a compiled threshold test falls back to ``"reference"``).
-        registry: where component names are looked up (default: the process-wide one).
-        strict: make such a fallback an error (:class:`BackendFallbackError`).
+    Parameters
+    ----------
+    scene : Scene
+        What to run.
+    backend : str or None, optional
+        Overrides ``scene.backend``; chosen by :func:`choose_backend`
+        (a crack rule without a compiled threshold test falls back to ``"reference"``).
+    registry : Registry or None, optional
+        Where component names are looked up (default: the process-wide one).
+    strict : bool, optional
+        Make such a fallback an error (:class:`BackendFallbackError`).
     """
 
     def __init__(

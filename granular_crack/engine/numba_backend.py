@@ -69,8 +69,10 @@ def top_grains(graph: LatticeGraph) -> tuple[NDArray[np.int64], NDArray[np.int64
 
 
 def rotated_square_width(graph: LatticeGraph) -> int:
-    """``L`` if ``graph`` declares the rotated square lattice's stencil (:data:`ROTATED_SQUARE`,
-    whatever lattice class built it) with ``L >= 3``, else 0; such a graph gets the square rows.
+    """``L`` if ``graph`` declares the rotated square lattice's stencil with ``L >= 3``, else 0.
+
+    The stencil is :data:`ROTATED_SQUARE`, whatever lattice class built the
+    graph; such a graph gets the square rows.
 
     The declaration is trusted here because :class:`LatticeGraph` refuses, when it is built, a
     graph whose arrays do not follow its stencil.
@@ -172,45 +174,68 @@ def run(
 ) -> Trace:
     """Run avalanches in the compiled kernel until a stop rule fires.
 
-    Args:
-        start: avalanches already done (a resumed run); numbering goes on
-            from ``start + 1`` and their rows are in ``trace``.
-        trace: the trace to continue (default: a fresh one).
-        check_every: with the incremental kernel, recompute the whole field
-            every this many sweeps and raise ``RuntimeError`` on any
-            difference from the incrementally kept one (a debug option).
-        tolerance: approximate setting (incremental kernel): drop changes of
-            the true stress up to ``tolerance * max(thresholds)``; 0 is exact.
-        recompute_every: approximate setting: recompute the whole field at
-            the end of the first avalanche after every that many sweeps,
-            which bounds the drift ``tolerance`` lets accumulate.
-        precision: ``"float64"`` (default, exact) or ``"float32"``: the field
-            and the shares are stored in single precision (each grain is
-            computed from them in double and rounded once); the state keeps
-            float64 copies. A float32 run is its own, self-consistent model:
-            ``check_every`` compares with a float32 full recomputation.
-        force_step: 0 (default): the exact extremal loading. A positive
-            value: finite force steps of relative size ``force_step`` (the
-            first avalanche is extremal; later ones start when the piston,
-            raised in steps of ``1 + force_step``, first puts a grain at
-            threshold), which merges avalanches. A resumed run (``start``)
-            starts its steps afresh, and one with ``tolerance > 0`` starts
-            from the exact field: neither resumes bit for bit.
-        kernel: ``"incremental"`` (default) or ``"full"``.
-        update: how the incremental kernel finds and recomputes the changed
-            grains (all give the same run): ``"square"``, rows of the rotated
-            square lattice, vectorised; ``"band"``, rows of any lattice whose
-            grains are numbered row by row with every parent in the row above,
-            declared by its stencil (:func:`band_reach`), read from the graph; ``"graph"``, dirty flags
-            on any DAG; ``"auto"`` (default) the first of these that applies.
-        counters: if given, receives ``recomputed`` (grains recomputed,
-            initial field excluded) and ``sweeps``.
-        python: run these components' Python methods at their events even
-            where they declare a compiled path: ``"crack"``, ``"load"`` (the
-            conformance check uses it to find which declaration is wrong).
-        info: if given, receives ``update``: the update mode that ran
-            (``"square"``, ``"band"``, ``"graph"``, ``"full"``), with
-            ``", python crack()"``, ``", python load()"`` for plain-Python events.
+    Parameters
+    ----------
+    state : PileState
+        The pile (its field, shares, cracks); updated in place.
+    stream : VariateStream
+        The run's variates (transfer rule draws and loading draws).
+    crack : CrackRule
+        The crack rule, run compiled where it declares a compiled path.
+    loading : LoadingProtocol
+        The loading protocol, likewise.
+    limits : Limits
+        The stop rules (the scene's ``max_avalanches`` and ``max_cracked_fraction``).
+    start : int, optional
+        Avalanches already done (a resumed run); numbering goes on
+        from ``start + 1`` and their rows are in ``trace``.
+    trace : Trace or None, optional
+        The trace to continue (default: a fresh one).
+    check_every : int or None, optional
+        With the incremental kernel, recompute the whole field
+        every this many sweeps and raise ``RuntimeError`` on any
+        difference from the incrementally kept one (a debug option).
+    tolerance : float, optional
+        Approximate setting (incremental kernel): drop changes of
+        the true stress up to ``tolerance * max(thresholds)``; 0 is exact.
+    recompute_every : int or None, optional
+        Approximate setting: recompute the whole field at
+        the end of the first avalanche after every that many sweeps,
+        which bounds the drift ``tolerance`` lets accumulate.
+    precision : str, optional
+        ``"float64"`` (default, exact) or ``"float32"``: the field
+        and the shares are stored in single precision (each grain is
+        computed from them in double and rounded once); the state keeps
+        float64 copies. A float32 run is its own, self-consistent model:
+        ``check_every`` compares with a float32 full recomputation.
+    force_step : float, optional
+        0 (default): the exact extremal loading. A positive
+        value: finite force steps of relative size ``force_step`` (the
+        first avalanche is extremal; later ones start when the piston,
+        raised in steps of ``1 + force_step``, first puts a grain at
+        threshold), which merges avalanches. A resumed run (``start``)
+        starts its steps afresh, and one with ``tolerance > 0`` starts
+        from the exact field: neither resumes bit for bit.
+    kernel : str, optional
+        ``"incremental"`` (default) or ``"full"``.
+    counters : dict of str to int or None, optional
+        If given, receives ``recomputed`` (grains recomputed,
+        initial field excluded) and ``sweeps``.
+    update : str, optional
+        How the incremental kernel finds and recomputes the changed
+        grains (all give the same run): ``"square"``, rows of the rotated
+        square lattice, vectorised; ``"band"``, rows of any lattice whose
+        grains are numbered row by row with every parent in the row above,
+        declared by its stencil (:func:`band_reach`), read from the graph; ``"graph"``, dirty flags
+        on any DAG; ``"auto"`` (default) the first of these that applies.
+    info : dict of str to str or None, optional
+        If given, receives ``update``: the update mode that ran
+        (``"square"``, ``"band"``, ``"graph"``, ``"full"``), with
+        ``", python crack()"``, ``", python load()"`` for plain-Python events.
+    python : tuple of str, optional
+        Run these components' Python methods at their events even
+        where they declare a compiled path: ``"crack"``, ``"load"`` (the
+        conformance check uses it to find which declaration is wrong).
     """
     why = supports(crack, loading)
     if why:

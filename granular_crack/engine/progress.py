@@ -30,13 +30,20 @@ __all__ = ["Progress", "ProgressBar", "ProgressCallback"]
 class Progress:
     """One progress report.
 
-    Attributes:
-        avalanches: avalanches done so far (the rows of ``sizes`` filled in).
-        cracked_fraction: fraction ``nu`` of grains cracked so far.
-        elapsed: seconds since the run started.
-        max_avalanches: the scene's avalanche limit, or None.
-        max_cracked_fraction: the scene's cracked-fraction limit, or None.
-        done: True for the last report, sent once the run has finished.
+    Attributes
+    ----------
+    avalanches : int
+        Avalanches done so far (the rows of ``sizes`` filled in).
+    cracked_fraction : float
+        Fraction ``nu`` of grains cracked so far.
+    elapsed : float
+        Seconds since the run started.
+    max_avalanches : int or None
+        The scene's avalanche limit, or None.
+    max_cracked_fraction : float or None
+        The scene's cracked-fraction limit, or None.
+    done : bool
+        True for the last report, sent once the run has finished.
     """
 
     avalanches: int
@@ -61,8 +68,13 @@ class ProgressBar:
 
     The bar counts avalanches out of the scene's ``max_avalanches`` (just a
     count without that limit), shows the cracked fraction ``nu``, and
-    closes itself on the run's last report. Keyword arguments go to
-    :class:`tqdm.auto.tqdm` (``file``, ``ncols``, ``leave``, ...).
+    closes itself on the run's last report.
+
+    Parameters
+    ----------
+    **tqdm_options
+        Go to :class:`tqdm.auto.tqdm` (``file``, ``ncols``, ``leave``, ...);
+        ``unit="aval"`` and ``leave=True`` unless given.
     """
 
     def __init__(self, **tqdm_options: Any) -> None:
@@ -70,6 +82,7 @@ class ProgressBar:
         self._bar: Any = None
 
     def __call__(self, report: Progress) -> None:
+        """Draw ``report`` (the bar opens on the first one and closes on the last)."""
         if self._bar is None:
             from tqdm.auto import tqdm
 

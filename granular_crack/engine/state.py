@@ -69,17 +69,27 @@ def renormalise(f: NDArray[np.float64], below: float, by: float, lost_below: flo
 class PileState:
     """Arrays of one pile.
 
-    Attributes:
-        graph: the lattice.
-        f: ``ndarray(float64, (L,))`` piston force per column, reduced units.
-        share: ``ndarray(float64, (E,))`` share of its parent's load per edge.
-        thresholds: ``ndarray(float64, (N,))`` crack thresholds (true units).
-        cracked: ``ndarray(bool, (N,))``.
-        crack_time: ``ndarray(int64, (N,))`` avalanche that cracked the grain, 0 if intact.
-        stress: ``ndarray(float64, (N,))`` reduced stress ``w / scale``.
-        scale: factor from reduced to true units, set by the loading protocol.
-        stream: the run's :class:`~granular_crack.engine.stream.VariateStream`;
-            a loading protocol draws its random numbers from ``stream.uniform(n)``.
+    Attributes
+    ----------
+    graph : LatticeGraph
+        The lattice.
+    f : ndarray of float64, shape (L,)
+        Piston force per column, reduced units.
+    share : ndarray of float64, shape (E,)
+        Share of its parent's load per edge.
+    thresholds : ndarray of float64, shape (N,)
+        Crack thresholds (true units).
+    cracked : ndarray of bool, shape (N,)
+        Which grains are cracked.
+    crack_time : ndarray of int64, shape (N,)
+        Avalanche that cracked the grain, 0 if intact.
+    stress : ndarray of float64, shape (N,)
+        Reduced stress ``w / scale``.
+    scale : float
+        Factor from reduced to true units, set by the loading protocol.
+    stream : VariateStream or None
+        The run's :class:`~granular_crack.engine.stream.VariateStream`;
+        a loading protocol draws its random numbers from ``stream.uniform(n)``.
     """
 
     graph: LatticeGraph
@@ -148,11 +158,13 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
 
     @classmethod
     def wrap(cls, array: NDArray[np.generic]) -> Recorded:
+        """``array`` as a recorded view, with an empty log."""
         out = array.view(cls)
         out._log, out._whole, out._root = [], [False], None
         return out
 
     def plain(self) -> NDArray[np.generic]:
+        """The array as a plain ``ndarray`` view (writes to it are not logged)."""
         return self.view(np.ndarray)
 
     def take_log(self) -> tuple[NDArray[np.int64] | None, bool]:
@@ -228,14 +240,17 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         return result
 
     def fill(self, value: Any) -> None:
+        """``ndarray.fill``, logged as a write of every entry."""
         self.view(np.ndarray).fill(value)
         self.note(None)
 
     def put(self, indices: Any, values: Any, mode: Any = "raise") -> None:
+        """``ndarray.put``, logged as a write of ``indices``."""
         self.view(np.ndarray).put(_plain(indices), _plain(values), mode)
         self.note(_plain(indices))
 
     def sort(self, *args: Any, **kwargs: Any) -> None:
+        """``ndarray.sort``, logged as a write of every entry."""
         self.view(np.ndarray).sort(*args, **kwargs)
         self.note(None)
 

@@ -30,9 +30,12 @@ BLOCK = 16384
 class VariateStream:
     """A buffered stream of transfer-rule variates.
 
-    Attributes:
-        buffer: ``ndarray(float64, (B,))`` drawn but possibly unconsumed variates.
-        pos: index of the next unconsumed variate in ``buffer``.
+    Attributes
+    ----------
+    buffer : ndarray of float64, shape (B,)
+        Drawn but possibly unconsumed variates.
+    pos : int
+        Index of the next unconsumed variate in ``buffer``.
     """
 
     def __init__(self, rule: TransferRule, rng: np.random.Generator, block: int = BLOCK) -> None:

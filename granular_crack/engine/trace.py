@@ -47,8 +47,9 @@ class Limits:
 
 @attrs.define
 class Trace:
-    """Per-avalanche columns (:data:`granular_crack.columns.AVALANCHE_COLUMNS`),
-    preallocated to the run's capacity; each ``ndarray(dtype, (T,))``.
+    """Per-avalanche columns, preallocated to the run's capacity; each ``ndarray(dtype, (T,))``.
+
+    The columns are :data:`granular_crack.columns.AVALANCHE_COLUMNS`.
 
     The attributes are the schema's columns, declared here for the kernels
     and type checkers; ``check_fields`` keeps them equal to the schema.
@@ -64,6 +65,7 @@ class Trace:
 
     @classmethod
     def empty(cls, capacity: int) -> Trace:
+        """A trace of zeroed columns for ``capacity`` avalanches."""
         return cls(**columns.empty(capacity))  # type: ignore[arg-type]
 
     def record(self, t: int, **values: float) -> None:

@@ -49,6 +49,10 @@ def _check_offsets(_inst: Any, attr: attrs.Attribute, value: Any) -> None:  # ty
 class RowStencil:
     """Who loads whom in a lattice of rows: child offsets per row parity.
 
+    A cell's parents are listed leftmost first (by their cell offset from
+    it, not by grain number, which differs across a periodic seam); that is
+    the order in which its stress is summed.
+
     Attributes
     ----------
     even : tuple of int
@@ -61,10 +65,6 @@ class RowStencil:
         ``True``: ``k + d`` is taken modulo ``L`` (cylindrical
         sides); ``False``: children outside ``0 .. L-1`` are dropped (hard
         side walls; a cell passes all its load to the children it keeps).
-
-    A cell's parents are listed leftmost first (by their cell offset from
-    it, not by grain number, which differs across a periodic seam); that is
-    the order in which its stress is summed.
     """
 
     even: tuple[int, ...] = attrs.field(converter=_offsets, validator=_check_offsets)

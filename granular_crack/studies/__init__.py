@@ -113,6 +113,8 @@ def run_study(
 
     Parameters
     ----------
+    name : str
+        A study of :data:`STUDIES` (``"finite-size"``, ...).
     quick : bool, optional
         The small version (fewer sizes and seeds), which the page says.
     workers : int or None, optional
@@ -126,6 +128,8 @@ def run_study(
         Folder of the page ``NAME.md`` and its figures (``docs/studies`` for the tracked pages).
     command : str, optional
         The command line to print on the page.
+    on_done : callable or None, optional
+        Called with ``(done, total)`` after each run, for progress bars.
     """
     from granular_crack.io import atomic_path, load
     from granular_crack.sweep import Sweep, execute

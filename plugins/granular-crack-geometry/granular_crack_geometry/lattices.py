@@ -22,9 +22,12 @@ class HardWallLattice(Lattice):
     its load (the wall carries no load: every row still carries the piston's
     total). Grain number ``i * L + k``; parents listed left-top first.
 
-    Args:
-        width: grains per row ``L`` (>= 3).
-        height: rows ``H`` (>= 1).
+    Parameters
+    ----------
+    width : int
+        Grains per row ``L`` (>= 3).
+    height : int
+        Rows ``H`` (>= 1).
     """
 
     name = "hard-walls"
@@ -36,6 +39,7 @@ class HardWallLattice(Lattice):
     stencil: ClassVar[RowStencil] = RowStencil(even=(-1, 0), odd=(0, 1), periodic=False)
 
     def graph(self) -> LatticeGraph:
+        """The ``height x width`` rows of :attr:`stencil`, declared (the compiled band update runs on it)."""
         # Ascending offsets are left-top first: there is no wrap-around.
         return LatticeGraph.from_rows(self.height, self.width, self.stencil)
 
@@ -48,9 +52,12 @@ class ThreeChildLattice(Lattice):
     stick-breaking (``q1``, ``(1-q1) q2``, the rest). Parents of a grain are
     visited left-top first: ``(i-1, k-1)``, ``(i-1, k)``, ``(i-1, k+1)``.
 
-    Args:
-        width: grains per row ``L`` (>= 3, so the three children differ).
-        height: rows ``H`` (>= 1).
+    Parameters
+    ----------
+    width : int
+        Grains per row ``L`` (>= 3, so the three children differ).
+    height : int
+        Rows ``H`` (>= 1).
     """
 
     name = "three-children"
@@ -62,6 +69,7 @@ class ThreeChildLattice(Lattice):
     stencil: ClassVar[RowStencil] = RowStencil(even=(-1, 0, 1), odd=(-1, 0, 1), periodic=True)
 
     def graph(self) -> LatticeGraph:
+        """The ``height x width`` rows of :attr:`stencil`, declared (the compiled band update runs on it)."""
         return LatticeGraph.from_rows(self.height, self.width, self.stencil)
 
 
@@ -129,9 +137,12 @@ class DagLattice(Lattice):
     a whitespace-separated edge list for any other suffix). The scene's
     width and height are ignored.
 
-    Args:
-        path: file to read the graph from.
-        digraph: a ``networkx.DiGraph`` (takes precedence over ``path``).
+    Parameters
+    ----------
+    path : str or None, default None
+        File to read the graph from.
+    digraph : networkx.DiGraph or None, default None
+        A ``networkx.DiGraph`` (takes precedence over ``path``).
     """
 
     name = "dag"
@@ -159,6 +170,11 @@ class DagLattice(Lattice):
             raise ValueError(f"lattice_params path={self.path!r} cannot be read: {err}") from None
 
     def graph(self) -> LatticeGraph:
+        """The DAG as flat arrays, its nodes numbered in topological order.
+
+        Raises ``ValueError`` for no graph (or an unreadable file), a graph that is not a non-empty
+        DAG, or bad ``column`` node attributes.
+        """
         import networkx as nx
 
         dg = self._graph()

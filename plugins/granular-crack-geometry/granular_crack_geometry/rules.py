@@ -26,9 +26,16 @@ class RandomThresholdCrackRule(ThresholdCrackRule):
     drawn once per run from the run's generator. Only :meth:`thresholds`
     differs from the paper's rule, so the compiled kernels run it.
 
-    Args:
-        spread: relative half-width of the threshold law, in [0, 1)
-            (``crack_params={"spread": 0.2}``); 0 is the paper's rule.
+    Parameters
+    ----------
+    alpha, threshold, tie_tol : float
+        As for :class:`~granular_crack.crack.ThresholdCrackRule` (the mean
+        threshold is ``threshold``).
+    spread : float, default 0.1
+        Relative half-width of the threshold law, in [0, 1)
+        (``crack_params={"spread": 0.2}``); 0 is the paper's rule.
+    schedule : str, default "parallel"
+        As for :class:`~granular_crack.crack.ThresholdCrackRule`.
     """
 
     name = "random-threshold"
@@ -36,6 +43,7 @@ class RandomThresholdCrackRule(ThresholdCrackRule):
     spread: float = attrs.field(default=0.1, validator=in_interval("spread", 0.0, 1.0, high_open=True))
 
     def thresholds(self, graph: LatticeGraph, rng: np.random.Generator) -> NDArray[np.float64]:
+        """Thresholds uniform on ``threshold * (1 - spread, 1 + spread)``, ``ndarray(float64, (N,))``."""
         u = rng.random(graph.n_grains)
         return self.threshold * (1.0 - self.spread + 2.0 * self.spread * u)
 
@@ -52,8 +60,10 @@ class UniformAdditiveLoading(LoadingProtocol):
     does not keep its shape: after ``f_k -> alpha f_k`` a column regains
     load additively. Plain Python: runs on the reference backend.
 
-    Args:
-        step: force step, >= 0 (``loading_params={"step": 0.0}``).
+    Parameters
+    ----------
+    step : float, default 0.0
+        Force step, >= 0 (``loading_params={"step": 0.0}``).
     """
 
     name = "uniform-additive"
@@ -61,6 +71,7 @@ class UniformAdditiveLoading(LoadingProtocol):
     step: float = attrs.field(default=0.0, validator=in_interval("step", 0.0, 1e300))
 
     def load(self, state: PileState) -> int:
+        """Add ``d`` to every column's force (see the class); return the trigger grain, or -1."""
         g = state.graph
         if not state.cracked.any():
             # Before the first avalanche the piston starts from zero force.

@@ -28,8 +28,10 @@ class BetaQ(QDistribution):
     q = 1/2. Coppersmith et al., Phys. Rev. E 53, 4673 (1996) treat this
     family of q laws.
 
-    Args:
-        a: shape parameter, > 0 (``q_params={"a": 2.0}``).
+    Parameters
+    ----------
+    a : float, default 1.0
+        Shape parameter, > 0 (``q_params={"a": 2.0}``).
     """
 
     name = "beta"
@@ -37,6 +39,7 @@ class BetaQ(QDistribution):
     a: float = attrs.field(default=1.0, validator=_positive)
 
     def sample(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
+        """Draw ``n`` values of Beta(a, a), ``ndarray(float64, (n,))``."""
         return rng.beta(self.a, self.a, size=n)
 
 
@@ -54,6 +57,7 @@ class TwoPointQ(QDistribution):
     beta: float = attrs.field(validator=in_interval("beta", 0.0, 1.0))
 
     def sample(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
+        """Draw ``n`` values, each of the two with probability 1/2, ``ndarray(float64, (n,))``."""
         low = 0.5 * (1.0 - self.beta)
         return np.where(rng.random(n) < 0.5, low, 1.0 - low)
 
@@ -72,6 +76,7 @@ class TriangularQ(QDistribution):
     beta: float = attrs.field(validator=in_interval("beta", 0.0, 1.0))
 
     def sample(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
+        """Draw ``n`` triangular values, ``ndarray(float64, (n,))``."""
         u = rng.random((2, n))
         low = 0.5 * (1.0 - self.beta)
         # Clip: low + beta * (u0 + u1) / 2 can exceed the upper end by one ulp.
