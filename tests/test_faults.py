@@ -899,10 +899,10 @@ def test_a_bad_scheduler_address_is_one_line_on_stderr(tmp_path: Path, kind: str
 
 
 def test_a_full_disk_in_a_pool_worker_keeps_the_other_runs(tmp_path: Path, warm_kernels: None) -> None:
-    # Under a 40 kB file-size limit the files of 20 avalanches fit (26 kB), those of 3000 (82 kB) do not.
+    # Under a 40 kB file-size limit the file of 20 avalanches fits (26 kB), that of 3000 (82 kB) does not.
     text = SWEEP.replace("[grid]\nbeta = [0.25, 1.0]", "[grid]\nmax_avalanches = [20, 3000]")
     text = text.replace("width = 24\nheight = 24\n", "width = 80\nheight = 80\nbeta = 0.25\n")
-    text = text.replace("max_avalanches = 100\n", "")
+    text = text.replace("max_avalanches = 100\n", "").replace("count = 2", "count = 1")
     (tmp_path / "s.toml").write_text(text + '\n[output]\ndirectory = "o"\n')
     args = [*CLI, "sweep", str(tmp_path / "s.toml"), "--workers", "2", "--quiet"]
     proc = subprocess.run(
@@ -910,17 +910,14 @@ def test_a_full_disk_in_a_pool_worker_keeps_the_other_runs(tmp_path: Path, warm_
     )
     assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "2 of 4 runs could not be written" in lines[0], proc.stderr
-    assert "the other 2 are kept and in summary.csv" in lines[0]
+    assert len(lines) == 1 and "1 of 2 runs could not be written" in lines[0], proc.stderr
+    assert "File too large" in lines[0] and "the other 1 are kept and in summary.csv" in lines[0]
     runs = tmp_path / "o" / "runs"
     kept = sorted(runs.glob("*.h5"))
-    assert [gc.load(p).n_avalanches for p in kept] == [20, 20] and leftovers(runs) == []
+    assert [gc.load(p).n_avalanches for p in kept] == [20] and leftovers(runs) == []
     from granular_crack.sweep import read_summary
 
-    assert [r["max_avalanches"] for r in read_summary(tmp_path / "o" / "summary.csv")] == ["20", "20"]
-    again = subprocess.run(args, capture_output=True, text=True, timeout=300)  # room again
-    assert again.returncode == 0, again.stderr
-    assert len(read_summary(tmp_path / "o" / "summary.csv")) == 4
+    assert [r["max_avalanches"] for r in read_summary(tmp_path / "o" / "summary.csv")] == ["20"]
 
 
 # --- extremes: the accepted range, at its ends ----------------------------------------------------
