@@ -535,3 +535,39 @@ def test_blocking_of_a_series_shorter_than_min_blocks_is_its_naive_error() -> No
         b = an.blocking(x)
         v = np.asarray(x)
         assert b.err == pytest.approx(np.sqrt(v.var() / (v.size - 1))) and b.level == 0
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.6, 0.9])
+def test_spectral_peak_p_values_hold_for_red_noise(phi: float) -> None:
+    """AR(1) noise, white to strongly red: p < 0.05 about 5 % of the time."""
+    from granular_crack.analysis import spectral_peak
+
+    rng = np.random.default_rng(11)
+    series = [10 + _ar1(phi, 800, rng) for _ in range(300)]
+    p = np.array([spectral_peak(x).p_value for x in series])
+    assert 0.015 <= (p < 0.05).mean() <= 0.09  # 300 draws: 5 % +- 1.3 %; measured 3-4.5 %
+
+
+def test_spectral_peak_finds_a_period_in_red_noise() -> None:
+    from granular_crack.analysis import spectral_peak
+
+    rng = np.random.default_rng(12)
+    t = np.arange(1000)
+    peaks = [spectral_peak(10 + np.sin(2 * np.pi * t / 45) + _ar1(0.7, 1000, rng)) for _ in range(40)]
+    assert np.mean([pk.significant for pk in peaks]) >= 0.8  # measured 0.92
+    assert np.median([pk.period for pk in peaks]) == pytest.approx(45, rel=0.05)
+    assert np.median([pk.phi for pk in peaks]) == pytest.approx(0.7, abs=0.1)
+
+
+def test_spectral_peak_window_and_refusals() -> None:
+    from granular_crack.analysis import spectral_peak
+
+    f = 1 + 0.1 * np.sin(2 * np.pi * np.arange(400) / 20)
+    nu = np.linspace(0, 1, 400)
+    peak = spectral_peak(f, nu, nu_range=(0.0, 0.5))
+    assert peak.window == (1, 200) and peak.n == 200 and peak.period == pytest.approx(20)
+    with pytest.raises(ValueError, match="too few"):
+        spectral_peak(f[:20])
+    with pytest.raises(ValueError, match="no avalanche has nu"):
+        spectral_peak(f, nu, nu_range=(2.0, 3.0))
+    assert spectral_peak(np.linspace(1, 2, 100)).p_value == 1.0  # a straight line

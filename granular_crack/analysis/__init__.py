@@ -45,8 +45,10 @@ from granular_crack.analysis.force import (
     ExponentialFit,
     ForceChanges,
     Oscillation,
+    SpectralPeak,
     force_changes,
     oscillation,
+    spectral_peak,
 )
 from granular_crack.analysis.morphology import (
     cluster_labels,
@@ -88,6 +90,7 @@ __all__ = [
     "Oscillation",
     "PowerLawFit",
     "RiseOnset",
+    "SpectralPeak",
     "StationaryWindow",
     "TailComparison",
     "XminSensitivity",
@@ -111,6 +114,7 @@ __all__ = [
     "run_statistics",
     "sample_power_law",
     "size_distributions",
+    "spectral_peak",
     "stationary_window",
     "survival",
     "tau_vs_x_min",

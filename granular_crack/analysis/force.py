@@ -14,6 +14,14 @@ regular) and where it is (``period``), and the relative size of the swings,
 relaxes, gives a peak of the order of ``2 / sqrt(n)``; a quasi-periodic force
 gives a clear one at its period. ``measure = strength * amplitude`` combines
 both: it is large only for regular *and* large swings.
+
+The threshold ``2 / sqrt(n)`` assumes white noise, but ``F(t)`` is strongly
+correlated from one avalanche to the next, so most red-noise series pass it.
+:func:`spectral_peak` is the test to use for "is it periodic": the
+periodogram of the detrended force against the spectrum of an AR(1) process
+fitted to the same series (red noise, as Torrence and Compo 1998 do for
+geophysical series), with a p-value for the highest peak that accounts for
+every frequency looked at.
 """
 
 from __future__ import annotations
@@ -26,10 +34,12 @@ __all__ = [
     "ExponentialFit",
     "ForceChanges",
     "Oscillation",
+    "SpectralPeak",
     "autocorrelation",
     "fit_exponential",
     "force_changes",
     "oscillation",
+    "spectral_peak",
 ]
 
 
@@ -237,3 +247,119 @@ def oscillation(
     first_zero = int(below[0])
     peak = first_zero + int(np.argmax(acf[first_zero:]))
     return Oscillation(float(acf[peak]), peak, amplitude, 2 / np.sqrt(n), n, (lo, hi), acf)
+
+
+@attrs.frozen
+class SpectralPeak:
+    """The highest peak of a force series' periodogram over a red-noise (AR(1)) spectrum.
+
+    Attributes
+    ----------
+    period : float
+        ``1 / f`` of the peak, in avalanches.
+    ratio : float
+        Periodogram over the AR(1) spectrum at the peak; under the null
+        each frequency's ratio is exponentially distributed with mean 1.
+    p_value : float
+        Probability that red noise gives a ratio this high at any of the
+        ``n_freq`` frequencies looked at: ``1 - (1 - exp(-ratio))^n_freq``.
+    phi : float
+        Lag-1 autocorrelation of the AR(1) null, fitted to the series.
+    n_freq : int
+        Frequencies looked at (periods from 2 to ``n / min_cycles``).
+    n : int
+        Avalanches used.
+    window : tuple of (int, int)
+        First and last avalanche used (inclusive).
+    """
+
+    period: float
+    ratio: float
+    p_value: float
+    phi: float
+    n_freq: int
+    n: int
+    window: tuple[int, int]
+
+    @property
+    def significant(self) -> bool:
+        """The peak is unlikely for red noise: ``p_value < 0.01``."""
+        return bool(self.p_value < 0.01)
+
+
+def spectral_peak(
+    force: ArrayLike,
+    cracked_fraction: ArrayLike | None = None,
+    *,
+    nu_range: tuple[float, float] = (0.0, 0.3),
+    window: tuple[int, int] | None = None,
+    min_cycles: float = 3.0,
+) -> SpectralPeak:
+    """The most significant periodicity of ``F(t)`` against red noise.
+
+    The force over the window is detrended (a straight line), its
+    periodogram taken at the Fourier frequencies ``k / n``, and each ordinate
+    divided by the one-sided spectrum ``2 s^2 / (1 + phi^2 - 2 phi cos 2 pi f)``
+    of an AR(1) process with the series' lag-1 autocorrelation ``phi`` and
+    variance (``s^2 = var (1 - phi^2)``). The peak is the largest ratio among
+    the periods from 2 avalanches to ``n / min_cycles``.
+
+    Parameters
+    ----------
+    force : array_like, shape (T,)
+        ``F(t)``.
+    cracked_fraction : array_like or None, optional
+        ``nu(t)``; the avalanches with ``nu`` in ``nu_range`` are used (all if None).
+    nu_range : tuple of (float, float), optional
+        The ``nu`` window.
+    window : tuple of (int, int) or None, optional
+        Inclusive avalanche numbers to use instead of ``nu_range``.
+    min_cycles : float, optional
+        Fewest cycles of a period inside the window for it to be looked at.
+
+    Returns
+    -------
+    SpectralPeak
+        The peak, its period and its p-value.
+
+    Raises
+    ------
+    ValueError
+        If fewer than 32 avalanches fall in the window, or the window holds no
+        avalanche.
+    """
+    f = np.asarray(force, dtype=np.float64)
+    if window is not None:
+        lo, hi = max(window[0], 1), min(window[1], f.size)
+    elif cracked_fraction is not None:
+        nu = np.asarray(cracked_fraction, dtype=np.float64)
+        inside = np.nonzero((nu >= nu_range[0]) & (nu <= nu_range[1]))[0]
+        if inside.size == 0:
+            raise ValueError(f"no avalanche has nu in {nu_range}")
+        lo, hi = int(inside[0]) + 1, int(inside[-1]) + 1
+    else:
+        lo, hi = 1, f.size
+    part = f[lo - 1 : hi]
+    n = part.size
+    if n < 32:
+        raise ValueError(f"{n} avalanches are too few for a spectral peak (need >= 32)")
+    from scipy import signal
+
+    x = signal.detrend(part)
+    var = float(x.var())
+    if var <= (1e-12 * float(np.abs(part).max())) ** 2:  # a straight line, up to rounding: nothing periodic
+        return SpectralPeak(float("nan"), 0.0, 1.0, 0.0, 0, n, (lo, hi))
+    phi = float(np.clip(np.dot(x[:-1], x[1:]) / np.dot(x, x), -0.99, 0.99))
+    freq, power = signal.periodogram(x, fs=1.0, detrend=False, scaling="density")
+    # Periods 2 < 1/f <= n / min_cycles: f = 0 and the Nyquist ordinate are not Exp(1) under the null.
+    use = (freq >= min_cycles / n) & (freq < 0.5)
+    if not use.any():
+        raise ValueError(f"{n} avalanches hold no period of at least {min_cycles:g} cycles")
+    freq, power = freq[use], power[use]
+    null = 2 * var * (1 - phi**2) / (1 + phi**2 - 2 * phi * np.cos(2 * np.pi * freq))
+    ratio = power / null
+    k = int(np.argmax(ratio))
+    m = int(freq.size)
+    # P(max of m Exp(1) >= r) = 1 - (1 - e^-r)^m, computed without cancellation.
+    p_value = float(-np.expm1(m * np.log1p(-np.exp(-ratio[k]))))
+    return SpectralPeak(float(1 / freq[k]), float(ratio[k]), p_value, phi, m, n, (lo, hi))

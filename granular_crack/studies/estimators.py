@@ -17,7 +17,7 @@ import attrs
 import numpy as np
 from numpy.typing import NDArray
 
-from granular_crack.analysis.force import oscillation
+from granular_crack.analysis.force import spectral_peak
 from granular_crack.analysis.powerlaw import compare_tail, fit_power_law
 from granular_crack.result import Result
 
@@ -164,24 +164,39 @@ def fit_tau(
 def oscillation_period(
     results: Sequence[Result], nu: tuple[float, float] = (0.0, 0.3)
 ) -> dict[str, Estimate]:
-    """Period (avalanches), strength and significance of the early force oscillations, over runs.
+    """Period (avalanches), peak height and significance of the early force oscillations, over runs.
 
-    Per run, :func:`granular_crack.analysis.force.oscillation` on ``nu`` in
-    ``nu``; the period is averaged over the runs whose peak is significant.
+    Per run, :func:`granular_crack.analysis.force.spectral_peak` on ``nu`` in
+    ``nu``: the periodogram's highest peak over a red-noise (AR(1)) spectrum
+    fitted to the run. ``"significant"`` is the fraction of runs whose peak has
+    ``p < 0.01``, ``"ratio"`` the peak's height over red noise, and the period
+    is averaged over the significant runs.
+
+    Parameters
+    ----------
+    results : sequence of Result
+        Independent runs (one seed each).
+    nu : tuple of (float, float), optional
+        The ``nu`` window of the early stage.
+
+    Returns
+    -------
+    dict of str to Estimate
+        ``"period"``, ``"ratio"`` and ``"significant"``.
     """
-    periods, strengths, significant = [], [], []
+    periods, ratios, significant = [], [], []
     for r in results:
         try:
-            osc = oscillation(r.force, r.cracked_fraction, nu_range=nu)
+            peak = spectral_peak(r.force, r.cracked_fraction, nu_range=nu)
         except ValueError:
             continue
-        strengths.append(osc.strength)
-        significant.append(1.0 if osc.significant else 0.0)
-        if osc.significant:
-            periods.append(float(osc.period))
+        ratios.append(peak.ratio)
+        significant.append(1.0 if peak.significant else 0.0)
+        if peak.significant:
+            periods.append(peak.period)
     return {
         "period": seed_mean(periods),
-        "strength": seed_mean(strengths),
+        "ratio": seed_mean(ratios),
         "significant": seed_mean(significant),
     }
 

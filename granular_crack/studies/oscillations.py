@@ -47,15 +47,15 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
                     sc.width,
                     sc.height,
                     sc.alpha,
-                    o["strength"].n_runs,
+                    o["ratio"].n_runs,
                     f"{o['significant'].value:.2f}",
-                    f"{o['strength'].value:.2f} ± {o['strength'].error:.2f}",
+                    f"{o['ratio'].value:.1f} ± {o['ratio'].error:.1f}",
                     f"{per.value:.0f} ± {per.error:.0f}" if per.n_runs else "-",
                     f"{per.value / sc.width:.2f}" if per.n_runs else "-",
                 ]
             )
             curves.setdefault((sc.width, sc.height), []).append(
-                (sc.alpha, o["strength"].value, o["strength"].error)
+                (sc.alpha, o["significant"].value, o["significant"].error)
             )
             # Regular: periodic in most runs, and the period the same in them (within 10 %).
             if o["significant"].value >= 0.5 and per.n_runs > 1 and per.error < 0.1 * per.value:
@@ -64,11 +64,13 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
     report.text(
         f"beta = 0.25, loaded to nu = {NU_EARLY[1]}; F(t) over nu in [{NU_EARLY[0]}, {NU_EARLY[1]}], "
         "detrended. "
-        "Per run: the autocorrelation's highest peak after its first zero ('strength') and its lag "
-        "('period', avalanches); a run is 'periodic' when the peak is above twice the noise level 2/sqrt(n). "
-        "The period is averaged over the periodic runs."
+        "Per run: the periodogram's highest peak over the spectrum of red noise (an AR(1) process "
+        "fitted to the same run), its height over that spectrum ('peak / red noise') and its period "
+        "(avalanches); a run is 'periodic' when red noise would give so high a peak at any of the "
+        "frequencies looked at with probability below 0.01. The period is averaged over the periodic runs."
     )
-    report.table(["L", "H", "alpha", "runs", "periodic fraction", "strength", "period", "period / L"], rows)
+    header = ["L", "H", "alpha", "runs", "periodic fraction", "peak / red noise", "period", "period / L"]
+    report.table(header, rows)
 
     def draw(fig: Any) -> None:
         ax = fig.add_subplot()
@@ -77,23 +79,32 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
             ax.errorbar([a for a, _, _ in pts], [v for _, v, _ in pts], yerr=[e for _, _, e in pts],
                         marker="o", capsize=3, label=f"{w} x {h}")  # fmt: skip
         ax.set_xlabel("alpha")
-        ax.set_ylabel("autocorrelation peak (strength)")
+        ax.set_ylabel("fraction of runs periodic (p < 0.01 against red noise)")
         ax.legend(fontsize="small")
 
-    report.figure("strength", draw, "Strength of the early oscillations against alpha, mean over runs")
+    report.figure("periodic", draw, "Fraction of runs with a significant early periodicity, against alpha")
     lines = [
         f"{w} x {h}: regular (periodic in most runs, period within 10 % between runs) at alpha = "
         f"{', '.join(map(str, sorted(onset[(w, h)])))}, period / L = {min(ratios[(w, h)]):.2f} to "
         f"{max(ratios[(w, h)]):.2f} there"
         for (w, h) in sorted(onset)
     ]
+    # Same L, different H: does the period follow L or H?
+    by_width: dict[int, list[tuple[int, float]]] = {}
+    for (w, h), rs in ratios.items():
+        by_width.setdefault(w, []).append((h, w * sum(rs) / len(rs)))
+    for w, hs in sorted(by_width.items()):
+        if len(hs) > 1:
+            periods = [per for _, per in hs]
+            follows = "L, not H" if max(periods) < 1.1 * min(periods) else "H as well as L"
+            where = ", ".join(f"{per:.0f} at H = {h}" for h, per in sorted(hs))
+            lines.append(f"L = {w}: mean period {where} avalanches: the period follows {follows}")
     report.text(
         "## Answer\n\n"
         + "\n".join(f"- {x}." for x in lines or ["no shape has regular oscillations at any alpha"])
         + "\n- Compare the period across shapes of equal L and different H, and of different L, in the "
-        "table: that says whether it scales with L or H. The strength falls steadily with alpha (figure), "
-        "so 'where they set in' depends on the criterion: by the noise criterion alone (peak above "
-        "2/sqrt(n)) most runs are periodic even at the largest alpha here; the regularity criterion above "
-        "is stricter. Not settled: the onset as a sharp alpha (none is seen at these sizes), and longer "
-        "series (larger L) would lower the noise level."
+        "table: that says whether it scales with L or H. The test is against red noise, since F(t) is "
+        "strongly correlated from one avalanche to the next; a threshold for white noise (such as "
+        "2/sqrt(n) on the autocorrelation) calls most red noise periodic. Not settled: the onset as a "
+        "sharp alpha, and larger L (longer series at the same nu) would sharpen both the period and the test."
     )
