@@ -11,6 +11,9 @@ used, which other processes loading the machine inflate far less; the
 figures are medians over the repeats.
 
 - ``bare``: ``python -c "import numpy, numba"``, the floor every run pays;
+- ``numba kernel``: the same, then one call of a one-line ``@njit(cache=True)``
+  function loaded from numba's cache: what any program calling a compiled
+  function pays (numba sets up its compiler on the first call);
 - ``import``: ``python -c "import granular_crack"``;
 - ``warm run``: ``python -m granular_crack.cli run --width 20 --height 20
   --avalanches 100 --quiet`` with a numba cache that holds the kernels
@@ -24,7 +27,10 @@ PATH`` (a checkout of another commit, e.g. made by ``git worktree add --detach
 the same process, and put side by side. Each is put first on ``PYTHONPATH``
 with its own plugin packages, and run from an empty folder, so the
 installed copy does not interfere. The run's stderr is kept: whether it said
-it was compiling, and which scipy modules the run imported.
+it was compiling, which compiled kernels it loaded or compiled (the
+dispatchers with a signature at exit), and which modules of scipy and of
+the other heavy libraries a run has no use for it imported beyond those
+``import numba`` imports itself.
 
 Targets (the start-up issue): warm run at most 2.5 x bare, cold run at most
 8 s. Other processes load the machine: look at the spread, repeat if it
@@ -46,14 +52,37 @@ from typing import Any
 
 HERE = Path(__file__).resolve().parent.parent
 RUN = ["run", "--width", "20", "--height", "20", "--avalanches", "100", "--quiet"]
-# The CLI as `python -m granular_crack.cli`, reporting at exit which scipy modules got imported.
-CLI = (
-    "import atexit, sys\n"
-    "atexit.register(lambda: print('scipy modules imported:',"
-    " sum(m.split('.')[0] == 'scipy' for m in sys.modules),"
-    " '(scipy.signal among them)' if 'scipy.signal' in sys.modules else '', file=sys.stderr))\n"
-    "from granular_crack.cli import main\n"
-    "main(sys.argv[1:], prog_name='granular-crack')\n"
+# The CLI as `python -m granular_crack.cli`, reporting at exit the heavy modules it imported
+# beyond `import numba`'s, and the kernels it compiled or loaded from the cache.
+CLI = """
+import atexit, sys
+import numba
+BEFORE = set(sys.modules)
+HEAVY = ("scipy", "matplotlib", "pandas", "xarray", "dask", "h5py", "networkx", "tqdm")
+
+
+def report():
+    new = sorted(m for m in set(sys.modules) - BEFORE if m.split(".")[0] in HEAVY)
+    tops = sorted({m.split(".")[0] for m in new})
+    print(f"heavy modules imported beyond numba's: {len(new)} {tops}", file=sys.stderr)
+    from numba.core.registry import CPUDispatcher
+    import gc
+    used = sorted(
+        f"{d.py_func.__module__.rsplit('.', 1)[-1]}.{d.py_func.__qualname__}"
+        for d in gc.get_objects()
+        if isinstance(d, CPUDispatcher) and d.signatures and d.py_func.__module__.startswith("granular_crack")
+    )
+    print(f"kernels used: {', '.join(used)}", file=sys.stderr)
+
+
+atexit.register(report)
+from granular_crack.cli import main
+main(sys.argv[1:], prog_name="granular-crack")
+"""
+# One cached one-line kernel (a module written next to the caches), called once.
+KERNEL_MODULE = "import numba\n\n\n@numba.njit(cache=True)\ndef one(x):\n    return x + 1\n"
+KERNEL = (
+    "import sys; sys.path.insert(0, '.'); import numpy, numba, startup_one_kernel; startup_one_kernel.one(1)"
 )
 
 
@@ -83,15 +112,17 @@ def timed(
     return seconds, usage.ru_utime + usage.ru_stime, text
 
 
-KEYS = ("bare", "import", "warm run", "cold run")
+KEYS = ("bare", "numba kernel", "import", "warm run", "cold run")
 
 
 def measure(trees: dict[str, Path], repeat: int, cold_repeat: int) -> dict[str, dict[str, Any]]:
     """Wall and CPU seconds of bare, import, warm and cold runs for each tree, interleaved."""
     work = tempfile.mkdtemp(prefix="startup-")
+    (Path(work) / "startup_one_kernel.py").write_text(KERNEL_MODULE)
     caches = {label: tempfile.mkdtemp(prefix=f"numba-{label}-", dir=work) for label in trees}
     for label, tree in trees.items():  # fill each tree's cache once
         timed(CLI, RUN, tree, caches[label], work)
+        timed(KERNEL, [], tree, caches[label], work)
     wall: dict[str, dict[str, list[float]]] = {label: {k: [] for k in KEYS} for label in trees}
     cpu: dict[str, dict[str, list[float]]] = {label: {k: [] for k in KEYS} for label in trees}
     notes: dict[str, dict[str, str]] = {label: {} for label in trees}
@@ -107,6 +138,7 @@ def measure(trees: dict[str, Path], repeat: int, cold_repeat: int) -> dict[str, 
         for label in trees:
             if i < repeat:
                 one(label, "bare", "import numpy, numba", [], caches[label])
+                one(label, "numba kernel", KERNEL, [], caches[label])
                 one(label, "import", "import granular_crack", [], caches[label])
                 one(label, "warm run", CLI, RUN, caches[label])
             if i < cold_repeat:
@@ -159,8 +191,12 @@ def main() -> None:
     trees = {"this checkout": HERE}
     if args.before is not None:
         trees = {"before": args.before.resolve(), "after": HERE}
+    load_before = os.getloadavg()
     results = measure(trees, args.repeat, args.cold_repeat)
-    print(f"Python {sys.version.split()[0]}, {os.cpu_count()} CPUs, load average {os.getloadavg()}")
+    print(
+        f"Python {sys.version.split()[0]}, {os.cpu_count()} CPUs, load average (1, 5, 15 min) "
+        f"{load_before} before, {os.getloadavg()} after"
+    )
     print(table(results))
     for label, res in results.items():
         print(f"\n{label}: cold run stderr:\n{res.get('cold run stderr', '')}")

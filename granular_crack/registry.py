@@ -214,10 +214,13 @@ class Registry:
         """Import and register every entry point of ``group``; return how many were loaded."""
         count = 0
         for dist in list(_distributions()):
+            # Only a distribution with such an entry point has its metadata read: parsing every
+            # installed distribution's METADATA took most of the registry's start-up.
+            eps = [ep for ep in dist.entry_points if ep.group == group]
+            if not eps:
+                continue
             dist_name = dist.metadata["Name"] or "<unnamed distribution>"
-            for ep in dist.entry_points:
-                if ep.group != group:
-                    continue
+            for ep in eps:
                 plugin_name = f"{dist_name}:{ep.name}"
                 if self.manager.has_plugin(plugin_name) or self.manager.is_blocked(plugin_name):
                     continue

@@ -302,3 +302,41 @@ def test_graph_update_equals_reference_on_random_dags(graph: LatticeGraph, alpha
         runs.append((trace, state.crack_time.copy(), state.stress.copy()))
     _assert_same(scene, runs[1], runs[0])
     _assert_same(scene, runs[2], runs[0])
+
+
+@given(
+    candidates=st.sets(st.integers(0, 63)),
+    pending=st.sets(st.integers(0, 63)),
+    at_threshold=st.lists(st.booleans(), min_size=64, max_size=64),
+)
+def test_keep_pending_merges_the_pending_grains_still_at_threshold_in_grain_order(
+    candidates: set[int], pending: set[int], at_threshold: list[bool]
+) -> None:
+    # The kernel merges instead of sorting (no sort compiled on the paths that need none);
+    # the oracle: the union, sorted, of the candidates and the pending grains at threshold.
+    n = 64
+    stress = np.where(at_threshold, 1.0, 0.5)
+    cand = np.zeros(n, dtype=np.int64)
+    cand[: len(candidates)] = sorted(candidates)
+    pend = np.zeros(n, dtype=np.int64)
+    pend[: len(pending)] = sorted(pending)
+    flag = np.zeros(n, dtype=np.uint8)
+    m = incremental.keep_pending(
+        cand, len(candidates), pend, len(pending), flag, stress, np.ones(n), 1.0, 1.0
+    )
+    expected = sorted(candidates | {g for g in pending if at_threshold[g]})
+    assert cand[:m].tolist() == expected
+    assert not flag.any()
+
+
+@given(
+    st.lists(st.integers(-(2**63), 2**63 - 1), max_size=12),
+    st.integers(0, 12),
+    st.integers(0, 12),
+    st.integers(0, 12),
+)
+def test_rotate_moves_the_second_run_before_the_first(values: list[int], i: int, j: int, k: int) -> None:
+    lo, mid, hi = sorted(min(x, len(values)) for x in (i, j, k))
+    a = np.array(values, dtype=np.int64)
+    incremental.rotate(a, lo, mid, hi)
+    assert a.tolist() == values[:lo] + values[mid:hi] + values[lo:mid] + values[hi:]

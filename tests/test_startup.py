@@ -134,3 +134,55 @@ def test_scipy_linalg_imported_first_keeps_numba_s_blas() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "True"
+
+
+_WHICH_RUN = """
+import json
+import attrs
+import granular_crack as gc
+from granular_crack._kernels import incremental
+from granular_crack._kernels.compilation import kernel_time
+
+
+def used():
+    kernels = {"run": incremental.run, **{"run_" + k: v for k, v in incremental.RUNS.items()}}
+    return sorted(name for name, kernel in kernels.items() if kernel.signatures)
+
+
+scene = gc.Scene(width=6, height=5, alpha=0.9, beta=0.25, seed=1, max_avalanches=5)
+with kernel_time() as clock:
+    gc.simulate(scene)
+after_square = used()
+gc.simulate(attrs.evolve(scene, check_every=1))
+print("USED:", json.dumps([after_square, used(), clock.compiled]))
+"""
+
+
+def _which_run(env: dict[str, str] | None = None) -> tuple[list[str], list[str], list[str]]:
+    out = subprocess.run(
+        [sys.executable, "-c", _WHICH_RUN], capture_output=True, text=True, check=True, env=env
+    ).stdout
+    line = next(x for x in out.splitlines() if x.startswith("USED:"))
+    square, checked, compiled = json.loads(line[5:])
+    return square, checked, compiled
+
+
+def test_a_square_run_takes_the_kernel_of_its_path_alone() -> None:
+    # The square run loads (or compiles) run_square, not the kernel with every path; a run with
+    # the debug check (a path run_square does not compile) then takes that one.
+    square, checked, _ = _which_run()
+    assert square == ["run_square"]
+    assert checked == ["run", "run_square"]
+
+
+@pytest.mark.slow
+def test_a_first_square_run_compiles_none_of_the_other_paths(tmp_path: Path) -> None:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
+    square, _, compiled = _which_run(env)
+    assert square == ["run_square"]
+    assert "run_square" in compiled and "recompute_rows_square" in compiled
+    other_paths = {
+        *("run", "recompute", "recompute_rows", "recompute_rows_band", "apply_changes", "check_field"),
+        *("full_update", "_update", "clear_marks", "add_threshold_candidates"),
+    }
+    assert other_paths.isdisjoint(compiled), sorted(other_paths & set(compiled))

@@ -29,6 +29,9 @@ grain, as in the full kernel's ``r > peak`` scan.
 
 from __future__ import annotations
 
+import types
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -88,6 +91,13 @@ PH_PY_LOAD, PH_PY_CRACK = 2, 3
 assert (I_T, I_PHASE, I_TRIGGER, I_CRACKED, I_SIZE, I_SWEEPS, PH_LOAD) == (
     full.I_T, full.I_PHASE, full.I_TRIGGER, full.I_CRACKED, full.I_SIZE, full.I_SWEEPS, full.PH_LOAD,
 )  # fmt: skip
+
+# Which paths a copy of the kernels compiles (see :func:`_copy`): numba drops a branch on a
+# global constant before typing, so a copy without a path never compiles its code. This
+# module's own ``run`` and ``recompute_rows`` compile every path; the copies ``RUNS[...]``
+# one row update each and no plain-Python events.
+ROWS = "both"  # the row update compiled: "square", "band", "both" (chosen per call) or "none"
+EXTRAS = True  # plain-Python loading and crack events, and the check_every debug check
 
 BLOCK_SHIFT = 5
 SUPER_SHIFT = 6
@@ -369,6 +379,17 @@ def mark_row(g, width, row_lo, row_n, bounds):
         bounds[1] = i
 
 
+@njit(cache=True, nogil=True, inline="always")
+def rotate(a, lo, mid, hi):
+    """Move ``a[mid:hi]`` before ``a[lo:mid]``, in place (three reversals)."""
+    for lo_, hi_ in ((lo, mid), (mid, hi), (lo, hi)):
+        x, y = lo_, hi_ - 1
+        while x < y:
+            a[x], a[y] = a[y], a[x]
+            x += 1
+            y -= 1
+
+
 @njit(cache=True, nogil=True)
 def recompute_rows(
     width, f, q, stress, thresholds, cracked,
@@ -427,6 +448,8 @@ def recompute_rows(
         o = i & 1
         count += n_arc
         end = lo + n_arc
+        m_row = m  # the row's candidates start here; the wrapped part's (lower cells) at m_mid
+        m_mid = m
         for part in range(2):
             if part == 0:
                 a, b = lo, min(end, width)
@@ -434,12 +457,13 @@ def recompute_rows(
                 if end <= width:
                     break
                 a, b = 0, end - width
+                m_mid = m
             # New stress of cells a .. b-1 into tmp, as full.propagate computes it.
             # Written out here: an inlined helper taking arrays still costs atomic
             # refcount updates per call. numba wraps negative indices, and where LLVM
             # cannot prove an index >= 0 it vectorises with gathers and scatters, or
             # not at all: offsets are checked >= 0 and loops run from 0.
-            if band:
+            if ROWS == "band" or (ROWS == "both" and band):
                 if a >= 0 and base >= 0:
                     # Cells whose parents all lie at the stencil's offsets without wrapping
                     # (k_lo .. k_hi - 1) in vectorised passes, one per parent slot, in the
@@ -577,14 +601,15 @@ def recompute_rows(
                 )
                 if i + 1 > last_row:
                     last_row = i + 1
+        if m_row < m_mid < m:
+            # Rows are visited in order, but a wrapped arc's second part holds the row's lower
+            # cells: move its candidates before the first part's, so that all stay sorted.
+            rotate(candidates, m_row, m_mid, m)
         i += 1
     bounds[0] = NO_GRAIN
     bounds[1] = -1
     state_i[I_NSTALE] = n_stale
     state_i[I_RECOMPUTED] += count
-    # Rows are visited in order, but the two parts of a wrapped arc are not.
-    if m > 1:
-        candidates[:m].sort()
     return m
 
 
@@ -604,23 +629,39 @@ def set_pending(pending, candidates, lo, hi, m):
 
 @njit(cache=True, nogil=True)
 def keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale, limit_factor):
-    """Add to ``candidates[:m]`` the grains of ``pending[:n_pend]`` still at threshold; return the count.
+    """Merge into the sorted ``candidates[:m]`` the grains of ``pending[:n_pend]`` still at threshold.
 
-    ``pending`` holds the grains that were at threshold but did not crack in
-    the last sweep (``sequential`` and ``random`` schedules). A recomputation
-    finds only grains whose stress changed, so those that did not stay
-    candidates through here; ``flag`` (``(N,)``, all 0, left so) skips those found twice.
+    Return the new count; ``candidates`` stays sorted (``pending`` is sorted
+    too: :func:`set_pending` takes it from sorted candidates), so no sort
+    is compiled on this path. ``pending`` holds the grains that were at
+    threshold but did not crack in the last sweep (``sequential`` and
+    ``random`` schedules); it is overwritten. A recomputation finds only
+    grains whose stress changed, so those that did not stay candidates
+    through here; ``flag`` (``(N,)``, all 0, left so) skips those found twice.
     """
     for c in range(m):
         flag[candidates[c]] = 1
+    k = 0
     for c in range(n_pend):
         g = pending[c]
         if not flag[g] and scale * stress[g] >= thresholds[g] * limit_factor:
-            candidates[m] = g
-            m += 1
+            pending[k] = g
+            k += 1
     for c in range(m):
         flag[candidates[c]] = 0
-    return m
+    # Merge from the back, so that candidates[:m] is read before it is overwritten.
+    i = m - 1
+    j = k - 1
+    for w in range(m + k - 1, -1, -1):
+        if j < 0:
+            break
+        if i >= 0 and candidates[i] > pending[j]:
+            candidates[w] = candidates[i]
+            i -= 1
+        else:
+            candidates[w] = pending[j]
+            j -= 1
+    return m + k
 
 
 @njit(cache=True, nogil=True)
@@ -764,7 +805,7 @@ def run(
             state_i[I_M] = first_sweep(bound, scale, trigger, limit_factor, stress, thresholds, cracked,
                                        smax, bmax, candidates, state_i)  # fmt: skip
             state_i[I_PHASE] = PH_APPLY
-        elif state_i[I_PHASE] == PH_PY_LOAD:
+        elif EXTRAS and state_i[I_PHASE] == PH_PY_LOAD:
             # Back from a plain-Python load(): bring the field up to what it changed.
             scale = state_f[0]
             t = state_i[I_T]
@@ -826,7 +867,7 @@ def run(
                 candidates[:m].sort()
             state_i[I_M] = m
             state_i[I_PHASE] = PH_APPLY
-        elif state_i[I_PHASE] == PH_PY_CRACK:
+        elif EXTRAS and state_i[I_PHASE] == PH_PY_CRACK:
             # Back from a plain-Python crack(): count the sweep, update what it changed.
             scale = state_f[0]
             m = state_i[I_M]
@@ -905,7 +946,11 @@ def run(
                 state_i[I_NSTALE] = 0
                 state_i[I_LAST_FULL] = state_i[I_ALL_SWEEPS]
             continue
-        candidates[:m].sort()
+        if EXTRAS:
+            # Every update keeps the candidates in grain order (the row updates, keep_pending's
+            # merge); this copy sorts them anyway after what plain-Python events added. The
+            # copies per path compile no sort at all.
+            candidates[:m].sort()
         # The grains candidates[lo:hi] crack in this sweep: all, or one (sequential, random).
         lo, hi = 0, m
         if schedule != PARALLEL and m > 1:
@@ -981,7 +1026,7 @@ def run(
             set_pending(pending, candidates, lo, hi, m)
         state_i[I_ALL_SWEEPS] += 1
         drop = tolerance * thr_ref / scale if tolerance > 0.0 else 0.0
-        if width > 0:
+        if ROWS != "none" and (ROWS != "both" or width > 0):
             m = recompute_rows(
                 width, f, q, stress, thresholds, cracked,
                 scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
@@ -998,7 +1043,7 @@ def run(
         if n_pend:
             m = keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale, limit_factor)
         state_i[I_M] = m
-        if check_every > 0 and state_i[I_ALL_SWEEPS] % check_every == 0:
+        if EXTRAS and check_every > 0 and state_i[I_ALL_SWEEPS] % check_every == 0:
             code = check_field(
                 parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
                 bmax, bstale, scratch, state_i, state_f, inv,
@@ -1210,3 +1255,29 @@ def threshold_crack(grains, alpha, child_ptr, child_idx, parent_ptr, parent_idx,
                 edges[n_edges] = e
                 n_edges += 1
     return pos, n_edges
+
+
+def _copy(kernel: Any, name: str, **constants: Any) -> Any:
+    """A copy of the njit ``kernel`` named ``name``, whose globals ``constants`` replace.
+
+    The copy has the kernel's code, so it runs the same arithmetic; its
+    constants (:data:`ROWS`, :data:`EXTRAS`, or a kernel it calls) choose
+    which branches numba compiles. Its own name gives it its own entries in
+    numba's on-disk cache (they are named after the function's qualified name).
+    """
+    py = kernel.py_func
+    func = types.FunctionType(py.__code__, {**py.__globals__, **constants}, name, py.__defaults__)
+    func.__qualname__ = name
+    func.__doc__ = f"``{py.__name__}`` compiled with {constants}."
+    return njit(cache=True, nogil=True)(func)
+
+
+recompute_rows_square = _copy(recompute_rows, "recompute_rows_square", ROWS="square")
+recompute_rows_band = _copy(recompute_rows, "recompute_rows_band", ROWS="band")
+#: :func:`run` per update, compiling only that path and no plain-Python events nor the check
+#: (``run`` itself has them all): a run compiles, or loads from numba's cache, what it takes.
+RUNS = {
+    "square": _copy(run, "run_square", ROWS="square", EXTRAS=False, recompute_rows=recompute_rows_square),
+    "band": _copy(run, "run_band", ROWS="band", EXTRAS=False, recompute_rows=recompute_rows_band),
+    "graph": _copy(run, "run_graph", ROWS="none", EXTRAS=False),
+}

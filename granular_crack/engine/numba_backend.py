@@ -369,10 +369,13 @@ def run(
     # A plain-Python load() sees the scale the last avalanche left (the state's, on a resumed run).
     last_scale = float(state.scale)
     thr_ref = float(state.thresholds.max()) if n else 1.0
+    # The kernel compiled for this path alone, unless plain-Python events or the check need it all.
+    path = "graph" if not width else "band" if band else "square"
+    kernel_run = incremental.run if events or check_every else incremental.RUNS[path]
     stream.ensure(1)
     while True:
         state_i[incremental.I_POS] = stream.pos
-        code = incremental.run(
+        code = kernel_run(
             g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
             top_ptr, top_idx,
             state.f, share, stress, state.thresholds, state.cracked, state.crack_time,
