@@ -49,6 +49,16 @@ def to_dataframe(result: Result) -> pd.DataFrame:
     """The per-avalanche table of a run: index ``t`` (avalanche number, ``1..T``), one column each.
 
     See :meth:`granular_crack.Result.to_dataframe`.
+
+    Parameters
+    ----------
+    result : Result
+        The run.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per avalanche, one column per per-avalanche quantity.
     """
     pd = require("pandas", "Result.to_dataframe()")
     index = pd.RangeIndex(1, result.n_avalanches + 1, name="t")
@@ -96,7 +106,21 @@ def _grid_dims(shape: tuple[int, ...]) -> tuple[str, ...]:
 
 
 def to_xarray(result: Result) -> xr.Dataset:
-    """A run as an :class:`xarray.Dataset`. See :meth:`granular_crack.Result.to_xarray`."""
+    """A run as an :class:`xarray.Dataset`.
+
+    See :meth:`granular_crack.Result.to_xarray`.
+
+    Parameters
+    ----------
+    result : Result
+        The run.
+
+    Returns
+    -------
+    xarray.Dataset
+        The per-avalanche variables on ``t``, the crack map on ``(row, col)``
+        and the scene as attributes.
+    """
     xr = require("xarray", "Result.to_xarray()")
     t = np.arange(1, result.n_avalanches + 1, dtype=np.int64)
     data: dict[str, Any] = {

@@ -254,7 +254,26 @@ def _write_records(group: Any, records: Mapping[str, Mapping[str, Any]], compres
 
 
 def load_records(path: str | Path) -> dict[str, dict[str, Any]]:
-    """The recorders' outputs kept in a run file (empty if none were recorded)."""
+    """The recorders' outputs kept in a run file (empty if none were recorded).
+
+    Parameters
+    ----------
+    path : str or path-like
+        A run file written by :func:`save` with ``records``.
+
+    Returns
+    -------
+    dict of str to dict
+        Recorder name -> its values by name (arrays, numbers, strings; a
+        value recorded as None reads back as the string ``"None"``).
+
+    Raises
+    ------
+    FileNotFoundError
+        No file at ``path``.
+    ValueError
+        A damaged run file (the message names it).
+    """
     path = Path(path)
     with _open(path) as h5:
         if "records" not in h5:

@@ -276,7 +276,26 @@ def locate(error: ValueError, path: str | Path) -> ValueError:
 
 
 def scene_from_toml(text: str, *, source: str = "") -> Scene:
-    """Parse scene-file text; errors name ``source`` (a file name) and the line."""
+    """Parse scene-file text.
+
+    Parameters
+    ----------
+    text : str
+        The scene file's text (TOML).
+    source : str, default ""
+        A file name for the messages.
+
+    Returns
+    -------
+    Scene
+        The scene it describes, validated.
+
+    Raises
+    ------
+    SceneFileError
+        Text that is not TOML, or a key or value that is not allowed (the
+        message names ``source``, the key and its line).
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -289,7 +308,24 @@ def scene_from_toml(text: str, *, source: str = "") -> Scene:
 
 
 def load_scene(path: str | Path) -> Scene:
-    """Read a scene file (TOML). Raises :class:`SceneFileError` naming the key and line."""
+    """Read a scene file (TOML).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The scene file (UTF-8 TOML, docs/scenes.md).
+
+    Returns
+    -------
+    Scene
+        The scene it describes, validated.
+
+    Raises
+    ------
+    SceneFileError
+        An unreadable file, or a key or value that is not allowed (the
+        message names the file, the key and, where known, its line).
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -358,6 +394,23 @@ def scene_to_toml(scene: Scene, *, header: str | None = None) -> str:
     Every field is written (defaults included) so that the text alone
     reproduces the run; ``None`` fields are left out (TOML has no null) and
     mapping fields become tables at the end.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene; its components must be names, not objects.
+    header : str or None, default None
+        Text written first as TOML comments, one ``#`` line per line.
+
+    Returns
+    -------
+    str
+        The scene file's text.
+
+    Raises
+    ------
+    ValueError
+        A component given as an object, which a scene file cannot name.
     """
     lines: list[str] = []
     if header:
@@ -388,7 +441,20 @@ def scene_to_toml(scene: Scene, *, header: str | None = None) -> str:
 
 
 def write_scene(scene: Scene, path: str | Path) -> None:
-    """Write the scene as a scene file, atomically (temporary file, then rename)."""
+    """Write the scene as a scene file, atomically (temporary file, then rename).
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene; its components must be names, not objects.
+    path : str or path-like
+        The scene file to write (:func:`load_scene` reads it back the same).
+
+    Raises
+    ------
+    ValueError
+        A component given as an object, which a scene file cannot name.
+    """
     from granular_crack.io import atomic_path
 
     with atomic_path(path) as tmp:

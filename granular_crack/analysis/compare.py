@@ -276,7 +276,23 @@ class XminSensitivity:
 
 
 def tau_vs_x_min(sizes: ArrayLike, x_mins: ArrayLike | None = None, *, min_tail: int = 50) -> XminSensitivity:
-    """How ``tau`` moves with ``x_min`` (default: log-spaced from 1 to where ``min_tail`` sizes remain)."""
+    """How ``tau`` moves with ``x_min``.
+
+    Parameters
+    ----------
+    sizes : array_like
+        Avalanche sizes (whole numbers >= 1).
+    x_mins : array_like or None, default None
+        The values of ``x_min`` to fit at; None: log-spaced from 1 to where
+        ``min_tail`` sizes remain.
+    min_tail : int, default 50
+        The fewest sizes a tail may have.
+
+    Returns
+    -------
+    XminSensitivity
+        ``tau`` and its error at each ``x_min``, and the KS choice.
+    """
     x = np.sort(np.asarray(sizes).astype(np.int64))
     best = fit_power_law(x, n_boot=0, min_tail=min_tail).x_min
     if x_mins is None:

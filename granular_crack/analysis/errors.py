@@ -176,9 +176,26 @@ class EnsembleMean:
 
 
 def ensemble_mean(values: ArrayLike, errors: ArrayLike | None = None) -> EnsembleMean:
-    """Combine one number per run, ``(runs,)``, each with its error ``(runs,)``; see the module docstring.
+    """Combine one number per run, each with its error; see the module docstring.
 
     Runs whose value is NaN are left out (a run too short for the window).
+
+    Parameters
+    ----------
+    values : array_like, shape (runs,)
+        One number per run.
+    errors : array_like, shape (runs,), or None, default None
+        Each run's own (time-noise) error; None: unknown.
+
+    Returns
+    -------
+    EnsembleMean
+        The mean, its error and the parts of the spread.
+
+    Raises
+    ------
+    ValueError
+        ``errors`` of another length than ``values``.
     """
     v = np.asarray(values, dtype=np.float64).ravel()
     e = np.full(v.shape, NAN) if errors is None else np.asarray(errors, dtype=np.float64).ravel()
@@ -237,12 +254,30 @@ class Drift:
 
 
 def linear_drift(y: ArrayLike, x: ArrayLike | None = None) -> Drift:
-    """Least-squares line through ``y`` against ``x`` (default: the step number), ``(n,)``.
+    """Least-squares line through ``y`` against ``x``, and whether its slope is significant.
 
     The slope's ordinary least-squares variance ``s^2 / S_xx`` is multiplied
     by the residuals' statistical inefficiency ``g`` (their blocking error):
     for a slowly varying regressor that is the variance of the slope of a
     correlated series. ``change = slope * (x[-1] - x[0])``.
+
+    Parameters
+    ----------
+    y : array_like, shape (n,)
+        The series (at least 8 values).
+    x : array_like, shape (n,), or None, default None
+        The regressor; None: the step number ``0 .. n-1``.
+
+    Returns
+    -------
+    Drift
+        The fitted change over the window, its error and p-value.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 8 values, ``x`` of another length, or an ``x`` that does
+        not vary.
     """
     v = np.asarray(y, dtype=np.float64).ravel()
     n = v.size

@@ -130,9 +130,21 @@ class ForceChanges:
 def force_changes(
     force: ArrayLike, window: tuple[int, int] | None = None, *, n_mc: int = 199
 ) -> ForceChanges:
-    """The changes ``F(t+1) - F(t)`` within ``window`` (inclusive avalanche numbers; default all).
+    """The changes ``F(t+1) - F(t)`` within ``window``, and exponential fits of each sign.
 
-    ``n_mc``: Monte Carlo samples of the Lilliefors tests of the two exponential fits.
+    Parameters
+    ----------
+    force : array_like, shape (T,)
+        ``F(t)``.
+    window : tuple of (int, int) or None, default None
+        Inclusive avalanche numbers; None: the whole run.
+    n_mc : int, default 199
+        Monte Carlo samples of the Lilliefors tests of the two exponential fits.
+
+    Returns
+    -------
+    ForceChanges
+        The rises, the drops (as magnitudes) and their fits.
     """
     f = np.asarray(force, dtype=np.float64)
     if window is not None:
@@ -186,7 +198,20 @@ class Oscillation:
 
 
 def autocorrelation(x: ArrayLike, max_lag: int) -> NDArray[np.float64]:
-    """Normalised autocorrelation of ``x`` at lags ``0 .. max_lag`` (by FFT, biased estimator)."""
+    """Normalised autocorrelation of ``x`` at lags ``0 .. max_lag`` (by FFT, biased estimator).
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        The series.
+    max_lag : int
+        The longest lag.
+
+    Returns
+    -------
+    ndarray of float64, shape (max_lag + 1,)
+        The autocorrelation, 1 at lag 0 (all 0 for a constant series).
+    """
     v = np.asarray(x, dtype=np.float64)
     v = v - v.mean()
     n = v.size

@@ -119,20 +119,55 @@ def cluster_labels(
 
 
 def cluster_sizes(labels: ArrayLike) -> NDArray[np.int64]:
-    """Grains in each cluster, ``(n_clusters,)``, largest first."""
+    """Grains in each cluster, largest first.
+
+    Parameters
+    ----------
+    labels : array_like
+        Cluster labels of the grains (0: not in a cluster), as
+        :func:`cluster_labels` gives them.
+
+    Returns
+    -------
+    ndarray of int64, shape (n_clusters,)
+        The cluster sizes, in descending order.
+    """
     flat = np.asarray(labels).ravel()
     counts = np.bincount(flat)[1:] if flat.size else np.zeros(0, dtype=np.int64)
     return np.sort(counts[counts > 0])[::-1].astype(np.int64)
 
 
 def depth_profile(crack_time: ArrayLike) -> NDArray[np.float64]:
-    """Fraction of cracked grains in each row ``i`` (0 at the top), ``(H,)``."""
+    """Fraction of cracked grains in each row ``i`` (0 at the top).
+
+    Parameters
+    ----------
+    crack_time : array_like, shape (H, W)
+        The crack map (0: intact).
+
+    Returns
+    -------
+    ndarray of float64, shape (H,)
+        The cracked fraction of each row.
+    """
     c = np.asarray(crack_time) > 0
     return c.mean(axis=1)
 
 
 def mean_crack_depth(crack_time: ArrayLike) -> float:
-    """Mean row of the cracked grains over ``H - 1``: 0 all at the top, 1 all at the bottom, 0.5 even."""
+    """Mean row of the cracked grains over ``H - 1``: 0 all at the top, 1 all at the bottom, 0.5 even.
+
+    Parameters
+    ----------
+    crack_time : array_like, shape (H, W)
+        The crack map (0: intact).
+
+    Returns
+    -------
+    float
+        The mean relative depth of the cracked grains; NaN when none is
+        cracked or the pile has one row.
+    """
     c = np.asarray(crack_time) > 0
     if not c.any() or c.shape[0] < 2:
         return float("nan")

@@ -58,6 +58,18 @@ def survival(sizes: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     (The paper's ``P^>(s)`` is "larger than s"; on integers ``P(S >= s)`` is
     ``P(S > s - 1)``, and unlike ``P(S > s)`` it is never 0 at the largest
     size, so it can be drawn on log axes.)
+
+    Parameters
+    ----------
+    sizes : array_like
+        Avalanche sizes (whole numbers).
+
+    Returns
+    -------
+    s : ndarray of int64, shape (k,)
+        The distinct sizes, ascending (empty for no sizes).
+    p : ndarray of float64, shape (k,)
+        The fraction of avalanches of size ``>= s``.
     """
     x = np.asarray(sizes, dtype=np.int64)
     if x.size == 0:
@@ -72,8 +84,19 @@ def size_distributions(
 ) -> list[tuple[tuple[int, int], NDArray[np.int64], NDArray[np.float64]]]:
     """``P^>(s)`` in the time windows ``(edges[l-1], edges[l]]`` of avalanche numbers.
 
-    Returns ``[((t_lo, t_hi), s, P), ...]``; a window past the end of the run
-    is cut to the run (and left out if empty).
+    Parameters
+    ----------
+    sizes : array_like, shape (T,)
+        Avalanche sizes in time order.
+    edges : sequence of int, default PAPER_WINDOWS
+        Window edges in avalanche numbers, ascending.
+
+    Returns
+    -------
+    list of tuple
+        ``[((t_lo, t_hi), s, P), ...]``, ``s`` and ``P`` as in
+        :func:`survival`; a window past the end of the run is cut to the run
+        (and left out if empty).
     """
     x = np.asarray(sizes, dtype=np.int64)
     out = []
@@ -271,6 +294,29 @@ def sample_power_law(
 
     Exact for ``s <= x_max``; the mass above ``x_max`` (``~ x_max^(1 - tau)``)
     is put at ``x_max``. For testing the estimator.
+
+    Parameters
+    ----------
+    tau : float
+        The exponent, > 1.
+    x_min : int
+        The smallest size.
+    size : int
+        How many to draw.
+    rng : numpy.random.Generator
+        The generator to draw from.
+    x_max : int, default 10**6
+        Where the law is cut.
+
+    Returns
+    -------
+    ndarray of int64, shape (size,)
+        The sizes drawn.
+
+    Raises
+    ------
+    ValueError
+        ``tau <= 1``.
     """
     if tau <= 1:
         raise ValueError(f"tau={tau} is not allowed: tau must be > 1")
@@ -317,6 +363,21 @@ def compare_tail(sizes: ArrayLike, x_min: int, tau: float | None = None) -> Tail
     Both are fitted by maximum likelihood to the tail: the power law
     ``s^-tau / zeta(tau, x_min)`` (``tau`` fitted unless given) and the
     discrete exponential ``(1 - r) r^(s - x_min)``.
+
+    Parameters
+    ----------
+    sizes : array_like
+        Avalanche sizes (whole numbers >= 1).
+    x_min : int
+        Start of the tail.
+    tau : float or None, default None
+        The power law's exponent; None: fitted to the tail.
+
+    Returns
+    -------
+    TailComparison
+        The log-likelihood ratio and its p-value (NaN for fewer than 2 sizes
+        in the tail).
     """
     from scipy.special import erfc
 

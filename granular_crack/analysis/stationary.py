@@ -362,7 +362,22 @@ def nu_window(
 
 
 def force_by_nu(force: ArrayLike, cracked_fraction: ArrayLike, edges: ArrayLike) -> NDArray[np.float64]:
-    """Mean ``F`` in each nu bin ``[edges[b], edges[b+1])``, ``(len(edges) - 1,)``; NaN when empty."""
+    """Mean ``F`` in each nu bin ``[edges[b], edges[b+1])``; NaN when empty.
+
+    Parameters
+    ----------
+    force : array_like, shape (T,)
+        ``F(t)``.
+    cracked_fraction : array_like, shape (T,)
+        ``nu(t)``.
+    edges : array_like, shape (bins + 1,)
+        The bin edges in ``nu``, ascending.
+
+    Returns
+    -------
+    ndarray of float64, shape (bins,)
+        The mean force of the avalanches in each bin.
+    """
     f = np.asarray(force, dtype=np.float64)
     nu = np.asarray(cracked_fraction, dtype=np.float64)
     e = np.asarray(edges, dtype=np.float64)
