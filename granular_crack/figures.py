@@ -75,6 +75,16 @@ def brick_image(crack_time: np.ndarray) -> np.ndarray:
     Odd rows are shifted by half a grain (one pixel); on the rotated square
     lattice rows are half a grain spacing apart, so square pixels give the
     true aspect ratio.
+
+    Parameters
+    ----------
+    crack_time : ndarray of int, shape (H, L)
+        The crack map (0: intact).
+
+    Returns
+    -------
+    ndarray of bool, shape (H, 2L)
+        True where a grain is cracked.
     """
     c = np.asarray(crack_time) > 0
     h, w = c.shape
@@ -86,7 +96,22 @@ def brick_image(crack_time: np.ndarray) -> np.ndarray:
 
 
 def morphology_figure(result: Result, ax: Axes | None = None, *, title: str | None = None) -> Figure:
-    """Every cracked grain a black dot, on the lattice's geometry (periodic sides: x wraps)."""
+    """Every cracked grain a black dot, on the lattice's geometry (periodic sides: x wraps).
+
+    Parameters
+    ----------
+    result : Result
+        A run whose crack map is a grid ``(H, L)``.
+    ax : matplotlib.axes.Axes or None, default None
+        Where to draw; None: a new figure.
+    title : str or None, default None
+        The title; None: the run's scene, avalanches and ``nu``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on.
+    """
     fig, ax = _axes(ax, (8, 4.6))
     img = brick_image(result.crack_time)
     ax.imshow(img, cmap="gray_r", interpolation="nearest", vmin=0, vmax=1, aspect="equal")
@@ -106,7 +131,24 @@ def force_figure(
     window: an.StationaryWindow | None = None,
     t_max: int | None = None,
 ) -> Figure:
-    """``F(t)`` (full line) and ``nu(t)`` (dashed), the stationary window shaded."""
+    """``F(t)`` (full line) and ``nu(t)`` (dashed), the stationary window shaded.
+
+    Parameters
+    ----------
+    result : Result
+        The run.
+    ax : matplotlib.axes.Axes or None, default None
+        Where to draw; None: a new figure.
+    window : StationaryWindow or None, default None
+        The window to mark, with its ``F_av``; None: none.
+    t_max : int or None, default None
+        The last avalanche shown; None: the run's last.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on.
+    """
     fig, ax = _axes(ax, (8, 4))
     t = np.arange(1, result.n_avalanches + 1)
     ax.plot(t, result.force, "-", lw=0.5, color="k", label="F")
@@ -137,7 +179,24 @@ def avalanche_figure(
     edges: Sequence[int] = PAPER_WINDOWS,
     fit: an.PowerLawFit | None = None,
 ) -> Figure:
-    """``P^>(s)`` in the time windows ``(edges[l-1], edges[l]]``, log-log, the paper's line styles."""
+    """``P^>(s)`` in the time windows ``(edges[l-1], edges[l]]``, log-log, the paper's line styles.
+
+    Parameters
+    ----------
+    result : Result
+        The run.
+    ax : matplotlib.axes.Axes or None, default None
+        Where to draw; None: a new figure.
+    edges : sequence of int, default PAPER_WINDOWS
+        Window edges in avalanche numbers.
+    fit : PowerLawFit or None, default None
+        A fit to draw over the last window (its tail's share of it).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on.
+    """
     fig, ax = _axes(ax, (6, 4.5))
     for j, ((lo, hi), s, p) in enumerate(an.size_distributions(result.sizes, edges)):
         ax.loglog(
@@ -169,7 +228,20 @@ def avalanche_figure(
 
 
 def force_changes_figure(result: Result, window: tuple[int, int] | None = None) -> Figure:
-    """Histograms of the upward (with the exponential fit) and downward force changes."""
+    """Histograms of the upward (with the exponential fit) and downward force changes.
+
+    Parameters
+    ----------
+    result : Result
+        The run.
+    window : tuple of (int, int) or None, default None
+        Inclusive avalanche numbers (:func:`~granular_crack.analysis.force_changes`); None: all.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        A new figure, one panel per sign.
+    """
     plt = _plt()
     fig, (up_ax, down_ax) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
     ch = an.force_changes(result.force, window)
@@ -199,7 +271,22 @@ def force_changes_figure(result: Result, window: tuple[int, int] | None = None) 
 
 
 def depth_figure(results: Mapping[str, Result], ax: Axes | None = None, *, bins: int = 50) -> Figure:
-    """Fraction of cracked grains against depth (row / H) for several runs, averaged over ``bins`` bands."""
+    """Fraction of cracked grains against depth (row / H) for several runs, averaged over ``bins`` bands.
+
+    Parameters
+    ----------
+    results : mapping of str to Result
+        The runs, by the label of their line.
+    ax : matplotlib.axes.Axes or None, default None
+        Where to draw; None: a new figure.
+    bins : int, default 50
+        Bands of depth averaged over.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on.
+    """
     fig, ax = _axes(ax, (6, 4))
     for name, r in results.items():
         prof = an.depth_profile(r.crack_time)
@@ -214,7 +301,20 @@ def depth_figure(results: Mapping[str, Result], ax: Axes | None = None, *, bins:
 
 
 def cluster_figure(results: Mapping[str, Result], ax: Axes | None = None) -> Figure:
-    """``P^>(cluster size)`` of the cracked clusters for several runs."""
+    """``P^>(cluster size)`` of the cracked clusters for several runs.
+
+    Parameters
+    ----------
+    results : mapping of str to Result
+        The runs, by the label of their line.
+    ax : matplotlib.axes.Axes or None, default None
+        Where to draw; None: a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on.
+    """
     fig, ax = _axes(ax, (6, 4))
     for name, r in results.items():
         sizes = an.cluster_sizes(an.cluster_labels(r.crack_time))
@@ -232,7 +332,23 @@ def _note(ax: Axes, text: str) -> None:
 
 
 def plot_run(result: Result, path: str | Path | None = None, *, dpi: int = 110) -> Figure:
-    """One page for any run: crack map, F and nu, P^>(s) per window, depth profile."""
+    """One page for any run: crack map, F and nu, P^>(s) per window, depth profile.
+
+    Parameters
+    ----------
+    result : Result
+        The run (a run without a grid crack map gets a note in place of
+        the map and the depth profile).
+    path : str or path-like or None, default None
+        Where to save it as PNG (:func:`save_figure`); None: not saved.
+    dpi : int, default 110
+        Resolution when saved.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The page (closed once saved).
+    """
     plt = _plt()
     fig = plt.figure(figsize=(12, 9), layout="constrained")
     grid = fig.add_gridspec(2, 2)
@@ -263,7 +379,22 @@ def plot_run(result: Result, path: str | Path | None = None, *, dpi: int = 110) 
 
 
 def save_figure(fig: Figure, path: str | Path, *, dpi: int = 110) -> Path:
-    """Save as PNG atomically (temporary file, then rename) and close the figure."""
+    """Save as PNG atomically (temporary file, then rename) and close the figure.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or path-like
+        The PNG file.
+    dpi : int, default 110
+        Resolution.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     from granular_crack.io import atomic_path
 
     path = Path(path)
@@ -302,7 +433,25 @@ def growth_image(crack_time: np.ndarray, t: int) -> np.ndarray:
 
 
 def animation_times(n_avalanches: int, frames: int) -> np.ndarray:
-    """The avalanches after which the frames are drawn: ``frames`` (at most T) evenly from 1 to T."""
+    """The avalanches after which the frames are drawn: ``frames`` (at most T) evenly from 1 to T.
+
+    Parameters
+    ----------
+    n_avalanches : int
+        ``T``, the run's avalanches.
+    frames : int
+        How many frames are wanted.
+
+    Returns
+    -------
+    ndarray of int64
+        Distinct avalanche numbers, ascending, from 1 to ``T``.
+
+    Raises
+    ------
+    ValueError
+        A run without avalanches, or ``frames`` not an integer >= 1.
+    """
     if n_avalanches < 1:
         raise ValueError("the run has no avalanches: nothing to animate")
     if not isinstance(frames, int | np.integer) or isinstance(frames, bool) or frames < 1:
