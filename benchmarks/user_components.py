@@ -8,6 +8,9 @@ alpha = 0.9, beta = 0.25, seed 1) runs with
 - ``weakening``: a ``ThresholdCrackRule`` subclass whose plain-Python
   ``crack()`` calls ``super().crack()`` and then weakens the thresholds of
   the cracked grains' intact neighbours (parents and children) by a factor;
+- ``weakening-hook``: the same rule written with a compiled hook
+  (:mod:`granular_crack.hooks`), which the kernel calls after every sweep;
+  it must give the ``weakening`` run (checked and printed);
 - ``numpy-loading``: the extremal loading written again in plain NumPy, a
   ``LoadingProtocol`` subclass.
 
@@ -30,9 +33,11 @@ import warnings
 from typing import Any
 
 import attrs
+import numba
 import numpy as np
 
 import granular_crack as gc
+from granular_crack import hooks
 from granular_crack.crack import ThresholdCrackRule
 from granular_crack.loading import LoadingProtocol
 from granular_crack.registry import Registry
@@ -56,6 +61,33 @@ class WeakeningRule(ThresholdCrackRule):
             state.thresholds[near] *= self.factor
 
 
+@numba.njit(cache=True)
+def weaken(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    """The crack hook of the weakening rule: params = (alpha, factor)."""
+    hooks.threshold_crack(grains, params[0], pile, log)
+    for g in grains:
+        for j in range(pile.parent_ptr[g], pile.parent_ptr[g + 1]):
+            p = pile.parent_idx[j]
+            if not pile.cracked[p]:
+                hooks.set_threshold(pile, log, p, pile.thresholds[p] * params[1])
+        for e in range(pile.child_ptr[g], pile.child_ptr[g + 1]):
+            c = pile.child_idx[e]
+            if not pile.cracked[c]:
+                hooks.set_threshold(pile, log, c, pile.thresholds[c] * params[1])
+
+
+@attrs.frozen
+class WeakeningHookRule(ThresholdCrackRule):
+    """:class:`WeakeningRule` written with a compiled hook."""
+
+    name = "weakening-hook"
+    factor: float = 0.98
+    crack_hook = weaken
+
+    def hook_parameters(self) -> tuple[float, ...]:
+        return (self.alpha, self.factor)
+
+
 @attrs.frozen
 class NumpyExtremalLoading(LoadingProtocol):
     """The paper's extremal loading, written again in plain NumPy."""
@@ -75,7 +107,7 @@ class NumpyExtremalLoading(LoadingProtocol):
 class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
-        return [WeakeningRule]
+        return [WeakeningRule, WeakeningHookRule]
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
@@ -85,6 +117,7 @@ class Plugin:
 VARIANTS: dict[str, dict[str, Any]] = {
     "builtin": {},
     "weakening": {"crack": "weakening"},
+    "weakening-hook": {"crack": "weakening-hook"},
     "numpy-loading": {"loading": "numpy-extremal"},
 }
 
@@ -127,7 +160,7 @@ def main() -> None:
                 best_builtin = best
             ratio = f"{best / best_builtin:12.2f}x" if best_builtin else " " * 13
             print(f"{variant:16} {result.backend:10} {best:8.3f} {statistics.median(times):9.3f} {ratio}")
-        for a, b in (("builtin", "numpy-loading"),):
+        for a, b in (("builtin", "numpy-loading"), ("weakening", "weakening-hook")):
             if a in results and b in results:
                 same = np.array_equal(results[a].crack_time, results[b].crack_time) and np.array_equal(
                     results[a].sizes, results[b].sizes

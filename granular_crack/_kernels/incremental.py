@@ -48,11 +48,13 @@ from granular_crack._kernels.full import (
     reroute,
     stop_code,
 )
+from granular_crack._kernels.hookcall import call_crack_hook, call_load_hook
 
 # Kernel return codes: 0..3 index trace.STOP_REASONS.
 NEED_VARIATES = -1  # refill the variate buffer (state_i[I_NEED] of them) and call again
 NEED_LOAD = -4  # a plain-Python loading protocol's turn: set state_f[0], state_i[I_TRIGGER], the changes
 NEED_CRACK = -5  # a plain-Python crack() on candidates[:state_i[I_M]] (marked cracked); then the changes
+BAD_LOAD = -6  # a load hook returned a trigger that is not an intact grain (state_i[I_BAD]) or a bad scale
 CHECK_STRESS = -2  # debug check: stress of grain state_i[I_BAD] differs (state_f[1] kept, [2] fresh)
 CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (state_f[1], [2])
 
@@ -79,10 +81,11 @@ CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (sta
     I_BAND,
     I_LO,
     I_HI,
-) = range(21)
-N_STATE_I = 21
-# Float state: scale, then the two values a failed check reports.
-N_STATE_F = 3
+    I_NO_INV,
+) = range(22)
+N_STATE_I = 22
+# Float state: scale, the two values a failed check reports, the scale the run resumed from.
+N_STATE_F = 4
 # Phases: between avalanches; candidates of the next sweep collected, not yet cracked.
 PH_LOAD, PH_APPLY = 0, 1
 # Waiting for a plain-Python load() or crack(): the kernel resumes in these phases.
@@ -690,7 +693,7 @@ def check_field(parent_ptr, parent_idx, parent_edge, column, f, share, stress, t
 def run(
     child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column, top_ptr, top_idx,
     f, share, stress, thresholds, cracked, crack_time,
-    alpha, tie_tol, max_avalanches, max_fraction, check_every, tolerance, recompute_every, thr_ref,
+    tie_tol, max_avalanches, max_fraction, check_every, tolerance, recompute_every, thr_ref,
     force_step,
     variates, state_i, state_f,
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
@@ -698,8 +701,9 @@ def run(
     width, q, row_lo, row_n, tmp, inv, one, renorm_below, renorm_by, stress_bits, peek, peek_bits,
     band, reach, in_share, edge_pos, schedule, key, pending, flag,
     py_load, py_crack, edge_parent, ch_cols, ch_edges, ch_grains, ch_cracked,
+    crack_hook, crack_params, load_hook, load_params, pile, log,
 ):  # fmt: skip
-    """Run avalanches (extremal loading, threshold crack rule) until a stop, a refill or a failed check.
+    """Run avalanches until a stop, a refill, a plain-Python component's turn or a failed check.
 
     The same avalanches, bit for bit, as :func:`full.run`. Resumable: all
     progress lives in the arrays and in ``state_i`` / ``state_f``
@@ -745,11 +749,21 @@ def run(
     the stress or cracked flags (see :func:`apply_changes`). ``state_i[I_BAND]``
     set: the square rows have met a split that is not ``(q, 1 - q)`` and run
     as band rows from then on (``in_share`` is then kept too).
+
+    Compiled components: ``crack_hook`` and ``load_hook`` are the addresses
+    of their hooks (``granular_crack.hooks``), called with ``crack_params`` /
+    ``load_params``, ``pile`` (a ``hooks.Pile`` of these very arrays) and
+    ``log`` (a ``hooks.Log``, empty between calls); what a hook noted is
+    updated as a plain-Python component's changes are. A written threshold
+    ends the uniform-threshold shortcut (``inv``) for the rest of the call
+    (``state_i[I_NO_INV]``). A load hook's trigger that is not an intact
+    grain, or a scale that is not positive and finite, returns ``BAD_LOAD``.
     """
     n = stress.shape[0]
     keep_map = crack_time.shape[0] > 0
-    n_sup = smax.shape[0]
     limit_factor = 1.0 - tie_tol
+    if state_i[I_NO_INV]:
+        inv = 0.0
     # Uniform power-of-two thresholds (inv > 0): the same limit for every grain, bit for bit.
     lim_u = (1.0 / inv) * limit_factor if inv > 0.0 else 0.0
     while True:
@@ -767,43 +781,51 @@ def run(
             if py_load:
                 state_i[I_PHASE] = PH_PY_LOAD
                 return NEED_LOAD
-            peak = 0.0
-            sb = -1
-            for s in range(n_sup):
-                if smax[s] > peak:
-                    peak = smax[s]
-                    sb = s
-            if sb < 0:
+            # The last avalanche's scale, or the one before this call's first avalanche.
+            last = state_f[0] if state_f[0] > 0.0 else state_f[3]
+            scale, trigger = call_load_hook(load_hook, last, load_params, pile, log)
+            if log.n[0] + log.n[1] + log.n[2] > 0:
+                # The protocol wrote f, shares or thresholds: bring the field up to them.
+                inv, lim_u = _apply_log(
+                    log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
+                    share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale,
+                    state_i, inv, lim_u,
+                )  # fmt: skip
+                _update(width, band or state_i[I_BAND] != 0, f, q, stress, thresholds, cracked, state_f[0],
+                        limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, one,
+                        reach, child_ptr, child_idx, parent_ptr, parent_idx, column, in_share, dirty,
+                        seg_lo, seg_hi, lim_u)  # fmt: skip
+                _clear_log(log)
+                refresh_blocks(
+                    stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv,
+                    stress_bits, peek, peek_bits,
+                )  # fmt: skip
+                state_i[I_NSTALE] = 0
+            if trigger < 0:
                 return 3
-            scale = 1.0 / peak
-            if not np.isfinite(scale):
-                return 3
+            if trigger >= n or cracked[trigger] or not (scale > 0.0 and np.isfinite(scale)):
+                state_i[I_BAD] = trigger
+                state_f[1] = scale
+                return BAD_LOAD
             if force_step > 0.0 and state_f[0] > 0.0:
                 # Finite force steps: the piston goes up from where it is in steps of
-                # (1 + force_step) until the most loaded grain reaches threshold.
+                # (1 + force_step) until it reaches the scale the protocol asks for.
                 growth = 1.0 + force_step
                 k = max(1, int(np.ceil(np.log(scale / state_f[0]) / np.log1p(force_step))))
                 stepped = state_f[0] * growth**k
                 while stepped < scale:
                     stepped *= growth
                 scale = stepped
-            trigger = -1
-            b = sb << SUPER_SHIFT
-            while bmax[b] != peak:
-                b += 1
-            for g in range(b << BLOCK_SHIFT, min((b + 1) << BLOCK_SHIFT, n)):
-                if not cracked[g] and stress[g] / thresholds[g] == peak:
-                    trigger = g
-                    break
             t = open_avalanche(t, scale, trigger, f, state_i, state_f, out_force, out_trigger)
-            # First sweep: every intact grain at threshold, found through the blocks.
-            bound = peak * limit_factor * (1.0 - MARGIN)
-            if force_step > 0.0:  # the piston overshoots: grains below peak reach threshold too
-                bound = limit_factor / scale * (1.0 - MARGIN)
-            if peak < TINY:
+            # First sweep: every intact grain at threshold (and the trigger), found through the blocks.
+            bound = limit_factor / scale * (1.0 - MARGIN)
+            if 1.0 / scale < TINY:
                 bound = 0.0
-            state_i[I_M] = first_sweep(bound, scale, trigger, limit_factor, stress, thresholds, cracked,
-                                       smax, bmax, candidates, state_i)  # fmt: skip
+            state_i[I_M] = _with_trigger(
+                first_sweep(bound, scale, trigger, limit_factor, stress, thresholds, cracked, smax, bmax,
+                            candidates, state_i),
+                trigger, candidates,
+            )  # fmt: skip
             state_i[I_PHASE] = PH_APPLY
         elif EXTRAS and state_i[I_PHASE] == PH_PY_LOAD:
             # Back from a plain-Python load(): bring the field up to what it changed.
@@ -859,13 +881,7 @@ def run(
             bound = limit_factor / scale * (1.0 - MARGIN)
             m = first_sweep(bound, scale, trigger, limit_factor, stress, thresholds, cracked, smax, bmax,
                             candidates, state_i)  # fmt: skip
-            # The trigger cracks whatever its stress (the protocol names it), as in the reference backend.
-            at = np.searchsorted(candidates[:m], trigger)
-            if not (at < m and candidates[at] == trigger):
-                candidates[m] = trigger
-                m += 1
-                candidates[:m].sort()
-            state_i[I_M] = m
+            state_i[I_M] = _with_trigger(m, trigger, candidates)
             state_i[I_PHASE] = PH_APPLY
         elif EXTRAS and state_i[I_PHASE] == PH_PY_CRACK:
             # Back from a plain-Python crack(): count the sweep, update what it changed.
@@ -995,29 +1011,14 @@ def run(
                 stale[n_stale] = blk
                 n_stale += 1
         state_i[I_NSTALE] = n_stale
-        for c in range(lo, hi):
-            g = candidates[c]
-            k = column[g]
-            f[k] *= alpha
-            for j in range(top_ptr[k], top_ptr[k + 1]):
-                if width > 0:
-                    mark_row(top_idx[j], width, row_lo, row_n, bounds)
-                else:
-                    _mark(top_idx[j], dirty, seg_lo, seg_hi, bounds)
-            for j in range(parent_ptr[g], parent_ptr[g + 1]):
-                p = parent_idx[j]
-                pos = reroute(p, parent_edge[j], g, child_ptr, child_idx, share, cracked, variates, pos)
-                if q.shape[0] > 0:
-                    q[p] = share[child_ptr[p]]
-                for e in range(child_ptr[p], child_ptr[p + 1]):
-                    c = child_idx[e]
-                    if in_share.shape[0] > 0:
-                        in_share[edge_pos[e]] = share[e]
-                    if width > 0:
-                        mark_row(c, width, row_lo, row_n, bounds)
-                    else:
-                        _mark(c, dirty, seg_lo, seg_hi, bounds)
-        state_i[I_POS] = pos
+        log.n[3] = pos
+        call_crack_hook(crack_hook, candidates[lo:hi], crack_params, pile, log)
+        state_i[I_POS] = log.n[3]
+        inv, lim_u = _apply_log(
+            log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
+            share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i,
+            inv, lim_u,
+        )  # fmt: skip
         state_i[I_CRACKED] += hi - lo
         state_i[I_SIZE] += hi - lo
         state_i[I_SWEEPS] += 1
@@ -1040,6 +1041,10 @@ def run(
                 scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates,
                 drop,
             )  # fmt: skip
+        if log.n[2] > 0:  # weakened grains may now be at threshold without having been recomputed
+            m = add_threshold_candidates(m, log.grains[: log.n[2]], scale, limit_factor, stress, thresholds,
+                                         cracked, candidates)  # fmt: skip
+        _clear_log(log)
         if n_pend:
             m = keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale, limit_factor)
         state_i[I_M] = m
@@ -1050,6 +1055,53 @@ def run(
             )  # fmt: skip
             if code != 0:
                 return code
+
+
+@njit(cache=True, nogil=True)
+def _with_trigger(m, trigger, candidates):
+    """Add ``trigger`` to the sorted ``candidates[:m]`` if missing; return the count.
+
+    The trigger cracks whatever its stress (the protocol names it), as in the reference backend.
+    """
+    at = np.searchsorted(candidates[:m], trigger)
+    if not (at < m and candidates[at] == trigger):
+        candidates[m] = trigger
+        m += 1
+        candidates[:m].sort()
+    return m
+
+
+@njit(cache=True, nogil=True)
+def _apply_log(
+    log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
+    share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i, inv, lim_u,
+):  # fmt: skip
+    """Mark what a hook noted in ``log`` (:func:`apply_changes`); return ``(inv, lim_u)``, which a
+    written threshold sets to 0: thresholds are no longer known to be uniform."""
+    ng = log.n[2]
+    apply_changes(
+        log.cols[: log.n[0]], log.edges[: log.n[1]], log.grains[:ng], log.grains[:0], width, q, in_share,
+        edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty,
+        seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i,
+    )  # fmt: skip
+    if ng > 0 and inv > 0.0:
+        state_i[I_NO_INV] = 1
+        return 0.0, 0.0
+    return inv, lim_u
+
+
+@njit(cache=True, nogil=True)
+def _clear_log(log):
+    """Empty ``log`` for the next hook call (only the flags it set)."""
+    for i in range(log.n[0]):
+        log.col_seen[log.cols[i]] = 0
+    for i in range(log.n[1]):
+        log.edge_seen[log.edges[i]] = 0
+    for i in range(log.n[2]):
+        log.grain_seen[log.grains[i]] = 0
+    log.n[0] = 0
+    log.n[1] = 0
+    log.n[2] = 0
 
 
 @njit(cache=True, nogil=True)

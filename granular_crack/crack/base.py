@@ -66,8 +66,16 @@ class CrackRule(Configurable, ABC):
     #: ``at_threshold`` is the compiled threshold test with ``self.tie_tol``, and ``select``
     #: the update order ``self.schedule`` (parallel if the rule has none) the kernels pick by.
     compiled_at_threshold: ClassVar[bool] = False
-    #: ``crack`` is the compiled ``f -> self.alpha f`` and reroute.
+    #: The compiled engine runs ``crack`` as :attr:`crack_hook`, not as Python.
     compiled_crack: ClassVar[bool] = False
+    #: ``crack`` as a compiled hook (:mod:`granular_crack.hooks`): an ``@numba.njit`` function
+    #: ``(grains, params, pile, log) -> None`` the kernels call after each sweep, with
+    #: ``params = hook_parameters()``. Declaring one makes ``compiled_crack`` True.
+    crack_hook: ClassVar[Any] = None
+
+    def hook_parameters(self) -> tuple[float, ...]:
+        """The numbers :attr:`crack_hook` reads as ``params`` (``float64``); default none."""
+        return ()
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -76,10 +84,18 @@ class CrackRule(Configurable, ABC):
         for method, flag in (
             ("at_threshold", "compiled_at_threshold"),
             ("select", "compiled_at_threshold"),
-            ("crack", "compiled_crack"),
         ):
             if method in vars(cls) and flag not in vars(cls):
                 setattr(cls, flag, False)
+        own = vars(cls)
+        if "crack_hook" in own:
+            if "compiled_crack" not in own:
+                cls.compiled_crack = cls.crack_hook is not None
+            if "crack" not in own and cls.crack_hook is not None:
+                # The reference backend (and the conformance check) run the same hook from Python.
+                cls.crack = _crack_through_hook  # type: ignore[method-assign]
+        elif "crack" in own and "compiled_crack" not in own:
+            cls.compiled_crack = False
 
     def load_lost(self, state: PileState) -> bool:
         """Whether float64's range, not the model, has left the pile without load.
@@ -108,3 +124,12 @@ class CrackRule(Configurable, ABC):
         if not (self.compiled_at_threshold and self.compiled_crack):
             return None
         return (float(getattr(self, "alpha")), float(getattr(self, "tie_tol")))  # noqa: B009
+
+
+def _crack_through_hook(
+    self: CrackRule, state: PileState, grains: NDArray[np.int64], stream: VariateStream
+) -> None:
+    """``crack()`` of a rule that declares only a :attr:`CrackRule.crack_hook`: the hook, from Python."""
+    from granular_crack.hooks import run_crack_hook
+
+    run_crack_hook(self, state, grains, stream)

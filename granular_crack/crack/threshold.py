@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from granular_crack.crack.base import CrackRule
+from granular_crack.hooks import threshold_crack_hook
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.transfer.base import stick_breaking
 from granular_crack.validation import in_interval, one_of, positive_finite
@@ -115,9 +116,15 @@ class ThresholdCrackRule(CrackRule):
         # kernels' stop rule (_kernels.full.stop_code) makes the same test.
         return self.alpha > 0.0 and bool(np.any(state.f < np.finfo(np.float64).tiny))
 
-    # The compiled engine runs both methods itself (a subclass that defines its own
-    # at_threshold or crack gets False for that one, see CrackRule.__init_subclass__).
+    def hook_parameters(self) -> tuple[float, ...]:
+        """``(alpha,)``, what :func:`~granular_crack.hooks.threshold_crack_hook` reads."""
+        return (float(self.alpha),)
+
+    # The compiled engine runs the threshold test itself and crack() as this hook (a subclass
+    # that defines its own at_threshold or crack without declaring a hook gets False for that
+    # one, see CrackRule.__init_subclass__).
     compiled_at_threshold = True
+    crack_hook = threshold_crack_hook
     compiled_crack = True
 
 

@@ -14,6 +14,7 @@ from typing import cast
 import numpy as np
 from numpy.typing import NDArray
 
+from granular_crack import hooks
 from granular_crack._kernels import full, incremental
 from granular_crack.crack.base import CrackRule
 from granular_crack.engine.state import PileState, Recorded, RecordedState
@@ -268,8 +269,16 @@ def run(
             "recomputation, so it needs tolerance=0"
         )
     if kernel == "full":
-        if not (crack.compiled_crack and loading.compiled_load) or python:
-            raise ValueError("kernel='full' runs compiled components only: use kernel='incremental'")
+        # The full kernel is the baseline of the paper's model: these two hooks, written inline.
+        paper = (
+            hooks.declared_hook(crack, "crack_hook") is hooks.threshold_crack_hook
+            and hooks.declared_hook(loading, "load_hook") is hooks.extremal_load_hook
+        )
+        if not (crack.compiled_crack and loading.compiled_load and paper) or python:
+            raise ValueError(
+                "kernel='full' runs the paper's threshold rule and extremal loading only: use "
+                "kernel='incremental'"
+            )
         if info is not None:
             info["update"] = "full"
         return _run_full(state, stream, crack, limits, counters, start, trace)
@@ -288,7 +297,7 @@ def run(
                     f"{name}={value!r} needs compiled components, and {what} is plain Python; "
                     f"use {name}={exact!r}"
                 )
-    alpha, tie_tol, trace, max_av, max_frac = _kernel_inputs(state, crack, limits, trace)
+    _, tie_tol, trace, max_av, max_frac = _kernel_inputs(state, crack, limits, trace)
     g = state.graph
     n = g.n_grains
     dtype = np.float32 if precision == "float32" else np.float64
@@ -363,7 +372,7 @@ def run(
     pending = np.empty(one_by_one, dtype=np.int64)
     flag = np.zeros(one_by_one, dtype=np.uint8)
     events = py_crack or py_load
-    edge_parent = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.child_ptr)) if events else _NONE
+    edge_parent = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.child_ptr))
     changes = _Changes()
     view = RecordedState(state, stream) if events else None
     # A plain-Python load() sees the scale the last avalanche left (the state's, on a resumed run).
@@ -372,14 +381,23 @@ def run(
     # The kernel compiled for this path alone, unless plain-Python events or the check need it all.
     path = "graph" if not width else "band" if band else "square"
     kernel_run = incremental.run if events or check_every else incremental.RUNS[path]
+    state_f[3] = state.scale
     stream.ensure(1)
+    log = hooks.new_log(g.n_columns, g.parent_idx.shape[0], n)
+    crack_hook, crack_params = _hook(
+        crack, "crack", py_crack, _pile(g, state, share, stress, stream, bmax, smax), log
+    )
+    load_hook, load_params = _hook(
+        loading, "load", py_load, _pile(g, state, share, stress, stream, bmax, smax), log
+    )
     while True:
         state_i[incremental.I_POS] = stream.pos
+        pile = _pile(g, state, share, stress, stream, bmax, smax)
         code = kernel_run(
             g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
             top_ptr, top_idx,
             state.f, share, stress, state.thresholds, state.cracked, state.crack_time,
-            alpha, tie_tol, max_av, max_frac, int(check_every or 0),
+            tie_tol, max_av, max_frac, int(check_every or 0),
             float(tolerance), int(recompute_every or 0), thr_ref,
             float(force_step),
             stream.buffer, state_i, state_f,
@@ -389,6 +407,7 @@ def run(
             width, q, row_lo, row_n, tmp, inv, one, *renormalise, stress.view(bits), peek, peek.view(bits),
             band, reach, in_share, edge_pos, schedule, key, pending, flag,
             py_load, py_crack, edge_parent, *changes.arrays,
+            crack_hook, crack_params, load_hook, load_params, pile, log,
         )  # fmt: skip
         stream.pos = int(state_i[incremental.I_POS])
         changes.clear()
@@ -423,6 +442,12 @@ def run(
             continue
         if code in (incremental.CHECK_STRESS, incremental.CHECK_BLOCK):
             _check_failed(code, state_i, state_f)
+        if code == incremental.BAD_LOAD:
+            raise ValueError(
+                f"loading protocol {loading.name!r}: load_hook returned scale {float(state_f[1])!r} and "
+                f"trigger {int(state_i[incremental.I_BAD])}; it must return a positive finite scale and an "
+                f"intact grain in 0 .. {n - 1}, or trigger -1"
+            )
         break
     state.scale = float(state_f[0]) if state_f[0] > 0.0 else state.scale
     if info is not None:
@@ -442,16 +467,54 @@ def run(
 
 
 _NONE = np.zeros(0, dtype=np.int64)
+_NO_PARAMS = np.zeros(0, dtype=np.float64)
+
+
+def _pile(
+    g: LatticeGraph, state: PileState, share: NDArray[np.floating], stress: NDArray[np.floating],
+    stream: VariateStream, bmax: NDArray[np.float64], smax: NDArray[np.float64],
+) -> hooks.Pile:  # fmt: skip
+    """The kernel's arrays as the :class:`~granular_crack.hooks.Pile` its hooks get (no copies)."""
+    return hooks.Pile(
+        g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
+        state.f, share, state.thresholds, state.cracked, stress, stream.buffer, bmax, smax,
+    )  # fmt: skip
+
+
+def _hook(
+    component: CrackRule | LoadingProtocol, event: str, python: bool, pile: hooks.Pile, log: hooks.Log
+) -> tuple[int, NDArray[np.float64]]:
+    """``(address, params)`` of a component's compiled hook for ``event`` (``"crack"`` or ``"load"``).
+
+    ``(0, no params)`` where its Python method runs instead (the kernel then never calls the hook).
+    """
+    if python:
+        return 0, _NO_PARAMS
+    interface = "crack rule" if event == "crack" else "loading protocol"
+    attribute = f"{event}_hook"
+    what = f"{interface} {component.name!r}: {attribute}"
+    hook = hooks.declared_hook(component, attribute)
+    if hook is None:
+        raise TypeError(
+            f"{interface} {component.name!r} declares compiled_{event} = True but has no {attribute}: "
+            f"declare {attribute} (see granular_crack.hooks), or compiled_{event} = False to run "
+            f"its Python {event}()"
+        )
+    signature = hooks.crack_signature(pile, log) if event == "crack" else hooks.load_signature(pile, log)
+    return hooks.hook_address(hook, signature, what), hooks.params_of(
+        component, f"{interface} {component.name!r}"
+    )
 
 
 class _Changes:
     """The entries a plain-Python component wrote, as the kernel's change arrays."""
 
     def __init__(self) -> None:
-        self.arrays: tuple[NDArray[np.int64], ...] = (_NONE,) * 4
+        self.arrays: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]
+        self.clear()
 
     def clear(self) -> None:
-        self.arrays = (_NONE,) * 4
+        self.arrays = (_NONE, _NONE, _NONE, _NONE)
 
     def collect(self, view: RecordedState, state_i: NDArray[np.int64]) -> None:
         out = []
@@ -464,7 +527,7 @@ class _Changes:
                 idx = _NONE
             # Duplicates are harmless: the kernel's marks are idempotent.
             out.append(idx)
-        self.arrays = tuple(out)
+        self.arrays = (out[0], out[1], out[2], out[3])
         if out[3].size:
             state_i[incremental.I_CH_CRACKED] = 1
         written, whole = cast(Recorded, view.stress).take_log()

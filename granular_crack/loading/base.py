@@ -36,15 +36,36 @@ class LoadingProtocol(Configurable, ABC):
         finite force can crack another grain (the run then stops, ``no_load``).
         """
 
-    #: The kernels run :meth:`load` themselves (the extremal loading).
+    #: The compiled engine runs ``load`` as :attr:`load_hook`, not as Python.
     compiled_load: ClassVar[bool] = False
+    #: ``load`` as a compiled hook (:mod:`granular_crack.hooks`): an ``@numba.njit`` function
+    #: ``(scale, params, pile, log) -> (scale, trigger)`` the kernels call before each avalanche,
+    #: with ``params = hook_parameters()``. Declaring one makes ``compiled_load`` True.
+    load_hook: ClassVar[Any] = None
+
+    def hook_parameters(self) -> tuple[float, ...]:
+        """The numbers :attr:`load_hook` reads as ``params`` (``float64``); default none."""
+        return ()
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
-        if "load" in vars(cls) and "compiled_load" not in vars(cls):
+        own = vars(cls)
+        if "load_hook" in own:
+            if "compiled_load" not in own:
+                cls.compiled_load = cls.load_hook is not None
+            if "load" not in own and cls.load_hook is not None:
+                cls.load = _load_through_hook  # type: ignore[method-assign]
+        elif "load" in own and "compiled_load" not in own:
             cls.compiled_load = False
 
     @property
     def compiled(self) -> bool:
         """True if the compiled kernels run this protocol themselves (``compiled_load``)."""
         return self.compiled_load
+
+
+def _load_through_hook(self: LoadingProtocol, state: PileState) -> int:
+    """``load()`` of a protocol declaring only a :attr:`LoadingProtocol.load_hook`: the hook, from Python."""
+    from granular_crack.hooks import run_load_hook
+
+    return run_load_hook(self, state)

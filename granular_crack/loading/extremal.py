@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import attrs
 import numpy as np
 
+from granular_crack.hooks import extremal_load_hook
 from granular_crack.loading.base import LoadingProtocol
 
 if TYPE_CHECKING:
@@ -40,5 +41,6 @@ class ExtremalLoading(LoadingProtocol):
         state.scale = float(scale)
         return trigger
 
-    # The kernels run this protocol themselves (a subclass with its own load() gets False).
+    # The kernels run load() as this hook (a subclass with its own load() and no hook gets False).
+    load_hook = extremal_load_hook
     compiled_load = True

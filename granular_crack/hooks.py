@@ -1,0 +1,368 @@
+"""Compiled hooks: a crack rule's per-crack and a loading protocol's per-load logic as numba functions.
+
+The compiled engine calls a component's hook from inside its kernel, through
+the address of the hook's machine code (:func:`hook_address`), so a hook runs
+at the speed of the built-in rules, which are themselves hooks:
+:func:`threshold_crack_hook` (the paper's ``f -> alpha f`` and load
+rerouting, docs/model.md, "Cracking") and :func:`extremal_load_hook` (the
+extremal loading, docs/model.md, "Loading"). A component declares its hook
+as a class attribute (``crack_hook`` on a crack rule, ``load_hook`` on a
+loading protocol) and its numbers as ``hook_parameters()``; the engine reads
+these declarations and nothing else.
+
+A crack hook is an ``@numba.njit`` function ``hook(grains, params, pile, log)
+-> None``: ``grains`` (``int64 (m,)``, ascending) are the grains cracked in
+this sweep (already marked in ``pile.cracked``), ``params`` the rule's
+``hook_parameters()`` as ``float64 (P,)``, ``pile`` a :class:`Pile` and
+``log`` a :class:`Log`. A load hook is ``hook(scale, params, pile, log) ->
+(scale, trigger)``: from the last avalanche's scale (0.0 before the first),
+the scale of the next avalanche and the grain that triggers it, or ``(0.0,
+-1)`` when no finite force cracks another grain (the run stops, ``no_load``).
+
+A hook writes ``f``, ``share`` and ``thresholds`` only through the helpers
+:func:`set_f`, :func:`set_share`, :func:`set_threshold` (or notes its writes
+with :func:`note_f`, :func:`note_share`, :func:`note_threshold`), so that
+the kernel updates incrementally what changed; it never writes ``stress`` or
+``cracked``. Transfer variates (the redraws of the reroute) are taken only by
+:func:`threshold_crack`. On the reference backend a hooked rule without a
+Python ``crack()`` of its own runs the same hook, called from Python.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple, cast
+
+import numba
+import numpy as np
+from numba import njit, types
+from numpy.typing import NDArray
+
+from granular_crack._kernels.full import reroute
+
+#: Slots of ``Log.n``: entries noted so far in ``cols``, ``edges``, ``grains``; the next variate.
+N_COLS, N_EDGES, N_GRAINS, POS = 0, 1, 2, 3
+BLOCK_SHIFT = 5  # the incremental kernel's blocks (granular_crack._kernels.incremental)
+SUPER_SHIFT = 6
+
+
+class Pile(NamedTuple):
+    """The arrays a hook reads (and, through the helpers, writes); the kernel's own, no copies.
+
+    Attributes:
+        child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column:
+            the lattice (:class:`~granular_crack.lattice.base.LatticeGraph`), ``int64``.
+        f: ``float64 (L,)`` piston force per column, reduced units.
+        share: ``(E,)`` share of its parent's load per edge (float64; float32 with
+            ``precision="float32"``).
+        thresholds: ``float64 (N,)`` crack thresholds.
+        cracked: ``bool (N,)``; read only.
+        stress: ``(N,)`` reduced stress (the true stress is ``scale * stress``); read only.
+        variates: ``float64 (B,)`` the transfer rule's variates (taken by :func:`threshold_crack`).
+        block_max: ``float64`` largest intact ``stress / threshold`` of each block of 32 grains.
+        super_max: ``float64`` the same over superblocks of 64 blocks (read by :func:`most_loaded`).
+    """
+
+    child_ptr: NDArray[np.int64]
+    child_idx: NDArray[np.int64]
+    parent_ptr: NDArray[np.int64]
+    parent_idx: NDArray[np.int64]
+    parent_edge: NDArray[np.int64]
+    column: NDArray[np.int64]
+    f: NDArray[np.float64]
+    share: NDArray[np.floating]
+    thresholds: NDArray[np.float64]
+    cracked: NDArray[np.bool_]
+    stress: NDArray[np.floating]
+    variates: NDArray[np.float64]
+    block_max: NDArray[np.float64]
+    super_max: NDArray[np.float64]
+
+
+class Log(NamedTuple):
+    """Which entries a hook wrote, for the kernel's incremental update.
+
+    Attributes:
+        cols, edges, grains: ``int64 (L,)``, ``(E,)``, ``(N,)``: the columns of
+            ``f``, edges of ``share`` and grains of ``thresholds`` written, each once
+            (the first ``n[N_COLS]``, ``n[N_EDGES]``, ``n[N_GRAINS]`` entries).
+        col_seen, edge_seen, grain_seen: ``uint8`` flags of what is already listed.
+        n: ``int64 (4,)``: the three counts and ``n[POS]``, the next unused variate of ``Pile.variates``.
+    """
+
+    cols: NDArray[np.int64]
+    edges: NDArray[np.int64]
+    grains: NDArray[np.int64]
+    col_seen: NDArray[np.uint8]
+    edge_seen: NDArray[np.uint8]
+    grain_seen: NDArray[np.uint8]
+    n: NDArray[np.int64]
+
+
+def new_log(n_columns: int, n_edges: int, n_grains: int) -> Log:
+    """An empty :class:`Log` for a lattice of these sizes."""
+    return Log(
+        np.empty(n_columns, dtype=np.int64),
+        np.empty(n_edges, dtype=np.int64),
+        np.empty(n_grains, dtype=np.int64),
+        np.zeros(n_columns, dtype=np.uint8),
+        np.zeros(n_edges, dtype=np.uint8),
+        np.zeros(n_grains, dtype=np.uint8),
+        np.zeros(4, dtype=np.int64),
+    )
+
+
+@njit(cache=True, nogil=True)
+def note_f(log, k):  # type: ignore[no-untyped-def]
+    """Note a write to ``f[k]`` (column ``k``)."""
+    if not log.col_seen[k]:
+        log.col_seen[k] = 1
+        log.cols[log.n[N_COLS]] = k
+        log.n[N_COLS] += 1
+
+
+@njit(cache=True, nogil=True)
+def note_share(log, e):  # type: ignore[no-untyped-def]
+    """Note a write to ``share[e]`` (edge ``e``)."""
+    if not log.edge_seen[e]:
+        log.edge_seen[e] = 1
+        log.edges[log.n[N_EDGES]] = e
+        log.n[N_EDGES] += 1
+
+
+@njit(cache=True, nogil=True)
+def note_threshold(log, g):  # type: ignore[no-untyped-def]
+    """Note a write to ``thresholds[g]`` (grain ``g``)."""
+    if not log.grain_seen[g]:
+        log.grain_seen[g] = 1
+        log.grains[log.n[N_GRAINS]] = g
+        log.n[N_GRAINS] += 1
+
+
+@njit(cache=True, nogil=True)
+def set_f(pile, log, k, value):  # type: ignore[no-untyped-def]
+    """``pile.f[k] = value``, noted."""
+    pile.f[k] = value
+    note_f(log, k)
+
+
+@njit(cache=True, nogil=True)
+def set_share(pile, log, e, value):  # type: ignore[no-untyped-def]
+    """``pile.share[e] = value``, noted (a parent's shares must still sum to 1)."""
+    pile.share[e] = value
+    note_share(log, e)
+
+
+@njit(cache=True, nogil=True)
+def set_threshold(pile, log, g, value):  # type: ignore[no-untyped-def]
+    """``pile.thresholds[g] = value``, noted (keep it in [1e-300, 1e300], as every threshold)."""
+    pile.thresholds[g] = value
+    note_threshold(log, g)
+
+
+@njit(cache=True, nogil=True)
+def threshold_crack(grains, alpha, pile, log):  # type: ignore[no-untyped-def]
+    """The paper's crack consequences for ``grains``: ``f -> alpha f`` of each one's column, then reroute.
+
+    The compiled twin of ``engine.state.crack_threshold`` (the same order of
+    operations and of variates; docs/model.md, "Cracking"), noted in ``log``.
+    """
+    pos = log.n[POS]
+    for c in range(grains.shape[0]):
+        g = grains[c]
+        k = pile.column[g]
+        pile.f[k] *= alpha
+        note_f(log, k)
+        for j in range(pile.parent_ptr[g], pile.parent_ptr[g + 1]):
+            p = pile.parent_idx[j]
+            pos = reroute(
+                p, pile.parent_edge[j], g, pile.child_ptr, pile.child_idx, pile.share, pile.cracked,
+                pile.variates, pos,
+            )  # fmt: skip
+            for e in range(pile.child_ptr[p], pile.child_ptr[p + 1]):
+                note_share(log, e)
+    log.n[POS] = pos
+
+
+@njit(cache=True, nogil=True)
+def most_loaded(pile):  # type: ignore[no-untyped-def]
+    """``(peak, grain)``: the largest intact ``stress / threshold`` and its grain (the lowest on a tie).
+
+    Read from the kernel's max structure, current when a load hook runs;
+    ``(0.0, -1)`` if no intact grain carries load.
+    """
+    peak = 0.0
+    sb = -1
+    for s in range(pile.super_max.shape[0]):
+        if pile.super_max[s] > peak:
+            peak = pile.super_max[s]
+            sb = s
+    if sb < 0:
+        return 0.0, -1
+    b = sb << SUPER_SHIFT
+    while pile.block_max[b] != peak:
+        b += 1
+    n = pile.stress.shape[0]
+    for g in range(b << BLOCK_SHIFT, min((b + 1) << BLOCK_SHIFT, n)):
+        if not pile.cracked[g] and pile.stress[g] / pile.thresholds[g] == peak:
+            return peak, g
+    return peak, -1
+
+
+@njit(cache=True, nogil=True)
+def threshold_crack_hook(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    """The threshold rule's crack hook: :func:`threshold_crack` with ``alpha = params[0]``."""
+    threshold_crack(grains, params[0], pile, log)
+
+
+@njit(cache=True, nogil=True)
+def extremal_load_hook(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    """The extremal loading's hook: the most loaded intact grain goes exactly to threshold."""
+    peak, trigger = most_loaded(pile)
+    if trigger < 0 or not peak > 0.0:
+        return 0.0, -1
+    new = 1.0 / peak
+    if not np.isfinite(new):
+        return 0.0, -1
+    return new, trigger
+
+
+def crack_signature(pile: Pile, log: Log) -> Any:
+    """The numba signature a crack hook is compiled for, given the kernel's ``pile`` and ``log``."""
+    grains = types.Array(types.int64, 1, "C")
+    params = types.Array(types.float64, 1, "C")
+    return types.none(grains, params, numba.typeof(pile), numba.typeof(log))
+
+
+def load_signature(pile: Pile, log: Log) -> Any:
+    """The numba signature a load hook is compiled for, given the kernel's ``pile`` and ``log``."""
+    params = types.Array(types.float64, 1, "C")
+    return types.Tuple((types.float64, types.int64))(
+        types.float64, params, numba.typeof(pile), numba.typeof(log)
+    )
+
+
+#: The hooks' forms, as errors name them.
+CRACK_FORM = "(grains, params, pile, log) -> None"
+LOAD_FORM = "(scale, params, pile, log) -> (scale, trigger)"
+
+
+def declared_hook(component: Any, attribute: str) -> Any:
+    """The hook a component declares as ``attribute``, read from its class (no method binding)."""
+    return getattr(type(component), attribute, None)
+
+
+def hook_address(hook: Any, signature: Any, what: str) -> int:
+    """The address of ``hook``'s machine code compiled for ``signature`` (the kernel calls it there).
+
+    ``what`` names the component and attribute in errors ("crack rule 'x': crack_hook").
+    The hook compiles on its first use in a process (or loads from numba's
+    cache, with ``cache=True``); the dispatcher keeps the code alive.
+
+    Raises:
+        TypeError: ``hook`` is not a ``numba.njit`` function, or does not compile
+            for ``signature`` (its arguments, and a return value numba can cast to its return type).
+    """
+    from numba.core.registry import CPUDispatcher
+
+    form = CRACK_FORM if signature.return_type == types.none else LOAD_FORM
+    if not isinstance(hook, CPUDispatcher):
+        raise TypeError(f"{what} must be a numba.njit function {form}; got {hook!r}, which is not jitted")
+    name = getattr(hook, "__name__", repr(hook))
+    try:
+        result = hook.get_compile_result(signature)
+    except Exception as err:  # numba's typing errors are long: keep their first lines
+        first = " ".join(line.strip() for line in str(err).strip().splitlines()[:4])
+        raise TypeError(f"{what} ({name!r}) does not compile as a hook {form}: {first}") from err
+    compiled = cast(Any, result)
+    return int(compiled.library.get_pointer_to_function(compiled.fndesc.llvm_func_name))
+
+
+_EMPTY = np.zeros(0, dtype=np.float64)
+
+
+def params_of(component: Any, what: str) -> NDArray[np.float64]:
+    """``component.hook_parameters()`` as the ``float64 (P,)`` array a hook reads; ``what`` names it."""
+    try:
+        return np.ascontiguousarray(component.hook_parameters(), dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{what}: hook_parameters() must return a tuple of numbers ({err})") from err
+
+
+def _plain(array: NDArray[Any]) -> NDArray[Any]:
+    return array.view(np.ndarray) if type(array) is not np.ndarray else array
+
+
+def state_pile(state: Any, variates: NDArray[np.float64], blocks: bool) -> Pile:
+    """A :class:`Pile` of a ``PileState``'s arrays (no copies), for a hook called from Python.
+
+    ``blocks``: compute the max structure (a load hook reads it), else leave it empty.
+    """
+    from granular_crack._kernels import incremental
+
+    g = state.graph
+    stress, thresholds, cracked = _plain(state.stress), _plain(state.thresholds), _plain(state.cracked)
+    bmax, smax = _EMPTY, _EMPTY
+    if blocks:
+        n = g.n_grains
+        bmax = np.zeros(incremental.n_blocks(n), dtype=np.float64)
+        smax = np.zeros(incremental.n_supers(n), dtype=np.float64)
+        bstale = np.zeros(bmax.shape[0], dtype=np.uint8)
+        incremental.build_blocks(stress, thresholds, cracked, bmax, smax, bstale, 0.0)
+    return Pile(
+        g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
+        _plain(state.f), _plain(state.share), thresholds, cracked, stress, variates, bmax, smax,
+    )  # fmt: skip
+
+
+def _note(state: Any, log: Log) -> None:
+    """Tell the ``Recorded`` arrays of a ``RecordedState`` what a hook called from Python wrote."""
+    for name, idx in (
+        ("f", log.cols[: log.n[N_COLS]]),
+        ("share", log.edges[: log.n[N_EDGES]]),
+        ("thresholds", log.grains[: log.n[N_GRAINS]]),
+    ):
+        noted = getattr(getattr(state, name), "noted", None)
+        if noted is not None and idx.size:
+            noted(idx.copy())
+
+
+def run_crack_hook(rule: Any, state: Any, grains: NDArray[np.int64], stream: Any) -> None:
+    """Run the rule's ``crack_hook`` on ``grains`` from Python (the reference backend's ``crack()``)."""
+    from granular_crack._kernels.incremental import threshold_crack_need
+
+    g = state.graph
+    grains = np.ascontiguousarray(grains, dtype=np.int64)
+    need, _ = threshold_crack_need(grains, g.parent_ptr, g.parent_idx, g.child_ptr)
+    stream.ensure(need)
+    pile = state_pile(state, stream.buffer, blocks=False)
+    log = new_log(g.n_columns, g.parent_idx.shape[0], g.n_grains)
+    hook = declared_hook(rule, "crack_hook")
+    hook_address(hook, crack_signature(pile, log), f"crack rule {rule.name!r}: crack_hook")
+    log.n[POS] = stream.pos
+    hook(grains, params_of(rule, f"crack rule {rule.name!r}"), pile, log)
+    stream.pos = int(log.n[POS])
+    _note(state, log)
+
+
+def run_load_hook(protocol: Any, state: Any) -> int:
+    """Run the protocol's ``load_hook`` from Python (the reference backend's ``load()``); return the trigger.
+
+    Sets ``state.scale`` to the scale the hook returns, when it returns a trigger.
+    """
+    g = state.graph
+    pile = state_pile(state, _EMPTY, blocks=True)
+    log = new_log(g.n_columns, g.parent_idx.shape[0], g.n_grains)
+    what = f"loading protocol {protocol.name!r}"
+    hook = declared_hook(protocol, "load_hook")
+    hook_address(hook, load_signature(pile, log), f"{what}: load_hook")
+    scale, trigger = hook(float(state.scale), params_of(protocol, what), pile, log)
+    _note(state, log)
+    trigger = int(trigger)
+    if trigger >= 0:
+        if trigger >= g.n_grains or state.cracked[trigger] or not (scale > 0.0 and np.isfinite(scale)):
+            raise ValueError(
+                f"{what}: load_hook returned scale {float(scale)!r} and trigger {trigger}; it must return "
+                f"a positive finite scale and an intact grain in 0 .. {g.n_grains - 1}, or trigger -1"
+            )
+        state.scale = float(scale)
+    return trigger

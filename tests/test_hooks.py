@@ -1,0 +1,303 @@
+"""Compiled hooks (issue 11): a rule's per-crack and a protocol's per-load logic as numba functions.
+
+The oracle is the reference backend (docs/model.md) running the *plain-Python*
+version of the same rule or protocol: the hook-based component on the
+compiled engine must give its run bit for bit in crack times, sizes and
+sweeps, on several lattices, and resume exactly from a checkpoint. Bad hooks
+fail with an error that names the component.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import attrs
+import numba
+import numpy as np
+import pytest
+
+import granular_crack as gc
+from granular_crack import hooks
+from granular_crack._kernels import incremental
+from granular_crack.crack import CrackRule, ThresholdCrackRule
+from granular_crack.engine.checkpoint import Checkpointed
+from granular_crack.loading import ExtremalLoading, LoadingProtocol
+from granular_crack.registry import Registry
+
+FACTOR = 0.9  # strong enough that the weakening changes a small pile's run
+
+
+@attrs.frozen
+class Weakening(ThresholdCrackRule):
+    """Plain Python: the paper's rule, then the intact neighbours' thresholds times ``factor``."""
+
+    name = "t-weakening"
+    factor: float = FACTOR
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        g = state.graph
+        for grain in grains.tolist():
+            parents = g.parent_idx[g.parent_ptr[grain] : g.parent_ptr[grain + 1]]
+            children = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
+            near = np.concatenate([parents, children])
+            near = near[~state.cracked[near]]
+            state.thresholds[near] *= self.factor
+
+
+@numba.njit(cache=True)
+def weaken(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    hooks.threshold_crack(grains, params[0], pile, log)
+    for g in grains:
+        for j in range(pile.parent_ptr[g], pile.parent_ptr[g + 1]):
+            p = pile.parent_idx[j]
+            if not pile.cracked[p]:
+                hooks.set_threshold(pile, log, p, pile.thresholds[p] * params[1])
+        for e in range(pile.child_ptr[g], pile.child_ptr[g + 1]):
+            c = pile.child_idx[e]
+            if not pile.cracked[c]:
+                hooks.set_threshold(pile, log, c, pile.thresholds[c] * params[1])
+
+
+@attrs.frozen
+class WeakeningHook(ThresholdCrackRule):
+    """:class:`Weakening` as a compiled hook (no Python ``crack()`` of its own)."""
+
+    name = "t-weakening-hook"
+    factor: float = FACTOR
+    crack_hook = weaken
+
+    def hook_parameters(self) -> tuple[float, ...]:
+        return (self.alpha, self.factor)
+
+
+@attrs.frozen
+class PushFirstColumn(LoadingProtocol):
+    """Plain Python: double ``f`` of column 0, then extremal loading on the field as it was, overshot."""
+
+    name = "t-push"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        state.f[0] *= 2.0
+        ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
+        trigger = int(np.argmax(ratio))
+        if not ratio[trigger] > 0.0:
+            return -1
+        state.scale = float(1.0 / ratio[trigger]) * 1.01
+        return trigger
+
+
+@numba.njit(cache=True)
+def push(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    hooks.set_f(pile, log, 0, pile.f[0] * 2.0)
+    peak, trigger = hooks.most_loaded(pile)
+    if trigger < 0:
+        return 0.0, -1
+    return (1.0 / peak) * params[0], trigger
+
+
+@attrs.frozen
+class PushFirstColumnHook(LoadingProtocol):
+    name = "t-push-hook"
+    load_hook = push
+
+    def hook_parameters(self) -> tuple[float, ...]:
+        return (1.01,)
+
+
+def not_jitted(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    pass
+
+
+@numba.njit(cache=True)
+def three_args(grains, params, pile):  # type: ignore[no-untyped-def]
+    pass
+
+
+@numba.njit(cache=True)
+def scale_only(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    return 1.0
+
+
+@numba.njit(cache=True)
+def cracked_trigger(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    for g in range(pile.cracked.shape[0]):
+        if pile.cracked[g]:
+            return 1.0, g
+    return hooks.extremal_load_hook(scale, params, pile, log)
+
+
+@attrs.frozen
+class NotJitted(ThresholdCrackRule):
+    name = "t-not-jitted"
+    crack_hook = not_jitted
+
+
+@attrs.frozen
+class ThreeArgs(ThresholdCrackRule):
+    name = "t-three-args"
+    crack_hook = three_args
+
+
+@attrs.frozen
+class ScaleOnly(LoadingProtocol):
+    name = "t-scale-only"
+    load_hook = scale_only
+
+
+@attrs.frozen
+class CrackedTrigger(LoadingProtocol):
+    name = "t-cracked-trigger"
+    load_hook = cracked_trigger
+
+
+@attrs.frozen
+class NoHook(CrackRule):
+    """Declares a compiled crack() and provides no hook."""
+
+    name = "t-no-hook"
+    compiled_at_threshold = True
+    compiled_crack = True
+    alpha: float = 0.8
+    tie_tol: float = 1e-12
+
+    def thresholds(self, graph, rng):  # type: ignore[no-untyped-def]
+        return np.ones(graph.n_grains)
+
+    def at_threshold(self, state):  # type: ignore[no-untyped-def]
+        return ~state.cracked & (state.scale * state.stress >= state.thresholds * (1 - self.tie_tol))
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        state.crack_threshold(grains, self.alpha, stream)
+
+
+class Plugin:
+    @gc.hookimpl
+    def register_crack_rules(self) -> list:
+        return [Weakening, WeakeningHook, NotJitted, ThreeArgs, NoHook]
+
+    @gc.hookimpl
+    def register_loading_protocols(self) -> list:
+        return [PushFirstColumn, PushFirstColumnHook, ScaleOnly, CrackedTrigger]
+
+
+@pytest.fixture(scope="module")
+def registry() -> Registry:
+    reg = Registry()
+    reg.register(Plugin(), name="hooks-test")
+    return reg
+
+
+def _same(a: gc.Result, b: gc.Result) -> None:
+    assert a.stop_reason == b.stop_reason
+    for name in ("crack_time", "sizes", "sweeps", "trigger"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    np.testing.assert_allclose(a.force, b.force, rtol=1e-12)
+
+
+def _scene(**kw: Any) -> gc.Scene:
+    base: dict[str, Any] = {"width": 12, "height": 10, "alpha": 0.7, "beta": 0.5, "seed": 2}
+    base.update(max_avalanches=60)
+    base.update(kw)
+    return gc.Scene(**base)
+
+
+LATTICES = [{}, {"lattice": "hard-walls"}, {"lattice": "three-children"}]
+
+
+@pytest.mark.parametrize("lattice", LATTICES, ids=lambda d: d.get("lattice", "rotated-square"))
+def test_a_hook_rule_gives_the_plain_python_rules_reference_run(registry: Registry, lattice: dict) -> None:
+    compiled = gc.simulate(_scene(crack="t-weakening-hook", **lattice), registry=registry, strict=True)
+    reference = gc.simulate(_scene(crack="t-weakening", **lattice), backend="reference", registry=registry)
+    assert compiled.backend == "numba" and "python" not in compiled.update
+    assert compiled.n_avalanches > 5
+    _same(reference, compiled)
+    # The oracle could not agree by accident: the weakening changes the paper's run.
+    paper = gc.simulate(_scene(**lattice), registry=registry)
+    assert not np.array_equal(paper.crack_time, compiled.crack_time)
+
+
+def test_a_hook_rule_on_the_reference_backend_runs_its_hook(registry: Registry) -> None:
+    hooked = gc.simulate(_scene(crack="t-weakening-hook"), backend="reference", registry=registry)
+    plain = gc.simulate(_scene(crack="t-weakening"), backend="reference", registry=registry)
+    _same(plain, hooked)
+
+
+@pytest.mark.parametrize("lattice", [{}, {"lattice": "three-children"}], ids=["rotated-square", "three"])
+def test_a_load_hook_gives_the_plain_python_protocols_reference_run(
+    registry: Registry, lattice: dict
+) -> None:
+    compiled = gc.simulate(_scene(loading="t-push-hook", **lattice), registry=registry, strict=True)
+    reference = gc.simulate(_scene(loading="t-push", **lattice), backend="reference", registry=registry)
+    assert "python" not in compiled.update
+    _same(reference, compiled)
+    paper = gc.simulate(_scene(**lattice), registry=registry)
+    assert not np.array_equal(paper.crack_time, compiled.crack_time)
+
+
+def test_hooks_together_and_with_a_python_component(registry: Registry) -> None:
+    reference = gc.simulate(
+        _scene(crack="t-weakening", loading="t-push"), backend="reference", registry=registry
+    )
+    both = gc.simulate(_scene(crack="t-weakening-hook", loading="t-push-hook"), registry=registry)
+    _same(reference, both)
+    mixed = gc.simulate(_scene(crack="t-weakening-hook", loading="t-push"), registry=registry)
+    assert mixed.update.endswith("python load()")
+    _same(reference, mixed)
+
+
+def test_a_checkpointed_hook_run_resumes_bit_for_bit(registry: Registry, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    scene = _scene(
+        width=14, height=12, seed=5, max_avalanches=80, crack="t-weakening-hook", loading="t-push-hook"
+    )
+    whole = gc.simulate(scene, registry=registry)
+    run = Checkpointed(scene, registry=registry)
+    run.advance(23)
+    path = run.save(tmp_path / "c.h5")
+    back = Checkpointed.restore(path, scene, registry=registry)
+    while not back.done:
+        back.advance(17)
+    resumed = back.result()
+    for name in ("crack_time", "sizes", "sweeps", "trigger", "force", "force_after"):
+        np.testing.assert_array_equal(getattr(resumed, name), getattr(whole, name), err_msg=name)
+
+
+def test_a_user_hook_needs_no_new_kernel(registry: Registry) -> None:
+    """The kernel takes a hook's address, so it is compiled (and cached) once for every hook."""
+    gc.simulate(_scene(), registry=registry)
+    before = list(incremental.run.signatures)
+    gc.simulate(_scene(crack="t-weakening-hook", loading="t-push-hook"), registry=registry)
+    assert list(incremental.run.signatures) == before
+
+
+def test_the_builtin_components_declare_their_hooks() -> None:
+    assert ThresholdCrackRule.crack_hook is hooks.threshold_crack_hook
+    assert ExtremalLoading.load_hook is hooks.extremal_load_hook
+    assert ThresholdCrackRule(alpha=0.5).hook_parameters() == (0.5,)
+    assert WeakeningHook.compiled_crack and not Weakening.compiled_crack
+    assert PushFirstColumnHook.compiled_load and not PushFirstColumn.compiled_load
+
+
+@pytest.mark.parametrize(
+    ("parts", "error", "words"),
+    [
+        ({"crack": "t-not-jitted"}, TypeError, ["crack rule 't-not-jitted': crack_hook", "not jitted"]),
+        ({"crack": "t-three-args"}, TypeError, ["crack rule 't-three-args': crack_hook", "does not compile"]),
+        (
+            {"loading": "t-scale-only"},
+            TypeError,
+            ["loading protocol 't-scale-only': load_hook", "does not compile"],
+        ),
+        ({"crack": "t-no-hook"}, TypeError, ["crack rule 't-no-hook'", "no crack_hook"]),
+        (
+            {"loading": "t-cracked-trigger"},
+            ValueError,
+            ["loading protocol 't-cracked-trigger'", "intact grain"],
+        ),
+    ],
+)
+def test_bad_hooks_name_the_component(registry: Registry, parts: dict, error: type, words: list) -> None:
+    with pytest.raises(error) as info:
+        gc.simulate(_scene(**parts), registry=registry)
+    for word in words:
+        assert word in str(info.value)
