@@ -48,18 +48,25 @@ SUPER_SHIFT = 6
 class Pile(NamedTuple):
     """The arrays a hook reads (and, through the helpers, writes); the kernel's own, no copies.
 
-    Attributes:
-        child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column:
-            the lattice (:class:`~granular_crack.lattice.base.LatticeGraph`), ``int64``.
-        f: ``float64 (L,)`` piston force per column, reduced units.
-        share: ``(E,)`` share of its parent's load per edge (float64; float32 with
-            ``precision="float32"``).
-        thresholds: ``float64 (N,)`` crack thresholds.
-        cracked: ``bool (N,)``; read only.
-        stress: ``(N,)`` reduced stress (the true stress is ``scale * stress``); read only.
-        variates: ``float64 (B,)`` the transfer rule's variates (taken by :func:`threshold_crack`).
-        block_max: ``float64`` largest intact ``stress / threshold`` of each block of 32 grains.
-        super_max: ``float64`` the same over superblocks of 64 blocks (read by :func:`most_loaded`).
+    Attributes
+    ----------
+    child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column : ndarray of int64
+        The lattice (:class:`~granular_crack.lattice.base.LatticeGraph`).
+    f : ndarray of float64, shape (L,)
+        Piston force per column, reduced units.
+    share : ndarray, shape (E,)
+        Share of its parent's load per edge (float64; float32 with ``precision="float32"``).
+    thresholds : ndarray of float64, shape (N,)
+        Crack thresholds.
+    cracked : ndarray of bool, shape (N,)
+        Read only.
+    stress : ndarray, shape (N,)
+        Reduced stress (the true stress is ``scale * stress``); read only.
+    variates : ndarray of float64, shape (B,)
+        The transfer rule's variates (taken by :func:`threshold_crack`).
+    block_max, super_max : ndarray of float64
+        Largest intact ``stress / threshold`` of each block of 32 grains and of each
+        superblock of 64 blocks (read by :func:`most_loaded`).
     """
 
     child_ptr: NDArray[np.int64]
@@ -81,12 +88,16 @@ class Pile(NamedTuple):
 class Log(NamedTuple):
     """Which entries a hook wrote, for the kernel's incremental update.
 
-    Attributes:
-        cols, edges, grains: ``int64 (L,)``, ``(E,)``, ``(N,)``: the columns of
-            ``f``, edges of ``share`` and grains of ``thresholds`` written, each once
-            (the first ``n[N_COLS]``, ``n[N_EDGES]``, ``n[N_GRAINS]`` entries).
-        col_seen, edge_seen, grain_seen: ``uint8`` flags of what is already listed.
-        n: ``int64 (4,)``: the three counts and ``n[POS]``, the next unused variate of ``Pile.variates``.
+    Attributes
+    ----------
+    cols, edges, grains : ndarray of int64, shapes (L,), (E,), (N,)
+        The columns of ``f``, edges of ``share`` and grains of ``thresholds``
+        written, each listed once (the first ``n[N_COLS]``, ``n[N_EDGES]``,
+        ``n[N_GRAINS]`` entries).
+    col_seen, edge_seen, grain_seen : ndarray of uint8
+        Flags of what is already listed.
+    n : ndarray of int64, shape (4,)
+        The three counts and ``n[POS]``, the next unused variate of ``Pile.variates``.
     """
 
     cols: NDArray[np.int64]
@@ -258,9 +269,11 @@ def hook_address(hook: Any, signature: Any, what: str) -> int:
     The hook compiles on its first use in a process (or loads from numba's
     cache, with ``cache=True``); the dispatcher keeps the code alive.
 
-    Raises:
-        TypeError: ``hook`` is not a ``numba.njit`` function, or does not compile
-            for ``signature`` (its arguments, and a return value numba can cast to its return type).
+    Raises
+    ------
+    TypeError
+        ``hook`` is not a ``numba.njit`` function, or does not compile for
+        ``signature`` (its arguments, and a return value numba can cast to its return type).
     """
     from numba.core.registry import CPUDispatcher
 

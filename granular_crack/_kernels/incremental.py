@@ -693,7 +693,7 @@ def check_field(parent_ptr, parent_idx, parent_edge, column, f, share, stress, t
 def run(
     child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column, top_ptr, top_idx,
     f, share, stress, thresholds, cracked, crack_time,
-    tie_tol, max_avalanches, max_fraction, check_every, tolerance, recompute_every, thr_ref,
+    alpha, tie_tol, max_avalanches, max_fraction, check_every, tolerance, recompute_every, thr_ref,
     force_step,
     variates, state_i, state_f,
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
@@ -750,6 +750,8 @@ def run(
     set: the square rows have met a split that is not ``(q, 1 - q)`` and run
     as band rows from then on (``in_share`` is then kept too).
 
+    ``alpha`` is read by the stop rule only (:func:`full.stop_code`'s
+    precision test); the crack consequences are the crack hook's.
     Compiled components: ``crack_hook`` and ``load_hook`` are the addresses
     of their hooks (``granular_crack.hooks``), called with ``crack_params`` /
     ``load_params``, ``pile`` (a ``hooks.Pile`` of these very arrays) and

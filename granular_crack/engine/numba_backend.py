@@ -297,7 +297,7 @@ def run(
                     f"{name}={value!r} needs compiled components, and {what} is plain Python; "
                     f"use {name}={exact!r}"
                 )
-    _, tie_tol, trace, max_av, max_frac = _kernel_inputs(state, crack, limits, trace)
+    alpha, tie_tol, trace, max_av, max_frac = _kernel_inputs(state, crack, limits, trace)
     g = state.graph
     n = g.n_grains
     dtype = np.float32 if precision == "float32" else np.float64
@@ -397,7 +397,7 @@ def run(
             g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
             top_ptr, top_idx,
             state.f, share, stress, state.thresholds, state.cracked, state.crack_time,
-            tie_tol, max_av, max_frac, int(check_every or 0),
+            alpha, tie_tol, max_av, max_frac, int(check_every or 0),
             float(tolerance), int(recompute_every or 0), thr_ref,
             float(force_step),
             stream.buffer, state_i, state_f,
