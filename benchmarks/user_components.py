@@ -14,6 +14,8 @@ alpha = 0.9, beta = 0.25, seed 1) runs with
 - ``numpy-loading``: the extremal loading written again in plain NumPy, a
   ``LoadingProtocol`` subclass.
 
+It first prints what the hook costs to compile (:func:`hook_compile_cost`).
+
 Each variant runs once to warm up (numba compiles on first use), then
 ``--repeat`` times; the table gives the best and median wall time (``Result.elapsed``
 is not used: the time is measured around ``simulate``), the backend that ran and
@@ -38,7 +40,10 @@ import numpy as np
 
 import granular_crack as gc
 from granular_crack import hooks
+from granular_crack._kernels.compilation import kernel_time
+from granular_crack.components import build
 from granular_crack.crack import ThresholdCrackRule
+from granular_crack.engine import initial_state
 from granular_crack.loading import LoadingProtocol
 from granular_crack.registry import Registry
 
@@ -128,6 +133,33 @@ def scene_of(size: str) -> gc.Scene:
     return gc.Scene(width=500, height=500, alpha=0.9, beta=0.25, seed=1, max_avalanches=5000)
 
 
+def hook_compile_cost() -> str:
+    """What the weakening hook costs to compile before its first run, measured in this process.
+
+    ``compile``: a fresh dispatcher of the same function without numba's cache (what every
+    process pays for a hook without ``cache=True``); ``first use``: the module's ``cache=True``
+    hook (a load from numba's cache if an earlier process wrote it, else its compilation). The
+    kernel itself never compiles for a hook (it takes the hook's address).
+    """
+    registry = Registry(load_entry_points=False)
+    tiny = gc.Scene(width=8, height=8, alpha=0.9, beta=0.25, seed=1, max_avalanches=2)
+    gc.simulate(tiny, registry=registry)  # the kernels, compiled or loaded, outside the timings
+    state, stream = initial_state(tiny, build(tiny, registry))
+    log = hooks.new_log(state.graph.n_columns, state.graph.parent_idx.shape[0], state.graph.n_grains)
+    pile = hooks.state_pile(state, stream.buffer, blocks=True)
+    signature = hooks.crack_signature(pile, log)
+    fresh = numba.njit(weaken.py_func)
+    start = time.perf_counter()
+    hooks.hook_address(fresh, signature, "fresh hook")
+    compile_s = time.perf_counter() - start
+    with kernel_time() as measured:
+        start = time.perf_counter()
+        hooks.hook_address(weaken, signature, "cached hook")
+        first_s = time.perf_counter() - start
+    how = "compiled: no cache yet" if measured.compiled else "loaded from numba's cache"
+    return f"hook compile (no cache) {compile_s:.2f} s; first use with cache=True {first_s:.2f} s ({how})"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeat", type=int, default=3)
@@ -137,6 +169,7 @@ def main() -> None:
     registry = Registry(load_entry_points=False)
     registry.register(Plugin(), name="user-components")
     print(f"python {platform.python_version()}, numpy {np.__version__}, granular-crack {gc.__version__}")
+    print(hook_compile_cost())
     for size in args.scenes:
         base = scene_of(size)
         print(f"\nscene {size}: {base.width} x {base.height}, alpha={base.alpha}, beta={base.beta}, "

@@ -16,12 +16,17 @@ from granular_crack.io import load, save
 from granular_crack.result import Result
 from granular_crack.scene import Scene
 
+# isort: split
+# After the engine, which imports it through the crack rules (hooks -> kernels -> engine).
+from granular_crack import hooks
+
 __all__ = [
     "ProgressBar",
     "Result",
     "Scene",
     "__version__",
     "hookimpl",
+    "hooks",
     "load",
     "load_ensemble",
     "save",

@@ -39,6 +39,28 @@ from numpy.typing import NDArray
 
 from granular_crack._kernels.full import reroute
 
+__all__ = [
+    "CRACK_FORM",
+    "LOAD_FORM",
+    "Log",
+    "Pile",
+    "crack_signature",
+    "declared_hook",
+    "extremal_load_hook",
+    "hook_address",
+    "load_signature",
+    "most_loaded",
+    "new_log",
+    "note_f",
+    "note_share",
+    "note_threshold",
+    "set_f",
+    "set_share",
+    "set_threshold",
+    "threshold_crack",
+    "threshold_crack_hook",
+]
+
 #: Slots of ``Log.n``: entries noted so far in ``cols``, ``edges``, ``grains``; the next variate.
 N_COLS, N_EDGES, N_GRAINS, POS = 0, 1, 2, 3
 BLOCK_SHIFT = 5  # the incremental kernel's blocks (granular_crack._kernels.incremental)
