@@ -131,6 +131,13 @@ class Log(NamedTuple):
     n: NDArray[np.int64]
 
 
+# The methods namedtuple writes for each class have summaries without a final period (the
+# API reference's numpydoc style wants one); they are this module's own functions, so say it here.
+for _cls in (Pile, Log):
+    vars(_cls)["_make"].__func__.__doc__ = f"Make a new {_cls.__name__} from a sequence or iterable."
+    vars(_cls)["_replace"].__doc__ = f"Return a new {_cls.__name__} with the given fields replaced."
+
+
 def new_log(n_columns: int, n_edges: int, n_grains: int) -> Log:
     """An empty :class:`Log` for a lattice of these sizes."""
     return Log(

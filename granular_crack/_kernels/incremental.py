@@ -1078,8 +1078,10 @@ def _apply_log(
     log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
     share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i, inv, lim_u,
 ):  # fmt: skip
-    """Mark what a hook noted in ``log`` (:func:`apply_changes`); return ``(inv, lim_u)``, which a
-    written threshold sets to 0: thresholds are no longer known to be uniform."""
+    """Mark what a hook noted in ``log`` (:func:`apply_changes`); return ``(inv, lim_u)``.
+
+    A written threshold sets both to 0: thresholds are no longer known to be uniform.
+    """
     ng = log.n[2]
     apply_changes(
         log.cols[: log.n[0]], log.edges[: log.n[1]], log.grains[:ng], log.grains[:0], width, q, in_share,
