@@ -11,6 +11,9 @@ alpha = 0.9, beta = 0.25, seed 1) runs with
 - ``weakening-hook``: the same rule written with a compiled hook
   (:mod:`granular_crack.hooks`), which the kernel calls after every sweep;
   it must give the ``weakening`` run (checked and printed);
+- ``weakening-hook-1.0``: the hook with ``factor = 1.0``, which writes the
+  neighbours' thresholds unchanged: the built-in run (checked), with the
+  per-grain threshold paths of the kernel instead of the uniform one;
 - ``numpy-loading``: the extremal loading written again in plain NumPy, a
   ``LoadingProtocol`` subclass.
 
@@ -123,6 +126,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "builtin": {},
     "weakening": {"crack": "weakening"},
     "weakening-hook": {"crack": "weakening-hook"},
+    # Writes every neighbour's threshold unchanged: the built-in run, with per-grain thresholds.
+    "weakening-hook-1.0": {"crack": "weakening-hook", "crack_params": {"factor": 1.0}},
     "numpy-loading": {"loading": "numpy-extremal"},
 }
 
@@ -193,7 +198,11 @@ def main() -> None:
                 best_builtin = best
             ratio = f"{best / best_builtin:12.2f}x" if best_builtin else " " * 13
             print(f"{variant:16} {result.backend:10} {best:8.3f} {statistics.median(times):9.3f} {ratio}")
-        for a, b in (("builtin", "numpy-loading"), ("weakening", "weakening-hook")):
+        for a, b in (
+            ("builtin", "numpy-loading"),
+            ("weakening", "weakening-hook"),
+            ("builtin", "weakening-hook-1.0"),
+        ):
             if a in results and b in results:
                 same = np.array_equal(results[a].crack_time, results[b].crack_time) and np.array_equal(
                     results[a].sizes, results[b].sizes
