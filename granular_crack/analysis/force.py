@@ -221,6 +221,31 @@ def autocorrelation(x: ArrayLike, max_lag: int) -> NDArray[np.float64]:
     return acf / acf[0] if acf[0] > 0 else np.zeros(max_lag + 1)
 
 
+def _stage(
+    force: ArrayLike,
+    cracked_fraction: ArrayLike | None,
+    nu_range: tuple[float, float],
+    window: tuple[int, int] | None,
+) -> tuple[NDArray[np.float64], int, int]:
+    """``(F over the stage, first, last)``: avalanches ``first..last`` (inclusive, from 1).
+
+    The stage is ``window`` if given, else the avalanches with ``nu`` in
+    ``nu_range`` (all of them without ``cracked_fraction``).
+    """
+    f = np.asarray(force, dtype=np.float64)
+    if window is not None:
+        lo, hi = max(window[0], 1), min(window[1], f.size)
+    elif cracked_fraction is not None:
+        nu = np.asarray(cracked_fraction, dtype=np.float64)
+        inside = np.nonzero((nu >= nu_range[0]) & (nu <= nu_range[1]))[0]
+        if inside.size == 0:
+            raise ValueError(f"no avalanche has nu in {nu_range}")
+        lo, hi = int(inside[0]) + 1, int(inside[-1]) + 1
+    else:
+        lo, hi = 1, f.size
+    return f[lo - 1 : hi], lo, hi
+
+
 def oscillation(
     force: ArrayLike,
     cracked_fraction: ArrayLike | None = None,
@@ -245,18 +270,7 @@ def oscillation(
     max_lag : int or None, optional
         Longest lag looked at (default a quarter of the series).
     """
-    f = np.asarray(force, dtype=np.float64)
-    if window is not None:
-        lo, hi = max(window[0], 1), min(window[1], f.size)
-    elif cracked_fraction is not None:
-        nu = np.asarray(cracked_fraction, dtype=np.float64)
-        inside = np.nonzero((nu >= nu_range[0]) & (nu <= nu_range[1]))[0]
-        if inside.size == 0:
-            raise ValueError(f"no avalanche has nu in {nu_range}")
-        lo, hi = int(inside[0]) + 1, int(inside[-1]) + 1
-    else:
-        lo, hi = 1, f.size
-    part = f[lo - 1 : hi]
+    part, lo, hi = _stage(force, cracked_fraction, nu_range, window)
     n = part.size
     if n < 16:
         raise ValueError(f"{n} avalanches are too few for an oscillation measure (need >= 16)")
@@ -353,18 +367,7 @@ def spectral_peak(
         If fewer than 32 avalanches fall in the window, or the window holds no
         avalanche.
     """
-    f = np.asarray(force, dtype=np.float64)
-    if window is not None:
-        lo, hi = max(window[0], 1), min(window[1], f.size)
-    elif cracked_fraction is not None:
-        nu = np.asarray(cracked_fraction, dtype=np.float64)
-        inside = np.nonzero((nu >= nu_range[0]) & (nu <= nu_range[1]))[0]
-        if inside.size == 0:
-            raise ValueError(f"no avalanche has nu in {nu_range}")
-        lo, hi = int(inside[0]) + 1, int(inside[-1]) + 1
-    else:
-        lo, hi = 1, f.size
-    part = f[lo - 1 : hi]
+    part, lo, hi = _stage(force, cracked_fraction, nu_range, window)
     n = part.size
     if n < 32:
         raise ValueError(f"{n} avalanches are too few for a spectral peak (need >= 32)")
