@@ -64,7 +64,18 @@ class Params(dict[str, Scalar]):
 
 
 def to_params(value: Mapping[str, Any] | None) -> Params:
-    """Convert ``None`` or a mapping to :class:`Params` (the scene's converter)."""
+    """Convert ``None`` or a mapping to :class:`Params` (the scene's converter).
+
+    Parameters
+    ----------
+    value : Mapping of str to Any, or None
+        A component's parameters; ``None`` for none.
+
+    Returns
+    -------
+    Params
+        The same items, immutable (empty for ``None``).
+    """
     if value is None:
         return Params()
     if isinstance(value, Params):
@@ -76,7 +87,19 @@ def to_params(value: Mapping[str, Any] | None) -> Params:
 
 
 def params_validator(name: str) -> Any:
-    """An attrs validator: string keys and scalar values."""
+    """An attrs validator: string keys and scalar values.
+
+    Parameters
+    ----------
+    name : str
+        The scene field's name, for the error message.
+
+    Returns
+    -------
+    Any
+        The validator; it raises ``ValueError`` for a value that is not a mapping of
+        strings to str, int, float, bool or None.
+    """
 
     def check(_inst: Any, _attr: Any, value: Any) -> None:
         if not isinstance(value, Mapping):
@@ -97,7 +120,16 @@ def params_validator(name: str) -> Any:
 
 
 def accepted_parameters(cls: type) -> tuple[str, ...]:
-    """Names a component class's constructor accepts (attrs fields, else its signature)."""
+    """Names a component class's constructor accepts (attrs fields, else its signature).
+
+    ``cls`` is a component class (numpydoc takes a first parameter named ``cls`` for a
+    classmethod's, so it is not listed under Parameters).
+
+    Returns
+    -------
+    tuple of str
+        The parameter names, in the constructor's order.
+    """
     if attrs.has(cls):
         return tuple(a.alias or a.name for a in attrs.fields(cls) if a.init)
     sig = inspect.signature(cls)
@@ -135,6 +167,18 @@ class Configurable:
         ``params_field`` mapping to the constructor. Override it for full
         control (the q-model does, to resolve its q distribution through
         ``registry``).
+
+        Parameters
+        ----------
+        scene : Scene
+            The scene the component is built for.
+        registry : Registry
+            The registry, for components that name other components.
+
+        Returns
+        -------
+        Self
+            The component.
         """
         params = getattr(scene, cls.params_field) if cls.params_field else Params()
         return construct(cls, scene, params)
@@ -150,7 +194,29 @@ class Configurable:
 
 
 def construct(cls: type[Any], scene: Scene, params: Mapping[str, Any]) -> Any:
-    """``cls(**scene_parameters, **params)``, with errors that name the component and parameter."""
+    """``cls(**scene_parameters, **params)``, with errors that name the component and parameter.
+
+    ``cls`` is a component class, a :class:`Configurable` (numpydoc takes a first
+    parameter named ``cls`` for a classmethod's, so it is not listed under Parameters).
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene its ``scene_parameters`` are read from.
+    params : Mapping of str to Any
+        Its own parameters (the scene's ``params_field`` mapping).
+
+    Returns
+    -------
+    Any
+        The component.
+
+    Raises
+    ------
+    ValueError
+        ``params`` names a scene parameter or one the component does not take, or
+        the component rejects a value (the message names the scene field).
+    """
     field = cls.params_field or "params"
     label = f"{cls.interface} {getattr(cls, 'name', cls.__name__)!r}"
     accepted = accepted_parameters(cls)

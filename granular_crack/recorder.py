@@ -33,7 +33,18 @@ class Recorder(Configurable, ABC):
 
     @abstractmethod
     def record(self, result: Result) -> dict[str, Any]:
-        """Observables of ``result``: names to ``numpy`` arrays or scalars."""
+        """Observables of ``result``.
+
+        Parameters
+        ----------
+        result : Result
+            A finished run.
+
+        Returns
+        -------
+        dict of str to Any
+            Names to ``numpy`` arrays or scalars.
+        """
 
 
 @attrs.frozen
@@ -43,7 +54,18 @@ class SummaryRecorder(Recorder):
     name = "summary"
 
     def record(self, result: Result) -> dict[str, Any]:
-        """:meth:`Result.summary` of ``result``."""
+        """:meth:`Result.summary` of ``result``.
+
+        Parameters
+        ----------
+        result : Result
+            A finished run.
+
+        Returns
+        -------
+        dict of str to Any
+            The summary's scalars by name.
+        """
         return dict(result.summary())
 
 
@@ -54,7 +76,18 @@ class AvalancheRecorder(Recorder):
     name = "avalanches"
 
     def record(self, result: Result) -> dict[str, Any]:
-        """The columns of ``result``, name -> ``ndarray, shape (T,)``."""
+        """The columns of ``result``.
+
+        Parameters
+        ----------
+        result : Result
+            A finished run.
+
+        Returns
+        -------
+        dict of str to Any
+            Column name -> ``ndarray, shape (T,)``.
+        """
         return columns.of(result)
 
 
@@ -65,7 +98,18 @@ class CrackMapRecorder(Recorder):
     name = "crack-map"
 
     def record(self, result: Result) -> dict[str, Any]:
-        """``{"crack_time": result.crack_time}``."""
+        """The crack map of ``result``.
+
+        Parameters
+        ----------
+        result : Result
+            A finished run.
+
+        Returns
+        -------
+        dict of str to Any
+            ``{"crack_time": result.crack_time}``.
+        """
         return {"crack_time": result.crack_time}
 
 
@@ -74,8 +118,24 @@ def build_recorders(
 ) -> dict[str, Recorder]:
     """The recorders named (``scene.record`` and any others), built for ``scene``.
 
-    Raises the registry's error (listing the available recorders) for an
-    unknown name, before anything runs.
+    Parameters
+    ----------
+    names : iterable of str
+        Registered recorder names.
+    scene : Scene
+        The scene they record.
+    registry : Registry or None, optional
+        Where to look the names up; default the process-wide one.
+
+    Returns
+    -------
+    dict of str to Recorder
+        Name -> recorder.
+
+    Raises
+    ------
+    UnknownComponentError
+        An unknown name (the message lists the available recorders), before anything runs.
     """
     from granular_crack.registry import get_registry
 

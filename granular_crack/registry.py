@@ -58,7 +58,19 @@ BUILTIN_DISTRIBUTION = "granular-crack"
 
 @attrs.frozen
 class Interface:
-    """One extension point: the scene field naming it, its hook, its base class and label."""
+    """One extension point: the scene field naming it, its hook, its base class and label.
+
+    Attributes
+    ----------
+    key : str
+        The scene field that names a component of it (``"lattice"``, ``"crack"`` ...).
+    hook : str
+        The name of the hook specification plugins implement to register one.
+    base : str
+        The import path of the base class its components subclass.
+    label : str
+        Its name in messages (``"crack rule"``).
+    """
 
     key: str
     hook: str
@@ -66,7 +78,13 @@ class Interface:
     label: str
 
     def base_class(self) -> type:
-        """The base class a component of this interface subclasses (imported on first use)."""
+        """The base class a component of this interface subclasses (imported on first use).
+
+        Returns
+        -------
+        type
+            The class :attr:`base` names.
+        """
         module, _, name = self.base.rpartition(".")
         return getattr(__import__(module, fromlist=[name]), name)
 
@@ -119,7 +137,17 @@ class InvalidPluginError(PluginError, TypeError):
 
 @attrs.frozen
 class Source:
-    """Where a plugin comes from."""
+    """Where a plugin comes from.
+
+    Attributes
+    ----------
+    distribution : str
+        The name of the distribution that ships it (``"<name>"`` for one registered by hand).
+    version : str
+        That distribution's version (empty when unknown).
+    entry_point : str or None
+        The entry point it was loaded from, if any.
+    """
 
     distribution: str
     version: str
@@ -128,7 +156,21 @@ class Source:
 
 @attrs.frozen
 class Entry:
-    """One registered component."""
+    """One registered component.
+
+    Attributes
+    ----------
+    interface : str
+        The key of its :class:`Interface`.
+    name : str
+        The name a scene gives it.
+    cls : type
+        The component class.
+    plugin : str
+        The name of the plugin that registered it.
+    source : Source
+        Where that plugin comes from.
+    """
 
     interface: str
     name: str
@@ -148,7 +190,13 @@ class Entry:
 
 
 def autoload_disabled() -> bool:
-    """True if ``GRANULAR_CRACK_DISABLE_PLUGINS`` switches off entry-point loading."""
+    """True if ``GRANULAR_CRACK_DISABLE_PLUGINS`` switches off entry-point loading.
+
+    Returns
+    -------
+    bool
+        Whether the environment variable is set to a true value.
+    """
     return os.environ.get(DISABLE_ENV, "").strip().lower() in ("1", "true", "yes", "on")
 
 
@@ -190,10 +238,28 @@ class Registry:
     ) -> str:
         """Register a plugin object (a module or any object with hook implementations).
 
-        Raises ``pluggy.PluginValidationError`` (and registers nothing) if a
-        hook implementation matches no specification or has a wrong signature.
         Registering under a ``name`` already taken replaces that plugin (a
         notebook cell run again after redefining its classes).
+
+        Parameters
+        ----------
+        plugin : module or object
+            The object holding the hook implementations.
+        name : str or None, optional
+            The name to register it under; default one pluggy derives.
+        source : Source or None, optional
+            Where it comes from; default ``Source("<name>", "")``.
+
+        Returns
+        -------
+        str
+            The name it is registered under.
+
+        Raises
+        ------
+        pluggy.PluginValidationError
+            A hook implementation matches no specification or has a wrong
+            signature; nothing is registered.
         """
         if name is not None and self.manager.has_plugin(name):
             self.manager.unregister(name=name)
@@ -211,7 +277,18 @@ class Registry:
         return name
 
     def load_entry_points(self, group: str = ENTRY_POINT_GROUP) -> int:
-        """Import and register every entry point of ``group``; return how many were loaded."""
+        """Import and register every entry point of ``group``.
+
+        Parameters
+        ----------
+        group : str, optional
+            The entry-point group; default :data:`ENTRY_POINT_GROUP`.
+
+        Returns
+        -------
+        int
+            How many entry points were loaded.
+        """
         count = 0
         for dist in list(_distributions()):
             # Only a distribution with such an entry point has its metadata read: parsing every
@@ -248,7 +325,18 @@ class Registry:
         return count
 
     def source(self, plugin: str) -> Source:
-        """Where the plugin registered as ``plugin`` comes from."""
+        """Where the plugin registered as ``plugin`` comes from.
+
+        Parameters
+        ----------
+        plugin : str
+            The name it is registered under.
+
+        Returns
+        -------
+        Source
+            Its distribution, version and entry point.
+        """
         return self._sources[plugin]
 
     def _collect(self) -> dict[str, dict[str, Entry]]:
@@ -301,23 +389,69 @@ class Registry:
         return table
 
     def table(self) -> dict[str, dict[str, Entry]]:
-        """Interface key -> component name -> :class:`Entry` (collected once, on first use)."""
+        """Every registered component, collected once, on first use.
+
+        Returns
+        -------
+        dict of str to dict of str to Entry
+            Interface key -> component name -> :class:`Entry`.
+        """
         if self._table is None:
             self._table = self._collect()
         return self._table
 
     def entries(self, interface: str | None = None) -> list[Entry]:
-        """Every registered component, or those of one interface, sorted by name."""
+        """Every registered component, or those of one interface, sorted by name.
+
+        Parameters
+        ----------
+        interface : str or None, optional
+            An interface key (``"lattice"`` ...); default all interfaces.
+
+        Returns
+        -------
+        list of Entry
+            The components, sorted by name.
+        """
         table = self.table()
         keys = [self._key(interface)] if interface else list(INTERFACES)
         return [table[k][n] for k in keys for n in sorted(table[k])]
 
     def names(self, interface: str) -> list[str]:
-        """The names registered for ``interface``, sorted."""
+        """The names registered for ``interface``, sorted.
+
+        Parameters
+        ----------
+        interface : str
+            An interface key (``"lattice"`` ...).
+
+        Returns
+        -------
+        list of str
+            The component names.
+        """
         return sorted(self.table()[self._key(interface)])
 
     def get(self, interface: str, name: str) -> Any:
-        """The component class registered as ``name`` for ``interface`` (a scene field name)."""
+        """The component class registered as ``name`` for ``interface``.
+
+        Parameters
+        ----------
+        interface : str
+            An interface key, i.e. a scene field name (``"lattice"`` ...).
+        name : str
+            The component's registered name.
+
+        Returns
+        -------
+        type
+            The component class.
+
+        Raises
+        ------
+        UnknownComponentError
+            No plugin registers ``name`` for ``interface``.
+        """
         key = self._key(interface)
         found = self.table()[key]
         if name not in found:
@@ -345,7 +479,13 @@ _REGISTRY: Registry | None = None
 
 
 def get_registry() -> Registry:
-    """The process-wide registry, built on first use."""
+    """The process-wide registry, built on first use.
+
+    Returns
+    -------
+    Registry
+        The same object on every call.
+    """
     global _REGISTRY
     if _REGISTRY is None:
         _REGISTRY = Registry()

@@ -26,19 +26,52 @@ Validator = Callable[[Any, Any, Any], None]
 
 
 def as_int(value: Any) -> Any:
-    """A NumPy (or other) integer as a Python int; anything else unchanged, for the validator."""
+    """A NumPy (or other) integer as a Python int; anything else unchanged, for the validator.
+
+    Parameters
+    ----------
+    value : Any
+        The value given for a parameter.
+
+    Returns
+    -------
+    Any
+        ``int(value)`` for an integer (not a bool), else ``value``.
+    """
     if isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_):
         return int(value)
     return value
 
 
 def as_bool(value: Any) -> Any:
-    """A NumPy bool as a Python bool; anything else unchanged, for the validator."""
+    """A NumPy bool as a Python bool; anything else unchanged, for the validator.
+
+    Parameters
+    ----------
+    value : Any
+        The value given for a parameter.
+
+    Returns
+    -------
+    Any
+        ``bool(value)`` for a ``numpy.bool_``, else ``value``.
+    """
     return bool(value) if isinstance(value, np.bool_) else value
 
 
 def as_float(value: Any) -> Any:
-    """A real number (NumPy scalars included) as a Python float; anything else unchanged."""
+    """A real number (NumPy scalars included) as a Python float; anything else unchanged.
+
+    Parameters
+    ----------
+    value : Any
+        The value given for a parameter.
+
+    Returns
+    -------
+    Any
+        ``float(value)`` for a real number (not a bool), else ``value``.
+    """
     if isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_):
         return float(value)
     return value
@@ -53,7 +86,20 @@ def _is_real(value: Any) -> bool:
 
 
 def at_least(name: str, low: int) -> Validator:
-    """An integer ``>= low``."""
+    """An integer ``>= low``.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the error message.
+    low : int
+        The smallest allowed value.
+
+    Returns
+    -------
+    Validator
+        An attrs validator raising ``ValueError`` on any other value.
+    """
 
     def check(_inst: Any, _attr: Any, value: Any) -> None:
         if not _is_int(value) or value < low:
@@ -63,7 +109,22 @@ def at_least(name: str, low: int) -> Validator:
 
 
 def int_in(name: str, low: int, high: int, why: str = "") -> Validator:
-    """An integer in ``[low, high]``; ``why`` says where the upper end comes from."""
+    """An integer in ``[low, high]``.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the error message.
+    low, high : int
+        The smallest and largest allowed values.
+    why : str, optional
+        Appended to the error message: where the upper end comes from.
+
+    Returns
+    -------
+    Validator
+        An attrs validator raising ``ValueError`` on any other value.
+    """
 
     def check(_inst: Any, _attr: Any, value: Any) -> None:
         if not _is_int(value) or not low <= value <= high:
@@ -75,7 +136,20 @@ def int_in(name: str, low: int, high: int, why: str = "") -> Validator:
 
 
 def optional_at_least(name: str, low: int) -> Validator:
-    """``None`` or an integer ``>= low``."""
+    """``None`` or an integer ``>= low``.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the error message.
+    low : int
+        The smallest allowed value.
+
+    Returns
+    -------
+    Validator
+        An attrs validator raising ``ValueError`` on any other value.
+    """
     inner = at_least(name, low)
 
     def check(inst: Any, attr: Any, value: Any) -> None:
@@ -94,7 +168,24 @@ def in_interval(
     high_open: bool = False,
     optional: bool = False,
 ) -> Validator:
-    """A finite real number in the interval from ``low`` to ``high``."""
+    """A finite real number in the interval from ``low`` to ``high``.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the error message.
+    low, high : float
+        The interval's ends.
+    low_open, high_open : bool, optional
+        Whether ``low`` (``high``) itself is excluded; default both included.
+    optional : bool, optional
+        Whether ``None`` is allowed too.
+
+    Returns
+    -------
+    Validator
+        An attrs validator raising ``ValueError`` on any other value.
+    """
     lb = "(" if low_open else "["
     hb = ")" if high_open else "]"
     allowed = f"a finite number in {lb}{low}, {high}{hb}"
@@ -114,7 +205,18 @@ def in_interval(
 
 
 def positive_finite(name: str) -> Validator:
-    """A finite real number ``> 0``."""
+    """A finite real number ``> 0``.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the error message.
+
+    Returns
+    -------
+    Validator
+        An attrs validator raising ``ValueError`` on any other value.
+    """
 
     def check(_inst: Any, _attr: Any, value: Any) -> None:
         if not (_is_real(value) and math.isfinite(value) and value > 0):
@@ -124,7 +226,18 @@ def positive_finite(name: str) -> Validator:
 
 
 def is_bool(name: str) -> Validator:
-    """``True`` or ``False`` (not 0 or 1)."""
+    """``True`` or ``False`` (not 0 or 1).
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the error message.
+
+    Returns
+    -------
+    Validator
+        An attrs validator raising ``ValueError`` on any other value.
+    """
 
     def check(_inst: Any, _attr: Any, value: Any) -> None:
         if not isinstance(value, bool | np.bool_):
@@ -134,7 +247,20 @@ def is_bool(name: str) -> Validator:
 
 
 def one_of(name: str, allowed: tuple[str, ...]) -> Validator:
-    """One of a fixed set of strings."""
+    """One of a fixed set of strings.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the error message.
+    allowed : tuple of str
+        The allowed values.
+
+    Returns
+    -------
+    Validator
+        An attrs validator raising ``ValueError`` on any other value.
+    """
 
     def check(_inst: Any, _attr: Any, value: Any) -> None:
         if value not in allowed:

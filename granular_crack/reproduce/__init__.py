@@ -67,8 +67,41 @@ def reproduce(
 ) -> dict[str, Any]:
     """Draw ``figures`` (default all) into ``out_dir``; with ``doc``, also measure and write the document.
 
-    ``seeds`` is the ensemble the numbers are measured on (the figures use
-    the first seed's runs). Returns ``{"figures": [paths], "numbers": {...} or None}``.
+    Parameters
+    ----------
+    figures : iterable of str or None, optional
+        Names of :data:`~granular_crack.reproduce.figures.FIGURES`; default all.
+    out_dir : str or Path, optional
+        Folder the PNG files are written to (created if missing).
+    runs_dir : str or Path, optional
+        Cache of the experiments' runs, reused when scene and version match.
+    doc : str or Path or None, optional
+        Where to write the Markdown document with the measured numbers (atomically);
+        ``None``: figures only, nothing measured.
+    size_scale, time_scale : float, optional
+        Factors shrinking the lattices and the avalanche counts, for quick checks;
+        1 is the paper's size.
+    n_boot : int, optional
+        Bootstrap resamples for the uncertainties.
+    fresh : bool, optional
+        Run every experiment again instead of reusing the cache.
+    quiet : bool, optional
+        Print nothing (else one line per run, figure and file).
+    command : str, optional
+        The command line the document says produced it.
+    seeds : tuple of int, optional
+        The ensemble the numbers are measured on (the figures use the first
+        seed's runs).
+
+    Returns
+    -------
+    dict of str to Any
+        ``{"figures": [paths], "numbers": {...} or None}``.
+
+    Raises
+    ------
+    ValueError
+        An unknown figure name.
     """
     import time
 

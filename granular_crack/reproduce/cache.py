@@ -14,7 +14,23 @@ def run_experiment(
 ) -> Result:
     """The experiment's result: from the cache if its scene and version match, else run and cache it.
 
-    ``ran``, if given, gets the experiment's name appended when it was run (not reused).
+    Parameters
+    ----------
+    exp : Experiment
+        The run.
+    runs_dir : Path
+        The cache folder.
+    fresh : bool, optional
+        Run it even when the cache has it.
+    quiet : bool, optional
+        Show no progress.
+    ran : list of str or None, optional
+        If given, gets the experiment's name appended when it was run (not reused).
+
+    Returns
+    -------
+    Result
+        The run's result.
     """
     from granular_crack.engine import simulate
     from granular_crack.io import load, save
@@ -39,7 +55,21 @@ def run_experiment(
 
 
 class Runs:
-    """Lazy access to the experiments' results (each run at most once)."""
+    """Lazy access to the experiments' results (each run at most once).
+
+    ``runs[name]`` is :func:`run_experiment` of ``exps[name]``, kept after the first access.
+
+    Parameters
+    ----------
+    exps : dict of str to Experiment
+        The experiments by name.
+    runs_dir : Path
+        The cache folder.
+    fresh : bool
+        Run each experiment again instead of reusing the cache.
+    quiet : bool
+        Show no progress.
+    """
 
     def __init__(self, exps: dict[str, Experiment], runs_dir: Path, *, fresh: bool, quiet: bool) -> None:
         self.exps = exps

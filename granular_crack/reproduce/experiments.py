@@ -32,7 +32,19 @@ OSC_NU_RANGES = ((0.0, 0.3), (0.3, 0.6), (0.6, 0.9))
 
 @attrs.frozen
 class Experiment:
-    """A named run: the scene, what it is for, and the experiment (tag) it is a seed of."""
+    """A named run: the scene, what it is for, and the experiment (tag) it is a seed of.
+
+    Attributes
+    ----------
+    name : str
+        The run's name (:func:`run_name`).
+    scene : Scene
+        What it runs.
+    purpose : str
+        What it is for, for the report.
+    tag : str
+        The experiment it is one seed of.
+    """
 
     name: str
     scene: Scene
@@ -41,14 +53,42 @@ class Experiment:
 
 
 def run_name(tag: str, seed: int) -> str:
-    """The run's name: the tag for :data:`SEED`, ``tag-s<seed>`` otherwise."""
+    """The run's name: the tag for :data:`SEED`, ``tag-s<seed>`` otherwise.
+
+    Parameters
+    ----------
+    tag : str
+        The experiment's tag.
+    seed : int
+        The run's seed.
+
+    Returns
+    -------
+    str
+        The name.
+    """
     return tag if seed == SEED else f"{tag}-s{seed}"
 
 
 def experiments(
     size_scale: float = 1.0, time_scale: float = 1.0, seeds: tuple[int, ...] = SEEDS
 ) -> dict[str, Experiment]:
-    """The runs behind the paper's figures and numbers, by name (every tag for every seed)."""
+    """The runs behind the paper's figures and numbers, by name (every tag for every seed).
+
+    Parameters
+    ----------
+    size_scale : float, optional
+        Factor on the lattices' sizes (at least 30 grains across); 1 is the paper's.
+    time_scale : float, optional
+        Factor on the avalanche counts (at least 20); 1 is the paper's.
+    seeds : tuple of int, optional
+        The seeds of each experiment.
+
+    Returns
+    -------
+    dict of str to Experiment
+        Run name -> experiment.
+    """
 
     def size(n: int) -> int:
         return max(30, round(n * size_scale))
@@ -88,5 +128,18 @@ def experiments(
 
 
 def members(exps: dict[str, Experiment], tag: str) -> list[str]:
-    """The names of an experiment's runs, one per seed, in seed order."""
+    """The names of an experiment's runs, one per seed, in seed order.
+
+    Parameters
+    ----------
+    exps : dict of str to Experiment
+        The runs by name, as :func:`experiments` gives them.
+    tag : str
+        The experiment's tag.
+
+    Returns
+    -------
+    list of str
+        The run names.
+    """
     return [name for name, e in exps.items() if e.tag == tag]

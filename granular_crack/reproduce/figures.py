@@ -17,7 +17,20 @@ from granular_crack.result import Result
 
 @attrs.frozen
 class Figure:
-    """A figure to draw: its file name, the paper's caption and how to draw it."""
+    """A figure to draw: its file name, the paper's caption and how to draw it.
+
+    Attributes
+    ----------
+    name : str
+        The file name, without ``.png``.
+    caption : str
+        The paper's caption (or what the text says).
+    draw : callable
+        ``draw(runs, context)`` -> a matplotlib figure; ``runs`` is a
+        :class:`~granular_crack.reproduce.cache.Runs`, ``context`` has ``time_scale`` and ``n_boot``.
+    paper : bool
+        Whether the paper shows it as a figure (``False``: a number its text gives).
+    """
 
     name: str
     caption: str

@@ -115,7 +115,20 @@ CLAIMS: tuple[Claim, ...] = (
 
 
 def verdict(claim: Claim, m: Measurement) -> str:
-    """``"agrees"``, ``"differs"`` or ``"not resolved"`` (see the module docstring)."""
+    """Compare a measurement with the paper's claim (see the module docstring).
+
+    Parameters
+    ----------
+    claim : Claim
+        The paper's claim.
+    m : Measurement
+        The ensemble's value of its quantity.
+
+    Returns
+    -------
+    str
+        ``"agrees"``, ``"differs"`` or ``"not resolved"``.
+    """
     if claim.test == "equal":
         if not (math.isfinite(m.value) and math.isfinite(m.err)):
             return "not resolved"
@@ -163,7 +176,24 @@ def _weighted_median(sizes: np.ndarray) -> float:
 def measure(
     runs: Runs, exps: dict[str, Experiment], *, time_scale: float = 1.0, n_boot: int = 200
 ) -> dict[str, Any]:
-    """Every claim's measurement on the ensembles (:class:`Measurement` by claim key), and details."""
+    """Every claim's measurement on the ensembles, and details.
+
+    Parameters
+    ----------
+    runs : Runs
+        The experiments' results.
+    exps : dict of str to Experiment
+        The experiments by name.
+    time_scale : float, optional
+        The factor the avalanche counts were shrunk by (the measuring windows follow it).
+    n_boot : int, optional
+        Bootstrap resamples for the uncertainties.
+
+    Returns
+    -------
+    dict of str to Any
+        :class:`Measurement` by claim key, and the details the report shows.
+    """
     lo, hi = round(1000 * time_scale), round(5000 * time_scale)
     early_hi = round(100 * time_scale)
     out: dict[str, Any] = {}

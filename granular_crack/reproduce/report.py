@@ -70,7 +70,31 @@ def render(
     time_scale: float,
     seconds: float,
 ) -> str:
-    """The document, from :func:`~granular_crack.reproduce.measures.measure`'s output."""
+    """The document, from :func:`~granular_crack.reproduce.measures.measure`'s output.
+
+    Parameters
+    ----------
+    numbers : dict of str to Any
+        :func:`~granular_crack.reproduce.measures.measure`'s output, with ``"ran"``
+        (the runs made, not reused) and ``"runs"`` (wall time, avalanches and backend by run).
+    exps : dict of str to Experiment
+        The experiments by name.
+    command : str
+        The command line that produced it.
+    figures_rel : str
+        The figures' folder, relative to the document.
+    drawn : iterable of str
+        The figures drawn.
+    size_scale, time_scale : float
+        The factors the runs were shrunk by.
+    seconds : float
+        The wall time it took (s).
+
+    Returns
+    -------
+    str
+        The Markdown text.
+    """
     drawn = list(drawn)
     seeds = len(members(exps, "f-9-25"))
     lines: list[str] = []

@@ -33,7 +33,17 @@ NU_WINDOW = (0.15, 0.5)
 
 @attrs.frozen
 class Estimate:
-    """A value with its standard error and the number of independent runs it comes from."""
+    """A value with its standard error and the number of independent runs it comes from.
+
+    Attributes
+    ----------
+    value : float
+        The estimate (NaN without runs).
+    error : float
+        Its standard error (NaN with fewer than two runs).
+    n_runs : int
+        How many independent runs it comes from.
+    """
 
     value: float
     error: float
@@ -44,13 +54,37 @@ class Estimate:
 
 
 def window(result: Result, nu: tuple[float, float] = NU_WINDOW) -> NDArray[np.bool_]:
-    """Avalanches whose ``nu`` after them lies in ``nu`` (inclusive), ``(T,)``."""
+    """Avalanches whose ``nu`` after them lies in ``nu`` (inclusive).
+
+    Parameters
+    ----------
+    result : Result
+        One run.
+    nu : tuple of (float, float), optional
+        The window's ends, cracked fractions in ``[0, 1]``; default :data:`NU_WINDOW`.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (T,)
+        One flag per avalanche.
+    """
     f = result.cracked_fraction
     return (f >= nu[0]) & (f <= nu[1])
 
 
 def seed_mean(values: Sequence[float]) -> Estimate:
-    """Mean over independent runs and its standard error (sample sd / sqrt(n))."""
+    """Mean over independent runs and its standard error (sample sd / sqrt(n)).
+
+    Parameters
+    ----------
+    values : sequence of float
+        One value per run; NaNs are left out.
+
+    Returns
+    -------
+    Estimate
+        The mean, its standard error and the number of finite values.
+    """
     v = np.asarray([x for x in values if np.isfinite(x)], dtype=np.float64)
     if v.size == 0:
         return Estimate(float("nan"), float("nan"), 0)
@@ -59,13 +93,39 @@ def seed_mean(values: Sequence[float]) -> Estimate:
 
 
 def force_average(results: Sequence[Result], nu: tuple[float, float] = NU_WINDOW) -> Estimate:
-    """``F_av``: the mean force at avalanche starts with ``nu`` in ``nu``, averaged over runs."""
+    """``F_av``: the mean force at avalanche starts with ``nu`` in ``nu``, averaged over runs.
+
+    Parameters
+    ----------
+    results : sequence of Result
+        Independent runs (one seed each).
+    nu : tuple of (float, float), optional
+        The ``nu`` window; default :data:`NU_WINDOW`.
+
+    Returns
+    -------
+    Estimate
+        The mean over runs of each run's mean force, with its seed-to-seed error.
+    """
     per_run = [float(r.force[window(r, nu)].mean()) if window(r, nu).any() else float("nan") for r in results]
     return seed_mean(per_run)
 
 
 def sizes_in(results: Sequence[Result], nu: tuple[float, float] = NU_WINDOW) -> list[NDArray[np.int64]]:
-    """The avalanche sizes of each run with ``nu`` in ``nu``."""
+    """The avalanche sizes of each run with ``nu`` in ``nu``.
+
+    Parameters
+    ----------
+    results : sequence of Result
+        The runs.
+    nu : tuple of (float, float), optional
+        The ``nu`` window; default :data:`NU_WINDOW`.
+
+    Returns
+    -------
+    list of numpy.ndarray of int64
+        Per run, the sizes (grains) of its avalanches in the window.
+    """
     return [r.sizes[window(r, nu)] for r in results]
 
 
@@ -127,7 +187,21 @@ def fit_tau(
 ) -> TauFit:
     """Fit ``tau`` to the sizes of several runs pooled; the error resamples whole runs.
 
-    ``x_min``: fix the tail's start instead of choosing it by the KS distance.
+    Parameters
+    ----------
+    per_run : sequence of numpy.ndarray of int64
+        The avalanche sizes of each run (empty runs are left out).
+    x_min : int or None, optional
+        Fix the tail's start instead of choosing it by the KS distance.
+    n_boot : int, optional
+        Bootstrap resamples of the runs for the error.
+    seed : int, optional
+        Seed of the bootstrap.
+
+    Returns
+    -------
+    TauFit
+        The fit; NaN values when no power law is found below :data:`TAU_BOUND`.
     """
     runs = [np.asarray(s, dtype=np.int64) for s in per_run if len(s)]
     nan = float("nan")
@@ -202,7 +276,20 @@ def oscillation_period(
 
 
 def consistent(values: Sequence[float], errors: Sequence[float]) -> tuple[float, float, int]:
-    """``(chi2, p, dof)`` of the hypothesis that all ``values`` are one number (weighted mean)."""
+    """Test the hypothesis that all ``values`` are one number (weighted mean).
+
+    Parameters
+    ----------
+    values : sequence of float
+        The estimates.
+    errors : sequence of float
+        Their standard errors; pairs with a non-finite or zero error are left out.
+
+    Returns
+    -------
+    tuple of (float, float, int)
+        ``(chi2, p, dof)``; NaN, NaN, 0 with fewer than two usable values.
+    """
     from scipy import stats
 
     v, e = np.asarray(values, dtype=np.float64), np.asarray(errors, dtype=np.float64)
