@@ -17,29 +17,71 @@ from granular_crack.transfer import QDistribution, QModel, TransferRule, Uniform
 
 @hookimpl
 def register_lattices() -> list[type[Lattice]]:
+    """The built-in lattice.
+
+    Returns
+    -------
+    list of type of Lattice
+        ``[RotatedSquareLattice]``.
+    """
     return [RotatedSquareLattice]
 
 
 @hookimpl
 def register_transfer_rules() -> list[type[TransferRule]]:
+    """The built-in transfer rule.
+
+    Returns
+    -------
+    list of type of TransferRule
+        ``[QModel]``.
+    """
     return [QModel]
 
 
 @hookimpl
 def register_q_distributions() -> list[type[QDistribution]]:
+    """The built-in q distribution.
+
+    Returns
+    -------
+    list of type of QDistribution
+        ``[UniformQ]``.
+    """
     return [UniformQ]
 
 
 @hookimpl
 def register_crack_rules() -> list[type[CrackRule]]:
+    """The built-in crack rule.
+
+    Returns
+    -------
+    list of type of CrackRule
+        ``[ThresholdCrackRule]``.
+    """
     return [ThresholdCrackRule]
 
 
 @hookimpl
 def register_loading_protocols() -> list[type[LoadingProtocol]]:
+    """The built-in loading protocol.
+
+    Returns
+    -------
+    list of type of LoadingProtocol
+        ``[ExtremalLoading]``.
+    """
     return [ExtremalLoading]
 
 
 @hookimpl
 def register_recorders() -> list[type[Recorder]]:
+    """The built-in recorders.
+
+    Returns
+    -------
+    list of type of Recorder
+        ``[SummaryRecorder, AvalancheRecorder, CrackMapRecorder]``.
+    """
     return [SummaryRecorder, AvalancheRecorder, CrackMapRecorder]

@@ -73,17 +73,55 @@ DTYPES: dict[str, type[np.float64] | type[np.int64]] = {c.name: c.dtype for c in
 
 
 def empty(capacity: int) -> dict[str, NDArray[Any]]:
-    """Zeroed columns of length ``capacity``, name -> ``ndarray(dtype, (capacity,))``."""
+    """Zeroed columns of length ``capacity``.
+
+    Parameters
+    ----------
+    capacity : int
+        Rows (avalanches) to allocate.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Name -> ``ndarray(dtype, (capacity,))``.
+    """
     return {c.name: np.zeros(capacity, dtype=c.dtype) for c in AVALANCHE_COLUMNS}
 
 
 def of(obj: object) -> dict[str, NDArray[Any]]:
-    """The columns of ``obj`` (a ``Trace`` or a ``Result``), name -> array, in order."""
+    """The columns of ``obj``, in order.
+
+    Parameters
+    ----------
+    obj : object
+        A ``Trace`` or a ``Result``.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Name -> array, shape ``(T,)``.
+    """
     return {name: getattr(obj, name) for name in NAMES}
 
 
 def coerce(columns: Mapping[str, object]) -> dict[str, NDArray[Any]]:
-    """``columns`` as arrays of the schema's dtypes; a missing column is a ``KeyError`` naming it."""
+    """``columns`` as arrays of the schema's dtypes.
+
+    Parameters
+    ----------
+    columns : Mapping of str to object
+        Every column of the schema, by name.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Name -> array, in the schema's order.
+
+    Raises
+    ------
+    KeyError
+        A missing column, naming it.
+    """
     return {c.name: np.asarray(columns[c.name], dtype=c.dtype) for c in AVALANCHE_COLUMNS}
 
 
@@ -114,6 +152,12 @@ def check_fields(cls: type, names: tuple[str, ...]) -> None:
 
     ``Trace`` and ``Result`` declare their columns as typed attributes (for
     readers and type checkers); this keeps them from drifting from the schema.
+    ``cls`` is the class, named in the error.
+
+    Parameters
+    ----------
+    names : tuple of str
+        Its column attributes, in order.
     """
     if names != NAMES:
         raise TypeError(f"{cls.__qualname__}: columns {names} differ from the schema's {NAMES}")

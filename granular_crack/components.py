@@ -19,7 +19,19 @@ __all__ = ["Components", "build"]
 
 @attrs.frozen
 class Components:
-    """The four components of a run."""
+    """The four components of a run.
+
+    Attributes
+    ----------
+    lattice : Lattice
+        The geometry.
+    transfer : TransferRule
+        The stress-transfer rule.
+    crack : CrackRule
+        The crack rule.
+    loading : LoadingProtocol
+        The loading protocol.
+    """
 
     lattice: Lattice
     transfer: TransferRule
@@ -67,6 +79,11 @@ def build(scene: Scene, registry: Registry | None = None) -> Components:
     registry : Registry or None, default None
         Where names are looked up; None: the process-wide
         :func:`~granular_crack.registry.get_registry`.
+
+    Returns
+    -------
+    Components
+        The components, built.
     """
     registry = get_registry() if registry is None else registry
     for name in scene.record:  # a misspelt recorder must not be ignored until the file lacks it

@@ -30,7 +30,25 @@ ENSEMBLE_KEYS = ("width", "height", "alpha", "beta", "seed")
 
 
 def require(module: str, what: str) -> Any:
-    """Import ``module`` (``"pandas"`` or ``"xarray"``), or fail naming the extra that installs it."""
+    """Import ``module``, or fail naming the extra that installs it.
+
+    Parameters
+    ----------
+    module : str
+        ``"pandas"`` or ``"xarray"``.
+    what : str
+        What needs it, for the message.
+
+    Returns
+    -------
+    module
+        The imported module.
+
+    Raises
+    ------
+    ImportError
+        ``module`` is not installed.
+    """
     try:
         return importlib.import_module(module)
     except ImportError:
@@ -41,7 +59,13 @@ def require(module: str, what: str) -> Any:
 
 
 def avalanche_columns() -> dict[str, Any]:
-    """The per-avalanche columns of a run, name to dtype (:mod:`granular_crack.columns`), in order."""
+    """The per-avalanche columns of a run, in order (:mod:`granular_crack.columns`).
+
+    Returns
+    -------
+    dict of str to Any
+        Name -> dtype.
+    """
     return dict(columns.DTYPES)
 
 
@@ -75,6 +99,16 @@ def scene_attrs(result: Result) -> dict[str, Any]:
     field that is None is left out; booleans become 0 or 1; component
     parameters and recorders are in ``scene_toml``, which rebuilds the scene
     exactly (:func:`granular_crack.scenefile.scene_from_toml`).
+
+    Parameters
+    ----------
+    result : Result
+        A run.
+
+    Returns
+    -------
+    dict of str to Any
+        Attribute name -> str, int or float.
     """
     from granular_crack.scenefile import scene_to_toml
 

@@ -139,7 +139,18 @@ for _cls in (Pile, Log):
 
 
 def new_log(n_columns: int, n_edges: int, n_grains: int) -> Log:
-    """An empty :class:`Log` for a lattice of these sizes."""
+    """An empty :class:`Log` for a lattice of these sizes.
+
+    Parameters
+    ----------
+    n_columns, n_edges, n_grains : int
+        The lattice's columns ``L``, edges ``E`` and grains ``N``.
+
+    Returns
+    -------
+    Log
+        Nothing listed yet.
+    """
     return Log(
         np.empty(n_columns, dtype=np.int64),
         np.empty(n_edges, dtype=np.int64),
@@ -153,7 +164,15 @@ def new_log(n_columns: int, n_edges: int, n_grains: int) -> Log:
 
 @njit(cache=True, nogil=True)
 def note_f(log, k):  # type: ignore[no-untyped-def]
-    """Note a write to ``f[k]`` (column ``k``)."""
+    """Note a write to ``f[k]`` (column ``k``).
+
+    Parameters
+    ----------
+    log : Log
+        Where the write is noted.
+    k : int
+        The column.
+    """
     if not log.col_seen[k]:
         log.col_seen[k] = 1
         log.cols[log.n[N_COLS]] = k
@@ -162,7 +181,15 @@ def note_f(log, k):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, nogil=True)
 def note_share(log, e):  # type: ignore[no-untyped-def]
-    """Note a write to ``share[e]`` (edge ``e``)."""
+    """Note a write to ``share[e]`` (edge ``e``).
+
+    Parameters
+    ----------
+    log : Log
+        Where the write is noted.
+    e : int
+        The edge.
+    """
     if not log.edge_seen[e]:
         log.edge_seen[e] = 1
         log.edges[log.n[N_EDGES]] = e
@@ -171,7 +198,15 @@ def note_share(log, e):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, nogil=True)
 def note_threshold(log, g):  # type: ignore[no-untyped-def]
-    """Note a write to ``thresholds[g]`` (grain ``g``)."""
+    """Note a write to ``thresholds[g]`` (grain ``g``).
+
+    Parameters
+    ----------
+    log : Log
+        Where the write is noted.
+    g : int
+        The grain.
+    """
     if not log.grain_seen[g]:
         log.grain_seen[g] = 1
         log.grains[log.n[N_GRAINS]] = g
@@ -180,21 +215,57 @@ def note_threshold(log, g):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, nogil=True)
 def set_f(pile, log, k, value):  # type: ignore[no-untyped-def]
-    """``pile.f[k] = value``, noted."""
+    """``pile.f[k] = value``, noted.
+
+    Parameters
+    ----------
+    pile : Pile
+        The kernel's arrays.
+    log : Log
+        Where the write is noted.
+    k : int
+        The column.
+    value : float
+        Its new piston force (reduced units).
+    """
     pile.f[k] = value
     note_f(log, k)
 
 
 @njit(cache=True, nogil=True)
 def set_share(pile, log, e, value):  # type: ignore[no-untyped-def]
-    """``pile.share[e] = value``, noted (a parent's shares must still sum to 1)."""
+    """``pile.share[e] = value``, noted (a parent's shares must still sum to 1).
+
+    Parameters
+    ----------
+    pile : Pile
+        The kernel's arrays.
+    log : Log
+        Where the write is noted.
+    e : int
+        The edge.
+    value : float
+        Its new share, in [0, 1].
+    """
     pile.share[e] = value
     note_share(log, e)
 
 
 @njit(cache=True, nogil=True)
 def set_threshold(pile, log, g, value):  # type: ignore[no-untyped-def]
-    """``pile.thresholds[g] = value``, noted (keep it in [1e-300, 1e300], as every threshold)."""
+    """``pile.thresholds[g] = value``, noted (keep it in [1e-300, 1e300], as every threshold).
+
+    Parameters
+    ----------
+    pile : Pile
+        The kernel's arrays.
+    log : Log
+        Where the write is noted.
+    g : int
+        The grain.
+    value : float
+        Its new threshold.
+    """
     pile.thresholds[g] = value
     note_threshold(log, g)
 
@@ -205,6 +276,17 @@ def threshold_crack(grains, alpha, pile, log):  # type: ignore[no-untyped-def]
 
     The compiled twin of ``engine.state.crack_threshold`` (the same order of
     operations and of variates; docs/model.md, "Cracking"), noted in ``log``.
+
+    Parameters
+    ----------
+    grains : ndarray of int64, shape (k,)
+        The grains that crack in this sweep.
+    alpha : float
+        The factor on a cracked grain's column force, in [0, 1].
+    pile : Pile
+        The kernel's arrays.
+    log : Log
+        Where the writes are noted.
     """
     pos = log.n[POS]
     for c in range(grains.shape[0]):
@@ -225,10 +307,19 @@ def threshold_crack(grains, alpha, pile, log):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, nogil=True)
 def most_loaded(pile):  # type: ignore[no-untyped-def]
-    """``(peak, grain)``: the largest intact ``stress / threshold`` and its grain (the lowest on a tie).
+    """The largest intact ``stress / threshold`` and its grain (the lowest on a tie).
 
-    Read from the kernel's max structure, current when a load hook runs;
-    ``(0.0, -1)`` if no intact grain carries load.
+    Read from the kernel's max structure, current when a load hook runs.
+
+    Parameters
+    ----------
+    pile : Pile
+        The kernel's arrays.
+
+    Returns
+    -------
+    tuple of (float, int)
+        ``(peak, grain)``; ``(0.0, -1)`` if no intact grain carries load.
     """
     peak = 0.0
     sb = -1
@@ -250,13 +341,43 @@ def most_loaded(pile):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, nogil=True)
 def threshold_crack_hook(grains, params, pile, log):  # type: ignore[no-untyped-def]
-    """The threshold rule's crack hook: :func:`threshold_crack` with ``alpha = params[0]``."""
+    """The threshold rule's crack hook: :func:`threshold_crack` with ``alpha = params[0]``.
+
+    Parameters
+    ----------
+    grains : ndarray of int64, shape (k,)
+        The grains that crack in this sweep.
+    params : ndarray of float64, shape (1,)
+        ``(alpha,)``, the rule's ``hook_parameters()``.
+    pile : Pile
+        The kernel's arrays.
+    log : Log
+        Where the writes are noted.
+    """
     threshold_crack(grains, params[0], pile, log)
 
 
 @njit(cache=True, nogil=True)
 def extremal_load_hook(scale, params, pile, log):  # type: ignore[no-untyped-def]
-    """The extremal loading's hook: the most loaded intact grain goes exactly to threshold."""
+    """The extremal loading's hook: the most loaded intact grain goes exactly to threshold.
+
+    Parameters
+    ----------
+    scale : float
+        The current load scale (unused: the new one follows from the pile).
+    params : ndarray of float64, shape (0,)
+        The protocol's ``hook_parameters()`` (none).
+    pile : Pile
+        The kernel's arrays.
+    log : Log
+        Where writes are noted (it writes none).
+
+    Returns
+    -------
+    tuple of (float, int)
+        ``(scale, trigger)``: the new load scale and the grain brought to threshold;
+        ``(0.0, -1)`` when no intact grain carries load.
+    """
     peak, trigger = most_loaded(pile)
     if trigger < 0 or not peak > 0.0:
         return 0.0, -1
@@ -267,14 +388,40 @@ def extremal_load_hook(scale, params, pile, log):  # type: ignore[no-untyped-def
 
 
 def crack_signature(pile: Pile, log: Log) -> Any:
-    """The numba signature a crack hook is compiled for, given the kernel's ``pile`` and ``log``."""
+    """The numba signature a crack hook is compiled for, given the kernel's ``pile`` and ``log``.
+
+    Parameters
+    ----------
+    pile : Pile
+        The kernel's arrays (their types are read).
+    log : Log
+        The kernel's log.
+
+    Returns
+    -------
+    numba.core.typing.templates.Signature
+        ``(grains, params, pile, log) -> none``.
+    """
     grains = types.Array(types.int64, 1, "C")
     params = types.Array(types.float64, 1, "C")
     return types.none(grains, params, numba.typeof(pile), numba.typeof(log))
 
 
 def load_signature(pile: Pile, log: Log) -> Any:
-    """The numba signature a load hook is compiled for, given the kernel's ``pile`` and ``log``."""
+    """The numba signature a load hook is compiled for, given the kernel's ``pile`` and ``log``.
+
+    Parameters
+    ----------
+    pile : Pile
+        The kernel's arrays (their types are read).
+    log : Log
+        The kernel's log.
+
+    Returns
+    -------
+    numba.core.typing.templates.Signature
+        ``(scale, params, pile, log) -> (float64, int64)``.
+    """
     params = types.Array(types.float64, 1, "C")
     return types.Tuple((types.float64, types.int64))(
         types.float64, params, numba.typeof(pile), numba.typeof(log)
@@ -287,16 +434,42 @@ LOAD_FORM = "(scale, params, pile, log) -> (scale, trigger)"
 
 
 def declared_hook(component: Any, attribute: str) -> Any:
-    """The hook a component declares as ``attribute``, read from its class (no method binding)."""
+    """The hook a component declares as ``attribute``, read from its class (no method binding).
+
+    Parameters
+    ----------
+    component : Any
+        A crack rule or loading protocol.
+    attribute : str
+        ``"crack_hook"`` or ``"load_hook"``.
+
+    Returns
+    -------
+    Any
+        The hook, or None if it declares none.
+    """
     return getattr(type(component), attribute, None)
 
 
 def hook_address(hook: Any, signature: Any, what: str) -> int:
     """The address of ``hook``'s machine code compiled for ``signature`` (the kernel calls it there).
 
-    ``what`` names the component and attribute in errors ("crack rule 'x': crack_hook").
     The hook compiles on its first use in a process (or loads from numba's
     cache, with ``cache=True``); the dispatcher keeps the code alive.
+
+    Parameters
+    ----------
+    hook : Any
+        A ``numba.njit`` function.
+    signature : Any
+        From :func:`crack_signature` or :func:`load_signature`.
+    what : str
+        Names the component and attribute in errors ("crack rule 'x': crack_hook").
+
+    Returns
+    -------
+    int
+        The address.
 
     Raises
     ------
@@ -323,7 +496,20 @@ _EMPTY = np.zeros(0, dtype=np.float64)
 
 
 def params_of(component: Any, what: str) -> NDArray[np.float64]:
-    """``component.hook_parameters()`` as the ``float64 (P,)`` array a hook reads; ``what`` names it."""
+    """``component.hook_parameters()`` as the array a hook reads.
+
+    Parameters
+    ----------
+    component : Any
+        A crack rule or loading protocol.
+    what : str
+        Names it in errors.
+
+    Returns
+    -------
+    ndarray of float64, shape (P,)
+        The parameters.
+    """
     try:
         return np.ascontiguousarray(component.hook_parameters(), dtype=np.float64).reshape(-1)
     except (TypeError, ValueError) as err:
@@ -337,7 +523,19 @@ def _plain(array: NDArray[Any]) -> NDArray[Any]:
 def state_pile(state: Any, variates: NDArray[np.float64], blocks: bool) -> Pile:
     """A :class:`Pile` of a ``PileState``'s arrays (no copies), for a hook called from Python.
 
-    ``blocks``: compute the max structure (a load hook reads it), else leave it empty.
+    Parameters
+    ----------
+    state : PileState
+        The reference backend's state.
+    variates : ndarray of float64, shape (B,)
+        The transfer rule's variates for the hook.
+    blocks : bool
+        Compute the max structure (a load hook reads it), else leave it empty.
+
+    Returns
+    -------
+    Pile
+        Views of the state's arrays.
     """
     from granular_crack._kernels import incremental
 
@@ -369,7 +567,19 @@ def _note(state: Any, log: Log) -> None:
 
 
 def run_crack_hook(rule: Any, state: Any, grains: NDArray[np.int64], stream: Any) -> None:
-    """Run the rule's ``crack_hook`` on ``grains`` from Python (the reference backend's ``crack()``)."""
+    """Run the rule's ``crack_hook`` on ``grains`` from Python (the reference backend's ``crack()``).
+
+    Parameters
+    ----------
+    rule : CrackRule
+        A rule declaring a ``crack_hook``.
+    state : PileState
+        The reference backend's state, changed in place.
+    grains : ndarray of int64, shape (k,)
+        The grains that crack in this sweep.
+    stream : VariateStream
+        Where the hook's variates are taken from.
+    """
     from granular_crack._kernels.incremental import threshold_crack_need
 
     g = state.graph
@@ -387,9 +597,21 @@ def run_crack_hook(rule: Any, state: Any, grains: NDArray[np.int64], stream: Any
 
 
 def run_load_hook(protocol: Any, state: Any) -> int:
-    """Run the protocol's ``load_hook`` from Python (the reference backend's ``load()``); return the trigger.
+    """Run the protocol's ``load_hook`` from Python (the reference backend's ``load()``).
 
     Sets ``state.scale`` to the scale the hook returns, when it returns a trigger.
+
+    Parameters
+    ----------
+    protocol : LoadingProtocol
+        A protocol declaring a ``load_hook``.
+    state : PileState
+        The reference backend's state.
+
+    Returns
+    -------
+    int
+        The trigger grain, or -1 for none.
     """
     g = state.graph
     pile = state_pile(state, _EMPTY, blocks=True)

@@ -54,6 +54,11 @@ def register_lattices() -> list[type[Lattice]]:
     """Lattice geometries: subclasses of :class:`granular_crack.lattice.Lattice`.
 
     Selected by ``Scene(lattice=name, lattice_params={...})``.
+
+    Returns
+    -------
+    list of type of Lattice
+        The classes a plugin registers, each with a unique ``name``.
     """
 
 
@@ -62,6 +67,11 @@ def register_transfer_rules() -> list[type[TransferRule]]:
     """Stress-transfer rules: subclasses of :class:`granular_crack.transfer.TransferRule`.
 
     Selected by ``Scene(transfer=name, transfer_params={...})``.
+
+    Returns
+    -------
+    list of type of TransferRule
+        The classes a plugin registers, each with a unique ``name``.
     """
 
 
@@ -70,6 +80,11 @@ def register_q_distributions() -> list[type[QDistribution]]:
     """Q distributions of the q-model: subclasses of :class:`granular_crack.transfer.QDistribution`.
 
     Selected by ``Scene(q_distribution=name, q_params={...})``.
+
+    Returns
+    -------
+    list of type of QDistribution
+        The classes a plugin registers, each with a unique ``name``.
     """
 
 
@@ -78,6 +93,11 @@ def register_crack_rules() -> list[type[CrackRule]]:
     """Crack rules: subclasses of :class:`granular_crack.crack.CrackRule`.
 
     Selected by ``Scene(crack=name, crack_params={...})``.
+
+    Returns
+    -------
+    list of type of CrackRule
+        The classes a plugin registers, each with a unique ``name``.
     """
 
 
@@ -86,6 +106,11 @@ def register_loading_protocols() -> list[type[LoadingProtocol]]:
     """Loading protocols: subclasses of :class:`granular_crack.loading.LoadingProtocol`.
 
     Selected by ``Scene(loading=name, loading_params={...})``.
+
+    Returns
+    -------
+    list of type of LoadingProtocol
+        The classes a plugin registers, each with a unique ``name``.
     """
 
 
@@ -95,4 +120,9 @@ def register_recorders() -> list[type[Recorder]]:
 
     A recorder turns a finished :class:`~granular_crack.Result` into named
     observables; resolve one with ``get_registry().get("recorder", name)``.
+
+    Returns
+    -------
+    list of type of Recorder
+        The classes a plugin registers, each with a unique ``name``.
     """

@@ -63,6 +63,16 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     and the folder after it, so that ``path`` holds either the old file or
     the whole new one even across a power loss. On any error (a full disk
     included) the temporary file is removed and ``path`` is left as it was.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+
+    Yields
+    ------
+    Path
+        The temporary file to write to.
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
@@ -116,6 +126,18 @@ def write_hdf5(path: str | Path, fill: Callable[[Any], None]) -> Path:
     its C library, which can crash the process and lose what was being saved.
     Here a full disk is an ``OSError`` naming ``path``, nothing is left
     behind, and what was to be saved is still in the caller's hands.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    fill : callable
+        Called with the open ``h5py.File``.
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
     import h5py
 
@@ -142,9 +164,19 @@ def write_hdf5(path: str | Path, fill: Callable[[Any], None]) -> Path:
 
 
 def remove_stale_temporaries(path: str | Path) -> list[Path]:
-    """Remove the temporary files a killed writer of ``path`` left (``.NAME.<hex>.tmp``); return them.
+    """Remove the temporary files a killed writer of ``path`` left (``.NAME.<hex>.tmp``).
 
     Only this name's own temporaries: never a complete file, never another's.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file whose temporaries are removed.
+
+    Returns
+    -------
+    list of Path
+        The files removed.
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
@@ -355,7 +387,18 @@ def _dataset(h5: Any, name: str, shape: tuple[int, ...], kind: str) -> np.ndarra
 
 
 def lattice_shape(scene: Scene) -> tuple[int, ...] | None:
-    """The shape of ``scene``'s lattice where the scene alone gives it (width, height), else None."""
+    """The shape of ``scene``'s lattice where the scene alone gives it.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene.
+
+    Returns
+    -------
+    tuple of int or None
+        ``(height, width)`` for a lattice built from the scene's width and height, else None.
+    """
     from granular_crack.registry import get_registry
 
     try:

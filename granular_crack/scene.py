@@ -36,12 +36,34 @@ MAX_SEED = 2**63 - 1
 
 
 def as_names(value: object) -> object:
-    """A list or tuple of names as a tuple; anything else is left for :func:`names` to refuse."""
+    """A list or tuple of names as a tuple; anything else is left for :func:`names` to refuse.
+
+    Parameters
+    ----------
+    value : object
+        The value given.
+
+    Returns
+    -------
+    object
+        ``tuple(value)`` for a list or tuple, else ``value``.
+    """
     return tuple(value) if isinstance(value, list | tuple) else value
 
 
 def names(name: str) -> Callable[[object, object, object], None]:
-    """A tuple of distinct non-empty strings."""
+    """A tuple of distinct non-empty strings.
+
+    Parameters
+    ----------
+    name : str
+        The scene field's name, for the error message.
+
+    Returns
+    -------
+    callable
+        An attrs validator raising ``ValueError`` on any other value.
+    """
 
     def check(_inst: object, _attr: object, value: object) -> None:
         if not isinstance(value, tuple):

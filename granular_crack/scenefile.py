@@ -42,14 +42,18 @@ _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 class SceneFileError(ValueError):
     """A scene file that cannot be a scene: names the key and, where known, the line.
 
-    Attributes
+    ``key``, ``line`` and ``source`` are kept as attributes of the same names.
+
+    Parameters
     ----------
-    key : str or None
+    message : str
+        What is wrong; the error's text is ``source:line: message``.
+    key : str or None, optional
         The offending key (``"q_params.lo"`` for a key in a table), or None.
-    line : int or None
+    line : int or None, optional
         1-based line number in the file, or None where it is not known.
-    source : str
-        The file name or ``"<string>"``.
+    source : str, optional
+        The file name (``"<string>"`` when empty).
     """
 
     def __init__(
@@ -184,12 +188,38 @@ def _line_of(text: str, key: str, table: str | None = None) -> int | None:
 
 
 def fields() -> dict[str, attrs.Attribute]:  # type: ignore[type-arg]
-    """The scene-file keys: ``Scene``'s attrs fields by name, in declaration order."""
+    """The scene-file keys: ``Scene``'s attrs fields by name, in declaration order.
+
+    Returns
+    -------
+    dict of str to attrs.Attribute
+        Field name -> field.
+    """
     return {f.name: f for f in attrs.fields(Scene)}
 
 
 def scene_from_dict(data: Mapping[str, Any], *, text: str = "", source: str = "") -> Scene:
-    """A scene from a parsed TOML document (``text`` is only used to find line numbers)."""
+    """A scene from a parsed TOML document.
+
+    Parameters
+    ----------
+    data : Mapping of str to Any
+        The parsed document.
+    text : str, optional
+        The document's text, only used to find line numbers for errors.
+    source : str, optional
+        The file name, for errors.
+
+    Returns
+    -------
+    Scene
+        The scene.
+
+    Raises
+    ------
+    SceneFileError
+        An unknown key or a value the scene rejects, naming the key and its line.
+    """
     known = fields()
     err = lambda msg, key=None, table=None: SceneFileError(  # noqa: E731
         msg, key=key, line=_line_of(text, key.split(".")[-1], table) if key else None, source=source
@@ -254,6 +284,18 @@ def locate(error: ValueError, path: str | Path) -> ValueError:
     components are built), else the scene field the message starts with;
     the rest of the message is never searched, so an error about something
     else (a damaged checkpoint, say) is returned as it is.
+
+    Parameters
+    ----------
+    error : ValueError
+        The error.
+    path : str or Path
+        The scene file.
+
+    Returns
+    -------
+    ValueError
+        A :class:`SceneFileError`, or ``error`` itself.
     """
     if isinstance(error, SceneFileError):
         return error
@@ -364,7 +406,18 @@ def _string(value: str) -> str:
 
 
 def toml_value(value: Any) -> str:
-    """One TOML value for the simple types a scene holds (bool, int, float, str, arrays, flat tables)."""
+    """One TOML value for the simple types a scene holds (bool, int, float, str, arrays, flat tables).
+
+    Parameters
+    ----------
+    value : Any
+        The value.
+
+    Returns
+    -------
+    str
+        Its TOML text.
+    """
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):

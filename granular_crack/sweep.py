@@ -77,7 +77,17 @@ class SweepError(ValueError):
 
 @attrs.frozen
 class Run:
-    """One run of a sweep: its scene, its id, and where its output goes."""
+    """One run of a sweep: its scene, its id, and where its output goes.
+
+    Attributes
+    ----------
+    scene : Scene
+        What it runs (the grid point's values and the seed set).
+    point : tuple of (str, Any) pairs
+        The grid point, ``(key, value)`` in grid order.
+    path : Path
+        Its output file, ``runs/<id>.h5``.
+    """
 
     scene: Scene
     point: tuple[tuple[str, Any], ...]
@@ -90,7 +100,18 @@ class Run:
 
 
 def scene_id(scene: Scene) -> str:
-    """A stable 16-hex-digit id of a scene: the hash of its scene-file text."""
+    """A stable 16-hex-digit id of a scene: the hash of its scene-file text.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene.
+
+    Returns
+    -------
+    str
+        16 hexadecimal digits.
+    """
     return hashlib.sha256(scene_to_toml(scene).encode("utf-8")).hexdigest()[:16]
 
 
@@ -120,7 +141,22 @@ class Sweep:
 
     @classmethod
     def from_toml(cls, text: str, *, source: str = "<string>", directory: Path | None = None) -> Sweep:
-        """Parse sweep-file text; every error names ``source`` and the key."""
+        """Parse sweep-file text; every error names ``source`` and the key.
+
+        Parameters
+        ----------
+        text : str
+            The sweep file's TOML text.
+        source : str, optional
+            The file name, for error messages.
+        directory : Path or None, optional
+            The output folder; default the one the file names.
+
+        Returns
+        -------
+        Sweep
+            The parsed sweep.
+        """
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -177,7 +213,20 @@ class Sweep:
 
     @classmethod
     def load(cls, path: str | Path, *, directory: Path | None = None) -> Sweep:
-        """Read a sweep file."""
+        """Read a sweep file.
+
+        Parameters
+        ----------
+        path : str or Path
+            The sweep file (TOML).
+        directory : Path or None, optional
+            The output folder; default the one the file names.
+
+        Returns
+        -------
+        Sweep
+            The parsed sweep.
+        """
         path = Path(path)
         try:
             text = path.read_text(encoding="utf-8")
@@ -190,12 +239,24 @@ class Sweep:
         return cls.from_toml(text, source=str(path), directory=directory)
 
     def points(self) -> list[tuple[tuple[str, Any], ...]]:
-        """The grid points, each a tuple of ``(key, value)``, in grid order."""
+        """The grid points, in grid order.
+
+        Returns
+        -------
+        list of tuple of (str, Any) pairs
+            Each point as ``(key, value)`` pairs.
+        """
         keys = list(self.grid)
         return [tuple(zip(keys, combo, strict=True)) for combo in itertools.product(*self.grid.values())]
 
     def runs(self) -> list[Run]:
-        """Every run of the sweep: grid points times seeds."""
+        """Every run of the sweep: grid points times seeds.
+
+        Returns
+        -------
+        list of Run
+            The runs, by grid point then seed.
+        """
         runs = []
         for point in self.points():
             for seed in self.seeds:
@@ -213,7 +274,15 @@ class Sweep:
     def check(self) -> list[Run]:
         """Every run, with its components, recorders and memory checked: nothing has run yet.
 
-        Raises :class:`SweepError` naming the grid point and the seed.
+        Returns
+        -------
+        list of Run
+            The runs, as :meth:`runs` gives them.
+
+        Raises
+        ------
+        SweepError
+            A run that cannot be built; the message names the grid point and the seed.
         """
         from granular_crack.components import build
         from granular_crack.engine.memory import check_memory
@@ -274,6 +343,18 @@ def run_one(scene_toml: str, path: str) -> dict[str, Any]:
     of another scene copied over this id, is moved aside (``<id>.h5.damaged-<hex>``)
     and the run is done again. A run whose file cannot be written (a full
     disk) is reported in the row's ``error``; nothing half-written is left.
+
+    Parameters
+    ----------
+    scene_toml : str
+        The scene, as scene-file text.
+    path : str
+        The run's output file.
+
+    Returns
+    -------
+    dict of str to Any
+        The run's row of the summary table.
     """
     from granular_crack.engine import simulate
     from granular_crack.io import remove_stale_temporaries, save
@@ -302,7 +383,20 @@ def run_one(scene_toml: str, path: str) -> dict[str, Any]:
 
 
 def existing_run(target: Path, scene_toml: str) -> tuple[Any, str]:
-    """``(result, "done")`` if ``target`` is a whole run of the scene ``scene_toml``, else ``(None, why)``."""
+    """Whether ``target`` is a whole run of the scene ``scene_toml``.
+
+    Parameters
+    ----------
+    target : Path
+        A run file.
+    scene_toml : str
+        The scene, as scene-file text.
+
+    Returns
+    -------
+    tuple of (Result or None, str)
+        ``(result, "done")`` if it is, else ``(None, why)``.
+    """
     from granular_crack.io import load
     from granular_crack.scenefile import scene_to_toml
 
@@ -342,7 +436,18 @@ def _claim(target: Path) -> Iterator[None]:
 
 
 def run_statistics(result: Any) -> dict[str, Any]:
-    """Per-run statistics for the summary table (:func:`granular_crack.analysis.run_statistics`)."""
+    """Per-run statistics for the summary table (:func:`granular_crack.analysis.run_statistics`).
+
+    Parameters
+    ----------
+    result : Result
+        A finished run.
+
+    Returns
+    -------
+    dict of str to Any
+        The statistics, with the ``backend`` and ``update`` mode that ran.
+    """
     from granular_crack.analysis.ensemble import run_statistics as stats
 
     # Which engine and update mode ran (a fallback to the reference backend shows here).
@@ -394,6 +499,11 @@ def execute(
         Called with ``(done, total)`` after each run, for progress bars.
     pooled : bool, default True
         Also write ``pooled.csv`` (a bootstrap per grid point: seconds).
+
+    Returns
+    -------
+    list of dict of str to Any
+        The summary rows, one per run (also written to ``summary.csv``).
     """
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise SweepError(f"workers={workers!r} is not allowed: workers must be an integer >= 1")
@@ -459,7 +569,20 @@ class _LostWorkersError(Exception):
 
 
 def pool_sweep(sweep: Sweep, *, n_boot: int = 200) -> list[dict[str, Any]]:
-    """Seeds pooled per grid point (:func:`granular_crack.analysis.pool`), from the run files."""
+    """Seeds pooled per grid point (:func:`granular_crack.analysis.pool`), from the run files.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        A sweep whose runs are done.
+    n_boot : int, optional
+        Bootstrap resamples per grid point.
+
+    Returns
+    -------
+    list of dict of str to Any
+        One row per grid point.
+    """
     from granular_crack.analysis.ensemble import pool
     from granular_crack.io import load
 
@@ -601,7 +724,20 @@ def _quiet_dask() -> None:
 
 
 def write_summary(rows: Iterable[Mapping[str, Any]], path: Path) -> Path:
-    """Write the summary table as CSV, atomically; columns in first-seen order."""
+    """Write the summary table as CSV, atomically; columns in first-seen order.
+
+    Parameters
+    ----------
+    rows : iterable of Mapping of str to Any
+        The table's rows.
+    path : Path
+        The CSV file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     from granular_crack.io import atomic_path
 
     rows = list(rows)
@@ -623,6 +759,17 @@ def _cell(value: Any) -> Any:
 
 
 def read_summary(path: str | Path) -> list[dict[str, str]]:
-    """Read a summary table back (values as strings)."""
+    """Read a summary table back (values as strings).
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+
+    Returns
+    -------
+    list of dict of str to str
+        Its rows.
+    """
     with Path(path).open(newline="", encoding="utf-8") as fh:
         return list(csv.DictReader(fh))

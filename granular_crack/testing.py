@@ -82,7 +82,17 @@ class ConformanceError(AssertionError):
 
 @attrs.frozen
 class ConformanceReport:
-    """What :func:`check_scene` checked (``passed``) and did not (``skipped``: check -> why)."""
+    """What :func:`check_scene` checked and did not.
+
+    Attributes
+    ----------
+    scene : Scene
+        The scene checked.
+    passed : tuple of str
+        The checks passed.
+    skipped : dict of str to str
+        The checks skipped: check -> why.
+    """
 
     scene: Scene
     passed: tuple[str, ...]
@@ -100,7 +110,20 @@ def _fail(scene: Scene, check: str, detail: str) -> None:
 
 
 def level_totals(graph: LatticeGraph, stress: np.ndarray) -> np.ndarray:
-    """``ndarray(float64, (levels,))``: the summed stress of each level (row) of ``graph``."""
+    """The summed stress of each level (row) of ``graph``.
+
+    Parameters
+    ----------
+    graph : LatticeGraph
+        The lattice.
+    stress : numpy.ndarray, shape (n_grains,)
+        Stress per grain.
+
+    Returns
+    -------
+    numpy.ndarray of float64, shape (levels,)
+        One total per level.
+    """
     return np.bincount(graph.level, weights=stress, minlength=int(graph.level.max()) + 1)
 
 
@@ -110,6 +133,20 @@ def check_transfer_rule(rule: Any, seed: int = 0, n: int = 1000) -> None:
     A rule that draws from a q distribution (the q-model) has the
     distribution checked first, so that a failure names the q distribution
     at fault rather than the q-model that only passes its values on.
+
+    Parameters
+    ----------
+    rule : TransferRule
+        The rule under test.
+    seed : int, optional
+        Seed of the generator it samples with.
+    n : int, optional
+        How many values to draw.
+
+    Raises
+    ------
+    ConformanceError
+        A check fails.
     """
     law = getattr(rule, "distribution", None)
     if law is not None and callable(getattr(law, "sample", None)):
@@ -194,6 +231,16 @@ def check_scene(scene: Scene, *, registry: Registry | None = None) -> Conformanc
         (``max_avalanches`` or ``max_cracked_fraction``) to keep it short.
     registry : Registry or None, default None
         Where the components are looked up (None: the process-wide one).
+
+    Returns
+    -------
+    ConformanceReport
+        The checks passed and those skipped, with why.
+
+    Raises
+    ------
+    ConformanceError
+        A check fails; the message names the components.
     """
     passed: list[str] = []
     skipped: dict[str, str] = {}
@@ -276,7 +323,13 @@ def _blame(scene: Scene, components: Components, reference: Result, diff: str) -
 
 
 def seeds() -> SearchStrategy[int]:
-    """Seeds of a run, ``0 .. 2**32 - 1``."""
+    """Seeds of a run, ``0 .. 2**32 - 1``.
+
+    Returns
+    -------
+    SearchStrategy of int
+        A hypothesis strategy.
+    """
     from hypothesis import strategies as st
 
     return st.integers(min_value=0, max_value=2**32 - 1)
@@ -291,8 +344,21 @@ def scenes(
 ) -> SearchStrategy[Scene]:
     """Small scenes with a stop rule; keyword arguments fix any :class:`Scene` field.
 
-    For example ``scenes(q_distribution="beta", q_params={"a": 2.0})``. Each
-    fixed value may itself be a strategy (``beta=st.just(0.0)``).
+    For example ``scenes(q_distribution="beta", q_params={"a": 2.0})``.
+
+    Parameters
+    ----------
+    max_width, max_height : int, optional
+        Largest lattice width and height (grains).
+    max_avalanches : int, optional
+        Largest stop rule ``max_avalanches``.
+    **fixed : Any
+        Scene fields to fix; each value may itself be a strategy (``beta=st.just(0.0)``).
+
+    Returns
+    -------
+    SearchStrategy of Scene
+        A hypothesis strategy.
     """
     from hypothesis import strategies as st
 
@@ -319,6 +385,18 @@ def layered_children(
     one parent in the level above and edges join consecutive levels only, so
     every level carries the whole piston force. Top grains have columns
     ``0 .. n_columns - 1``; deeper grains a random column.
+
+    Parameters
+    ----------
+    max_levels : int, optional
+        Largest number of levels.
+    max_width : int, optional
+        Largest number of grains in a level.
+
+    Returns
+    -------
+    SearchStrategy of tuple of (list of list of int, list of int, int)
+        A hypothesis strategy.
     """
     from hypothesis import strategies as st
 
@@ -346,7 +424,20 @@ def layered_children(
 
 
 def lattice_graphs(max_levels: int = 5, max_width: int = 5) -> SearchStrategy[LatticeGraph]:
-    """Random layered :class:`LatticeGraph` objects (see :func:`layered_children`)."""
+    """Random layered :class:`LatticeGraph` objects (see :func:`layered_children`).
+
+    Parameters
+    ----------
+    max_levels : int, optional
+        Largest number of levels.
+    max_width : int, optional
+        Largest number of grains in a level.
+
+    Returns
+    -------
+    SearchStrategy of LatticeGraph
+        A hypothesis strategy.
+    """
     return layered_children(max_levels, max_width).map(
         lambda t: LatticeGraph.from_children(t[0], column=t[1], n_columns=t[2])
     )

@@ -73,10 +73,20 @@ class Comparison:
     n_tail: int
 
     def favours(self, level: float = 0.1) -> str:
-        """``"power law"``, the alternative's name, or ``"neither"`` (``p >= level``).
+        """Which law the comparison favours at ``level``.
 
         For the nested comparison only the alternative can win: a power law
         is never significantly better than a law that contains it.
+
+        Parameters
+        ----------
+        level : float, optional
+            The significance level.
+
+        Returns
+        -------
+        str
+            ``"power law"``, the alternative's name, or ``"neither"`` (``p >= level``).
         """
         if not self.p_value < level:
             return "neither"
@@ -219,6 +229,11 @@ def compare_alternatives(
         The power law's exponent; default its maximum-likelihood fit on the tail.
     alternatives : tuple of str, optional
         A subset of :data:`ALTERNATIVES`.
+
+    Returns
+    -------
+    dict of str to Comparison
+        Alternative's name -> its comparison.
 
     Raises
     ------

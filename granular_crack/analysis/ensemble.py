@@ -72,14 +72,24 @@ def _reaches(result: Any, nu: float) -> bool:
 def run_statistics(result: Any, nu_range: tuple[float, float] = NU_WINDOW) -> dict[str, Any]:
     """One summary row of a run.
 
-    Columns: ``avalanches``, ``stop_reason``, ``cracked_fraction``;
-    ``F_av``, ``F_av_err`` (blocking), ``F_tau_int`` (correlation time of
-    ``F``, avalanches), ``window_start``, ``window_stop`` of the detected
-    window; ``F_nu``, ``F_nu_err``, ``F_nu_drift_p`` over ``nu_range``;
-    ``nu_max`` (the onset of the final rise of this run's ``F(nu)``, no
-    error from one run); ``tau`` (discrete maximum likelihood on the detected
-    window, ``tau_sigma`` its asymptotic error), ``x_min``, ``n_tail``;
-    ``wall_time``. NaN where the run is too short for a number.
+    Parameters
+    ----------
+    result : Result
+        A finished run.
+    nu_range : tuple of (float, float), optional
+        The ``nu`` window of ``F_nu``; default :data:`NU_WINDOW`.
+
+    Returns
+    -------
+    dict of str to Any
+        Columns ``avalanches``, ``stop_reason``, ``cracked_fraction``;
+        ``F_av``, ``F_av_err`` (blocking), ``F_tau_int`` (correlation time of
+        ``F``, avalanches), ``window_start``, ``window_stop`` of the detected
+        window; ``F_nu``, ``F_nu_err``, ``F_nu_drift_p`` over ``nu_range``;
+        ``nu_max`` (the onset of the final rise of this run's ``F(nu)``, no
+        error from one run); ``tau`` (discrete maximum likelihood on the detected
+        window, ``tau_sigma`` its asymptotic error), ``x_min``, ``n_tail``;
+        ``wall_time``. NaN where the run is too short for a number.
     """
     sizes, stats = _detected(result)
     _, by_nu = _by_nu(result, nu_range)

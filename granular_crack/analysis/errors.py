@@ -102,6 +102,11 @@ def blocking(x: ArrayLike, *, min_blocks: int = 4) -> BlockingError:
     min_blocks : int, default 4
         The coarsest level kept has at least this many blocks.
 
+    Returns
+    -------
+    BlockingError
+        The error, its levels and whether it converged.
+
     Raises
     ------
     ValueError
@@ -249,7 +254,18 @@ class Drift:
         return self.change / self.mean if self.mean else NAN
 
     def significant(self, level: float = 0.01) -> bool:
-        """The trend is significant at ``level`` (two-sided)."""
+        """The trend is significant at ``level`` (two-sided).
+
+        Parameters
+        ----------
+        level : float, optional
+            The significance level.
+
+        Returns
+        -------
+        bool
+            ``p_value < level``.
+        """
         return bool(self.p_value < level)
 
 

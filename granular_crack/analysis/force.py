@@ -83,6 +83,11 @@ def fit_exponential(x: ArrayLike, *, n_mc: int = 999, seed: int = 0) -> Exponent
         Monte Carlo samples of the Lilliefors test (0: only the distance).
     seed : int, optional
         Seed of the test's generator.
+
+    Returns
+    -------
+    ExponentialFit
+        The scale and the test.
     """
     from scipy import stats
 
@@ -269,6 +274,11 @@ def oscillation(
         Inclusive avalanche numbers to use instead of ``nu_range``.
     max_lag : int or None, optional
         Longest lag looked at (default a quarter of the series).
+
+    Returns
+    -------
+    Oscillation
+        The measure.
     """
     part, lo, hi = _stage(force, cracked_fraction, nu_range, window)
     n = part.size

@@ -94,6 +94,16 @@ def cluster_labels(
     method : {"auto", "fast", "networkx"}, optional
         ``"auto"`` (fast path for the rotated square lattice, else
         networkx), ``"fast"`` or ``"networkx"``.
+
+    Returns
+    -------
+    ndarray of int64
+        The crack map's shape: 0 for intact grains, ``1 .. n_clusters`` for the clusters.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``method``, or a crack map of the wrong shape.
     """
     from granular_crack.lattice.rotated_square import RotatedSquareLattice
 

@@ -42,7 +42,20 @@ _GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 
 
 def zeta(s: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
-    """The Hurwitz zeta function :func:`scipy.special.zeta` (scipy imported only when a fit needs it)."""
+    """The Hurwitz zeta function :func:`scipy.special.zeta` (scipy imported only when a fit needs it).
+
+    Parameters
+    ----------
+    s : array_like
+        The exponent.
+    q : array_like
+        The offset.
+
+    Returns
+    -------
+    ndarray of float64
+        ``zeta(s, q)``, broadcast.
+    """
     from scipy.special import zeta as hurwitz
 
     return np.asarray(hurwitz(s, q), dtype=np.float64)
@@ -148,7 +161,18 @@ class PowerLawFit:
     n_boot: int = 0
 
     def model_survival(self, s: ArrayLike) -> NDArray[np.float64]:
-        """Model ``P(S >= s | S >= x_min)`` for ``s >= x_min``."""
+        """Model ``P(S >= s | S >= x_min)`` for ``s >= x_min``.
+
+        Parameters
+        ----------
+        s : array_like
+            Sizes, ``>= x_min``.
+
+        Returns
+        -------
+        ndarray of float64
+            The survival function, the shape of ``s``.
+        """
         s = np.asarray(s, dtype=np.float64)
         return zeta(self.tau, s) / zeta(self.tau, self.x_min)
 
@@ -242,6 +266,11 @@ def fit_power_law(
         Where ``tau`` is looked for.
     seed : int, optional
         Seed of the bootstrap's ``numpy.random.Generator``.
+
+    Returns
+    -------
+    PowerLawFit
+        The fit.
     """
     raw = np.asarray(sizes)
     if raw.dtype.kind == "f" and not (np.isfinite(raw).all() and (raw == np.round(raw)).all()):

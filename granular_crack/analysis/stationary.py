@@ -224,6 +224,11 @@ def stationary_window(
         Refuse a drifting window; with False, when every window in
         the band drifts, the longest is returned and ``stationary`` is False.
 
+    Returns
+    -------
+    StationaryWindow
+        The window and ``F_av`` on it.
+
     Raises
     ------
     NonStationaryError
@@ -312,6 +317,11 @@ def nu_window(
         Raise when ``F`` drifts significantly over the window
         (:data:`DRIFT_LEVEL`); with False the window is returned and
         ``stationary`` says so.
+
+    Returns
+    -------
+    StationaryWindow
+        ``F_av`` on the window, with its error.
 
     Raises
     ------
@@ -478,6 +488,11 @@ def rise_onset(
         Bootstrap resamples of the runs.
     seed : int, optional
         Seed of the bootstrap's generator.
+
+    Returns
+    -------
+    RiseOnset
+        ``nu_max`` and the fit.
 
     Raises
     ------

@@ -45,23 +45,71 @@ class CrackRule(Configurable, ABC):
 
     @abstractmethod
     def thresholds(self, graph: LatticeGraph, rng: np.random.Generator) -> NDArray[np.float64]:
-        """Crack threshold of every grain, ``ndarray(float64, (N,))``, finite and > 0."""
+        """Crack threshold of every grain.
+
+        Parameters
+        ----------
+        graph : LatticeGraph
+            The lattice.
+        rng : numpy.random.Generator
+            The run's generator, for random thresholds.
+
+        Returns
+        -------
+        ndarray of float64, shape (N,)
+            Thresholds, finite and > 0.
+        """
 
     @abstractmethod
     def at_threshold(self, state: PileState) -> NDArray[np.bool_]:
-        """Mask ``(N,)`` of the intact grains that crack in the next sweep."""
+        """The intact grains that crack in the next sweep.
+
+        Parameters
+        ----------
+        state : PileState
+            The pile.
+
+        Returns
+        -------
+        ndarray of bool, shape (N,)
+            The mask.
+        """
 
     def select(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> NDArray[np.int64]:
-        """The grains of ``grains`` (ascending, the intact ones at threshold) that crack now.
+        """The grains of ``grains`` that crack now.
 
         The update order (docs/model.md, "Update order"). Default: all of them,
         in one sweep; the others stay intact and are tested again after the sweep.
+
+        Parameters
+        ----------
+        state : PileState
+            The pile.
+        grains : ndarray of int64, shape (k,)
+            The intact grains at threshold, ascending.
+        stream : VariateStream
+            The run's variates, for a rule that draws.
+
+        Returns
+        -------
+        ndarray of int64
+            The grains that crack, ascending.
         """
         return grains
 
     @abstractmethod
     def crack(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> None:
-        """Apply the consequences of cracking ``grains`` (ascending, already marked cracked)."""
+        """Apply the consequences of cracking ``grains``.
+
+        Parameters
+        ----------
+        state : PileState
+            The pile.
+        grains : ndarray of int64, shape (k,)
+            The grains that crack, ascending, already marked cracked.
+        stream : VariateStream
+            The run's variates, for a rule that draws.
+        """
 
     #: ``at_threshold`` is the compiled threshold test with ``self.tie_tol``, and ``select``
     #: the update order ``self.schedule`` (parallel if the rule has none) the kernels pick by.
@@ -74,7 +122,13 @@ class CrackRule(Configurable, ABC):
     crack_hook: ClassVar[Any] = None
 
     def hook_parameters(self) -> tuple[float, ...]:
-        """The numbers :attr:`crack_hook` reads as ``params`` (``float64``); default none."""
+        """The numbers :attr:`crack_hook` reads as ``params``; default none.
+
+        Returns
+        -------
+        tuple of float
+            Passed to the hook as ``float64``.
+        """
         return ()
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -120,7 +174,13 @@ class CrackRule(Configurable, ABC):
         return False
 
     def kernel_parameters(self) -> tuple[float, float] | None:
-        """``(alpha, tie_tol)`` if the compiled kernel runs this whole rule (both flags), else None."""
+        """The parameters of the compiled kernel, if it runs this whole rule (both flags).
+
+        Returns
+        -------
+        tuple of (float, float) or None
+            ``(alpha, tie_tol)``, else None.
+        """
         if not (self.compiled_at_threshold and self.compiled_crack):
             return None
         return (float(getattr(self, "alpha")), float(getattr(self, "tie_tol")))  # noqa: B009

@@ -64,22 +64,60 @@ class ThresholdCrackRule(CrackRule):
     schedule: str = attrs.field(default="parallel", validator=one_of("schedule", SCHEDULES), kw_only=True)
 
     def thresholds(self, graph: LatticeGraph, rng: np.random.Generator) -> NDArray[np.float64]:
-        """``threshold`` for every grain, ``ndarray(float64, (N,))`` (``rng`` is not used)."""
+        """``threshold`` for every grain.
+
+        Parameters
+        ----------
+        graph : LatticeGraph
+            The lattice.
+        rng : numpy.random.Generator
+            Not used.
+
+        Returns
+        -------
+        ndarray of float64, shape (N,)
+            The thresholds.
+        """
         return np.full(graph.n_grains, float(self.threshold))
 
     def at_threshold(self, state: PileState) -> NDArray[np.bool_]:
-        """Mask ``(N,)`` of the intact grains whose true stress reaches ``threshold * (1 - tie_tol)``."""
+        """The intact grains whose true stress reaches ``threshold * (1 - tie_tol)``.
+
+        Parameters
+        ----------
+        state : PileState
+            The pile.
+
+        Returns
+        -------
+        ndarray of bool, shape (N,)
+            The mask.
+        """
         limit = state.thresholds * (1.0 - self.tie_tol)
         return ~state.cracked & (state.scale * state.stress >= limit)
 
     def select(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> NDArray[np.int64]:
-        """The grains of ``grains`` (ascending, all at threshold) that crack in this sweep.
+        """The grains of ``grains`` that crack in this sweep.
 
         ``parallel``: all. ``sequential``: the one of largest ``stress /
         threshold`` (the first, i.e. lowest, on a tie). ``random``: number
         ``choice_index(key, c, m)`` of the ``m`` (ascending), where ``c`` is the
         number of grains cracked so far in the run and ``key`` is
         :func:`choice_key` of the run's generator; a single grain needs no draw.
+
+        Parameters
+        ----------
+        state : PileState
+            The pile.
+        grains : ndarray of int64, shape (k,)
+            The grains at threshold, ascending.
+        stream : VariateStream
+            The run's variates.
+
+        Returns
+        -------
+        ndarray of int64
+            The grains that crack, ascending.
         """
         if self.schedule == "parallel" or len(grains) < 2:
             return grains
@@ -91,7 +129,17 @@ class ThresholdCrackRule(CrackRule):
         return grains[j : j + 1]
 
     def crack(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> None:
-        """Apply ``f -> alpha f`` in each cracked grain's column and reroute its load (see the class)."""
+        """Apply ``f -> alpha f`` in each cracked grain's column and reroute its load (see the class).
+
+        Parameters
+        ----------
+        state : PileState
+            The pile.
+        grains : ndarray of int64, shape (k,)
+            The grains that crack, ascending, already marked cracked.
+        stream : VariateStream
+            The run's variates.
+        """
         # The state applies it: plain Python on the reference backend (the oracle,
         # engine.state.crack_threshold), compiled inside the compiled engine, where a
         # subclass's crack() calling super().crack() gets it at compiled speed.
@@ -117,7 +165,13 @@ class ThresholdCrackRule(CrackRule):
         return self.alpha > 0.0 and bool(np.any(state.f < np.finfo(np.float64).tiny))
 
     def hook_parameters(self) -> tuple[float, ...]:
-        """``(alpha,)``, what :func:`~granular_crack.hooks.threshold_crack_hook` reads."""
+        """What :func:`~granular_crack.hooks.threshold_crack_hook` reads.
+
+        Returns
+        -------
+        tuple of float
+            ``(alpha,)``.
+        """
         return (float(self.alpha),)
 
     # The compiled engine runs the threshold test itself and crack() as this hook (a subclass
@@ -135,6 +189,16 @@ def choice_key(rng: np.random.Generator) -> int:
     function of the scene's seed alone that draws nothing from ``rng``, so the
     run's other random numbers are those of the other schedules, and a resumed
     run (whose generator is rebuilt from the seed) has the same key.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The run's generator (its seed sequence is read).
+
+    Returns
+    -------
+    int
+        The key, in ``[0, 2**64)``.
     """
     seq = rng.bit_generator.seed_seq
     if not isinstance(seq, np.random.SeedSequence):
@@ -151,6 +215,20 @@ def choice_index(key: int, counter: int, m: int) -> int:
     number of grains cracked so far, which every backend and every checkpoint
     already keep. The modulo's bias is below ``m / 2**64``. The twin of
     ``granular_crack._kernels.full.choice_index``.
+
+    Parameters
+    ----------
+    key : int
+        From :func:`choice_key`.
+    counter : int
+        Grains cracked so far in the run.
+    m : int
+        Grains at threshold, >= 1.
+
+    Returns
+    -------
+    int
+        An index in ``[0, m)``.
     """
     z = (key + (counter + 1) * _GOLDEN) & _MASK
     z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
@@ -163,6 +241,19 @@ def reroute(state: PileState, parent: int, edge: int, grain: int, stream: Variat
 
     The last intact child takes ``1 - (sum of the other shares)`` so that a
     two-child split becomes exactly ``(1, 0)`` or ``(0, 1)``.
+
+    Parameters
+    ----------
+    state : PileState
+        The pile, changed in place.
+    parent : int
+        The parent grain.
+    edge : int
+        The edge from ``parent`` to ``grain``.
+    grain : int
+        The cracked child.
+    stream : VariateStream
+        The run's variates, for a split among several children.
     """
     g_ = state.graph
     a, b = int(g_.child_ptr[parent]), int(g_.child_ptr[parent + 1])

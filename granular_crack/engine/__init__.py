@@ -160,5 +160,10 @@ def graph_stress(
         Force on each column's top grain (units of the threshold).
     share : ndarray of float64, shape (E,)
         Share of its parent's load per edge.
+
+    Returns
+    -------
+    ndarray of float64, shape (N,)
+        The stress of every grain (units of the threshold).
     """
     return reference.stress_field(graph, f, share)

@@ -70,6 +70,16 @@ class Checkpointed(Run):
 
         A full disk is an ``OSError`` naming the file; the previous checkpoint
         is then left as it was, and this run goes on in memory.
+
+        Parameters
+        ----------
+        path : str or Path
+            The checkpoint file.
+
+        Returns
+        -------
+        Path
+            ``path``.
         """
         from granular_crack.io import write_hdf5
         from granular_crack.scenefile import scene_to_toml
@@ -122,6 +132,24 @@ class Checkpointed(Run):
         run's own has, the stored checksum must match what was read, and the
         random state must be one the generator accepts; otherwise a
         :class:`CheckpointError` names the file and what is wrong.
+
+        Parameters
+        ----------
+        path : str or Path
+            The checkpoint file.
+        scene : Scene
+            The scene it was written for.
+        backend : str or None, optional
+            Overrides ``scene.backend``.
+        registry : Registry or None, optional
+            Where component names are looked up (default: the process-wide one).
+        strict : bool, optional
+            Make a backend fallback an error.
+
+        Returns
+        -------
+        Checkpointed
+            The run, ready to advance.
         """
         import h5py
 

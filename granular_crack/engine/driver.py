@@ -56,6 +56,16 @@ def compiled_support(components: Components) -> str:
     the rule). Lattices and transfer rules never need a compiled path: the
     kernels read the lattice's arrays and the variates come from the
     transfer rule's vectorised ``sample`` in blocks.
+
+    Parameters
+    ----------
+    components : Components
+        The run's components, built from its scene.
+
+    Returns
+    -------
+    str
+        The reason, or ``""``.
     """
     return numba_backend.supports(components.crack, components.loading)
 
@@ -66,6 +76,16 @@ def component_path(component: Any) -> str:
     Read from what it declares (``compiled_at_threshold``, ``compiled_crack``,
     ``compiled_load``); lattices, transfer rules and q laws always feed the
     compiled engine (arrays, variates drawn in blocks).
+
+    Parameters
+    ----------
+    component : Any
+        A component or component class.
+
+    Returns
+    -------
+    str
+        The path, for ``scene check``.
     """
     if hasattr(component, "compiled_at_threshold"):
         if not component.compiled_at_threshold:
@@ -77,7 +97,18 @@ def component_path(component: Any) -> str:
 
 
 def paths(components: Components) -> dict[str, str]:
-    """:func:`component_path` of each component of a run (``scene check`` prints them)."""
+    """:func:`component_path` of each component of a run (``scene check`` prints them).
+
+    Parameters
+    ----------
+    components : Components
+        The run's components, built from its scene.
+
+    Returns
+    -------
+    dict of str to str
+        Interface -> path.
+    """
     return {
         "lattice": component_path(components.lattice),
         "transfer": component_path(components.transfer),
@@ -91,12 +122,27 @@ def choose_backend(
 ) -> tuple[str, Callable[..., Trace], dict[str, Any]]:
     """The backend that runs ``scene``, its run function and the scene's options for it.
 
-    ``backend`` overrides ``scene.backend``. If ``"numba"`` cannot run a
-    component (a crack rule or loading protocol without a compiled path),
-    the choice falls back to ``"reference"`` with a
+    If ``"numba"`` cannot run a component (a crack rule or loading protocol
+    without a compiled path), the choice falls back to ``"reference"`` with a
     :class:`BackendFallbackWarning`, or, with ``strict``, raises
     :class:`BackendFallbackError`. Every way of running a scene (a plain
     run, a checkpointed one) goes through here, so all run it alike.
+
+    Parameters
+    ----------
+    scene : Scene
+        What to run.
+    components : Components
+        The run's components, built from its scene.
+    backend : str or None, optional
+        Overrides ``scene.backend``.
+    strict : bool, optional
+        Make a fallback an error.
+
+    Returns
+    -------
+    tuple of (str, callable, dict of str to Any)
+        The backend's name, its run function and its options.
     """
     backend = scene.backend if backend is None else backend
     if backend not in BACKENDS:
@@ -147,6 +193,18 @@ def initial_state(scene: Scene, components: Components) -> tuple[PileState, Vari
 
     Random numbers come from ``numpy.random.default_rng(scene.seed)`` in a
     fixed order: initial shares, then thresholds, then the variate stream.
+
+    Parameters
+    ----------
+    scene : Scene
+        What to run (its seed and precision are read).
+    components : Components
+        The run's components, built from its scene.
+
+    Returns
+    -------
+    tuple of (PileState, VariateStream)
+        The state and the stream.
     """
     check_memory(scene)
     rng = np.random.default_rng(scene.seed)
@@ -179,6 +237,16 @@ def not_chunkable(scene: Scene) -> str:
     Every kernel call starts from an exactly recomputed field and an extremal
     loading step, which an approximate (``tolerance``) or force-stepped run
     never does mid-run.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene.
+
+    Returns
+    -------
+    str
+        The reason, or ``""``.
     """
     for name, value in (("tolerance", scene.tolerance), ("force_step", scene.force_step)):
         if value > 0:
@@ -228,11 +296,16 @@ class Run:
         return bool(self.stop_reason)
 
     def advance_to_snapshot(self, avalanches: int | None = None) -> None:
-        """:meth:`advance` by at most ``avalanches`` (None: no limit), stopping at the scene's next snapshot.
+        """:meth:`advance`, stopping at the scene's next snapshot.
 
         A snapshot is taken after every ``scene.snapshot_every`` avalanches and
         after the last one, however the run is cut into chunks (and saved and
         resumed between them).
+
+        Parameters
+        ----------
+        avalanches : int or None, optional
+            At most this many more avalanches (None: no limit).
         """
         every = self.scene.snapshot_every
         if every is not None:
@@ -252,7 +325,13 @@ class Run:
         self.snapshots.append((self.t, stress.reshape(self.state.graph.shape)))
 
     def advance(self, avalanches: int | None = None) -> None:
-        """Run at most ``avalanches`` more avalanches (None: to the stop rule)."""
+        """Run more avalanches.
+
+        Parameters
+        ----------
+        avalanches : int or None, optional
+            At most this many (None: to the stop rule).
+        """
         start = time.perf_counter()
         until = self.scene.max_avalanches
         if avalanches is not None:
@@ -275,7 +354,13 @@ class Run:
         self.elapsed += time.perf_counter() - start
 
     def result(self) -> Result:
-        """The finished run as a :class:`~granular_crack.result.Result`."""
+        """The finished run as a :class:`~granular_crack.result.Result`.
+
+        Returns
+        -------
+        Result
+            The run so far, with its scene and provenance.
+        """
         trace = self.trace.finish(self.t, self.stop_reason)
         crack_time = self.state.crack_map()
         snapshots = None

@@ -15,14 +15,31 @@ BYTES_PER_AVALANCHE = 48
 
 
 def required_bytes(scene: Scene) -> int:
-    """An upper estimate of the memory a run of ``scene`` needs, in bytes."""
+    """An upper estimate of the memory a run of ``scene`` needs.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
     n = scene.n_grains
     capacity = n if scene.max_avalanches is None else min(n, scene.max_avalanches)
     return n * BYTES_PER_GRAIN + capacity * BYTES_PER_AVALANCHE
 
 
 def available_bytes() -> int | None:
-    """Memory available to a new allocation (``MemAvailable``), or None where unknown."""
+    """Memory available to a new allocation (``MemAvailable``).
+
+    Returns
+    -------
+    int or None
+        Bytes, or None where unknown.
+    """
     try:
         with open("/proc/meminfo", encoding="ascii") as fh:
             for line in fh:
@@ -37,7 +54,15 @@ def available_bytes() -> int | None:
 
 
 def check_memory(scene: Scene, available: int | None = None) -> None:
-    """Raise ``MemoryError`` naming the sizes if ``scene`` would not fit in memory."""
+    """Raise ``MemoryError`` naming the sizes if ``scene`` would not fit in memory.
+
+    Parameters
+    ----------
+    scene : Scene
+        The scene.
+    available : int or None, optional
+        Bytes available; default :func:`available_bytes` (no check where unknown).
+    """
     available = available_bytes() if available is None else available
     need = required_bytes(scene)
     if available is not None and need > available:

@@ -101,7 +101,18 @@ class ProgressBar:
 
 
 def as_callback(progress: ProgressCallback | bool | None) -> ProgressCallback | None:
-    """``True`` as a new :class:`ProgressBar`, ``False`` or None as no callback, a callable as itself."""
+    """The progress callback a ``progress`` argument asks for.
+
+    Parameters
+    ----------
+    progress : callable or bool or None
+        ``True``: a new :class:`ProgressBar`; ``False`` or None: none; a callable: itself.
+
+    Returns
+    -------
+    callable or None
+        The callback.
+    """
     if progress is True:
         return ProgressBar()
     if progress is False or progress is None:
@@ -126,13 +137,31 @@ def watch(
 ) -> Iterator[Callable[[int, float], None]]:
     """Report progress to ``callback`` every ``interval`` s while the block runs.
 
-    ``sizes`` is the run's per-avalanche size column, preallocated with
-    zeros and filled in order as avalanches end (each cracks at least one
-    grain), so its nonzero entries count the avalanches done, whether or not
-    the scene keeps a crack map. Yields ``finish(avalanches, nu)``, which
-    sends the final report (``done=True``) once the run's true totals are
-    known. Without a callback it does nothing; ``callback=True`` draws a
-    :class:`ProgressBar`.
+    Without a callback it does nothing.
+
+    Parameters
+    ----------
+    sizes : ndarray of int64, shape (T,)
+        The run's per-avalanche size column, preallocated with zeros and filled
+        in order as avalanches end (each cracks at least one grain), so its
+        nonzero entries count the avalanches done, whether or not the scene
+        keeps a crack map.
+    cracked : ndarray of bool, shape (N,)
+        The run's crack flags.
+    callback : callable or bool or None
+        As for :func:`as_callback`; ``True`` draws a :class:`ProgressBar`.
+    max_avalanches : int or None, optional
+        The stop rule, for the report's total.
+    max_cracked_fraction : float or None, optional
+        The stop rule, for the report's total.
+    interval : float, optional
+        Seconds between reports.
+
+    Yields
+    ------
+    callable
+        ``finish(avalanches, nu)``, which sends the final report (``done=True``)
+        once the run's true totals are known.
     """
     callback = as_callback(callback)
     start = time.perf_counter()

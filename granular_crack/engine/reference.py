@@ -25,6 +25,11 @@ class LevelPlan:
     For level ``l``: ``grains[l]`` ``(n_l,)``, and ``parents[l]``,
     ``edges[l]``, ``valid[l]``, each ``(n_l, P)`` with ``P`` the largest number
     of parents, padded where a grain has fewer.
+
+    Parameters
+    ----------
+    graph : LatticeGraph
+        The lattice.
     """
 
     def __init__(self, graph: LatticeGraph) -> None:
@@ -48,7 +53,20 @@ class LevelPlan:
             self.valid.append(valid)
 
     def propagate(self, f: NDArray[np.float64], share: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The stress field ``(N,)`` from piston forces ``f`` and edge shares."""
+        """The stress field from piston forces ``f`` and edge shares.
+
+        Parameters
+        ----------
+        f : ndarray of float64, shape (L,)
+            Force on each column's top grain.
+        share : ndarray of float64, shape (E,)
+            Share of its parent's load per edge.
+
+        Returns
+        -------
+        ndarray of float64, shape (N,)
+            The stress of every grain.
+        """
         g = self.graph
         stress = np.empty(g.n_grains, dtype=np.float64)
         top = self.grains[0]
@@ -74,10 +92,32 @@ def run(
     trace: Trace | None = None,
     info: dict[str, str] | None = None,
 ) -> Trace:
-    """Run avalanches until a stop rule fires; return the per-avalanche trace.
+    """Run avalanches until a stop rule fires.
 
-    ``start`` avalanches are already done (their rows in ``trace``, which a
-    resumed run passes in); numbering goes on from ``start + 1``.
+    Parameters
+    ----------
+    state : PileState
+        The pile, changed in place.
+    stream : VariateStream
+        The transfer rule's variates.
+    crack : CrackRule
+        The crack rule.
+    loading : LoadingProtocol
+        The loading protocol.
+    limits : Limits
+        The stop rule.
+    start : int, optional
+        Avalanches already done (their rows in ``trace``, which a resumed run
+        passes in); numbering goes on from ``start + 1``.
+    trace : Trace or None, optional
+        The trace to go on filling; default a new one.
+    info : dict of str to str or None, optional
+        If given, gets ``"update"``, the field update used (``"full"``).
+
+    Returns
+    -------
+    Trace
+        The per-avalanche trace.
     """
     if info is not None:
         info["update"] = "full"
@@ -128,5 +168,20 @@ def run(
 def stress_field(
     graph: LatticeGraph, f: NDArray[np.float64], share: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """The stress field of ``f`` and ``share`` on ``graph``, ``(N,)``."""
+    """The stress field of ``f`` and ``share`` on ``graph``.
+
+    Parameters
+    ----------
+    graph : LatticeGraph
+        The lattice.
+    f : ndarray of float64, shape (L,)
+        Force on each column's top grain.
+    share : ndarray of float64, shape (E,)
+        Share of its parent's load per edge.
+
+    Returns
+    -------
+    ndarray of float64, shape (N,)
+        The stress of every grain.
+    """
     return LevelPlan(graph).propagate(f, share)

@@ -30,6 +30,15 @@ BLOCK = 16384
 class VariateStream:
     """A buffered stream of transfer-rule variates.
 
+    Parameters
+    ----------
+    rule : TransferRule
+        The rule whose ``sample`` draws the variates.
+    rng : numpy.random.Generator
+        The run's generator.
+    block : int, optional
+        Variates drawn at a time.
+
     Attributes
     ----------
     buffer : ndarray of float64, shape (B,)
@@ -48,16 +57,32 @@ class VariateStream:
         self.uniform_rng = np.random.Generator(cast(Any, rng.bit_generator).jumped())
 
     def uniform(self, n: int | None = None) -> NDArray[np.float64] | float:
-        """Uniform variates on [0, 1) for a rule or protocol: ``ndarray(float64, (n,))``, or one float.
+        """Uniform variates on [0, 1) for a rule or protocol.
 
         The sequence depends only on how many were taken before, not on how
         they were asked for (``uniform(3)`` then ``uniform(2)`` gives
         ``uniform(5)``), so every backend and a resumed run see the same numbers.
+
+        Parameters
+        ----------
+        n : int or None, optional
+            How many; None for one float.
+
+        Returns
+        -------
+        ndarray of float64, shape (n,), or float
+            The variates.
         """
         return self.uniform_rng.random(n)
 
     def ensure(self, n: int) -> None:
-        """Make at least ``n`` unconsumed variates available from ``pos``."""
+        """Make at least ``n`` unconsumed variates available from ``pos``.
+
+        Parameters
+        ----------
+        n : int
+            How many.
+        """
         missing = n - (len(self.buffer) - self.pos)
         if missing <= 0:
             return
@@ -69,7 +94,18 @@ class VariateStream:
         self.pos = 0
 
     def take(self, n: int) -> NDArray[np.float64]:
-        """Consume the next ``n`` variates."""
+        """Consume the next ``n`` variates.
+
+        Parameters
+        ----------
+        n : int
+            How many.
+
+        Returns
+        -------
+        ndarray of float64, shape (n,)
+            The variates.
+        """
         self.ensure(n)
         out = self.buffer[self.pos : self.pos + n]
         self.pos += n

@@ -17,25 +17,70 @@ STOP_REASONS = ("all_cracked", "max_cracked_fraction", "max_avalanches", "no_loa
 
 @attrs.frozen
 class Limits:
-    """The stop rule of a run. ``None`` means no limit."""
+    """The stop rule of a run. ``None`` means no limit.
+
+    Attributes
+    ----------
+    max_avalanches : int or None
+        Stop after this many avalanches.
+    max_cracked_fraction : float or None
+        Stop once this fraction of the grains is cracked.
+    """
 
     max_avalanches: int | None = None
     max_cracked_fraction: float | None = None
 
     def capacity(self, n_grains: int) -> int:
-        """Avalanches a run can have: each cracks at least one grain."""
+        """Avalanches a run can have: each cracks at least one grain.
+
+        Parameters
+        ----------
+        n_grains : int
+            Grains of the lattice.
+
+        Returns
+        -------
+        int
+            ``n_grains``, or ``max_avalanches`` if smaller.
+        """
         if self.max_avalanches is None:
             return n_grains
         return min(self.max_avalanches, n_grains)
 
     def kernel_args(self, n_grains: int) -> tuple[int, float]:
-        """``(max_avalanches, max_cracked_fraction)`` with sentinels for no limit."""
+        """The limits as the kernels take them, with sentinels for no limit.
+
+        Parameters
+        ----------
+        n_grains : int
+            Grains of the lattice.
+
+        Returns
+        -------
+        tuple of (int, float)
+            ``(max_avalanches, max_cracked_fraction)``; ``n_grains + 1`` and 2.0 for none.
+        """
         max_av = self.capacity(n_grains) if self.max_avalanches is not None else n_grains + 1
         frac = self.max_cracked_fraction if self.max_cracked_fraction is not None else 2.0
         return max_av, float(frac)
 
     def reason(self, t: int, n_cracked: int, n_grains: int) -> str:
-        """The stop reason before avalanche ``t + 1``, or ``""`` to go on."""
+        """The stop reason before avalanche ``t + 1``, or ``""`` to go on.
+
+        Parameters
+        ----------
+        t : int
+            Avalanches done.
+        n_cracked : int
+            Grains cracked.
+        n_grains : int
+            Grains of the lattice.
+
+        Returns
+        -------
+        str
+            The reason, or ``""``.
+        """
         if n_cracked == n_grains:
             return "all_cracked"
         if self.max_cracked_fraction is not None and n_cracked / n_grains >= self.max_cracked_fraction:
@@ -49,10 +94,26 @@ class Limits:
 class Trace:
     """Per-avalanche columns, preallocated to the run's capacity; each ``ndarray(dtype, (T,))``.
 
-    The columns are :data:`granular_crack.columns.AVALANCHE_COLUMNS`.
+    The columns are :data:`granular_crack.columns.AVALANCHE_COLUMNS`, declared
+    here for the kernels and type checkers; ``check_fields`` keeps them equal to
+    the schema.
 
-    The attributes are the schema's columns, declared here for the kernels
-    and type checkers; ``check_fields`` keeps them equal to the schema.
+    Attributes
+    ----------
+    force : ndarray of float64, shape (T,)
+        Piston force per column when avalanche ``t`` starts (units of the threshold).
+    force_after : ndarray of float64, shape (T,)
+        Piston force per column after it.
+    sizes : ndarray of int64, shape (T,)
+        Grains cracked in it.
+    sweeps : ndarray of int64, shape (T,)
+        Sweeps in it.
+    cracked_fraction : ndarray of float64, shape (T,)
+        Fraction of grains cracked after it, ``nu``.
+    trigger : ndarray of int64, shape (T,)
+        The grain that started it.
+    stop_reason : str
+        Why the run stopped (``""`` while it runs).
     """
 
     force: NDArray[np.float64]
@@ -65,18 +126,50 @@ class Trace:
 
     @classmethod
     def empty(cls, capacity: int) -> Trace:
-        """A trace of zeroed columns for ``capacity`` avalanches."""
+        """A trace of zeroed columns for ``capacity`` avalanches.
+
+        Parameters
+        ----------
+        capacity : int
+            Rows to allocate.
+
+        Returns
+        -------
+        Trace
+            The empty trace.
+        """
         return cls(**columns.empty(capacity))  # type: ignore[arg-type]
 
     def record(self, t: int, **values: float) -> None:
-        """Store avalanche ``t`` (numbered from 1): one value per column, by name."""
+        """Store avalanche ``t`` (numbered from 1).
+
+        Parameters
+        ----------
+        t : int
+            The avalanche.
+        **values : float
+            One value per column, by name.
+        """
         if values.keys() != set(columns.NAMES):
             raise TypeError(f"Trace.record needs exactly the columns {columns.NAMES}, got {tuple(values)}")
         for name, value in values.items():
             getattr(self, name)[t - 1] = value
 
     def finish(self, t: int, reason: str) -> Trace:
-        """Truncate to the ``t`` avalanches that ran and set the stop reason."""
+        """Truncate to the ``t`` avalanches that ran and set the stop reason.
+
+        Parameters
+        ----------
+        t : int
+            Avalanches that ran.
+        reason : str
+            The stop reason.
+
+        Returns
+        -------
+        Trace
+            The truncated trace.
+        """
         kept = {name: column[:t].copy() for name, column in columns.of(self).items()}
         return Trace(**kept, stop_reason=reason)
 

@@ -184,6 +184,11 @@ class LatticeGraph:
             cells than their children span).
         stencil : RowStencil
             Who loads whom (:class:`~granular_crack.lattice.rows.RowStencil`).
+
+        Returns
+        -------
+        LatticeGraph
+            The lattice, with ``stencil``.
         """
         for name, value in (("height", height), ("width", width)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
@@ -202,7 +207,13 @@ class LatticeGraph:
         return int(self.child_idx.shape[0])
 
     def n_children(self) -> IntArray:
-        """``ndarray(int64, (N,))``: how many children each grain has."""
+        """How many children each grain has.
+
+        Returns
+        -------
+        ndarray of int64, shape (N,)
+            The counts.
+        """
         return np.diff(self.child_ptr)
 
     @classmethod
@@ -234,6 +245,11 @@ class LatticeGraph:
             the order the crack rule must visit them (default: ascending).
             It must list every parent of ``g``; others are ignored, and
             of a parent listed twice the last place counts.
+
+        Returns
+        -------
+        LatticeGraph
+            The lattice.
         """
         n = len(children)
         lengths = np.fromiter(map(len, children), dtype=np.int64, count=n)
@@ -298,10 +314,22 @@ class Lattice(Configurable, ABC):
 
     @abstractmethod
     def graph(self) -> LatticeGraph:
-        """Return the lattice as flat arrays (see :class:`LatticeGraph`)."""
+        """Return the lattice as flat arrays (see :class:`LatticeGraph`).
+
+        Returns
+        -------
+        LatticeGraph
+            The lattice's grains, edges and columns.
+        """
 
     def to_networkx(self) -> nx.DiGraph:
-        """The lattice as a ``networkx.DiGraph`` (parent -> child edges, with ``column``)."""
+        """The lattice as a ``networkx.DiGraph``.
+
+        Returns
+        -------
+        networkx.DiGraph
+            Parent -> child edges; each node has its ``column``.
+        """
         import networkx as nx  # imported here: a run does not need it, and it is slow to import
 
         g = self.graph()

@@ -42,6 +42,12 @@ class RotatedSquareLattice(Lattice):
     height: int = attrs.field(validator=at_least("height", 1))
 
     def graph(self) -> LatticeGraph:
-        """The ``height x width`` rows of the stencil :data:`~granular_crack.lattice.rows.ROTATED_SQUARE`."""
+        """The ``height x width`` rows of the stencil :data:`~granular_crack.lattice.rows.ROTATED_SQUARE`.
+
+        Returns
+        -------
+        LatticeGraph
+            The lattice.
+        """
         # Declared as a stencil: the compiled engine runs its square rows on this declaration.
         return LatticeGraph.from_rows(self.height, self.width, ROTATED_SQUARE)

@@ -72,10 +72,15 @@ class RowStencil:
     periodic: bool = attrs.field(default=True, validator=attrs.validators.instance_of(bool))
 
     def reach(self) -> IntArray:
-        """How far the children of a row's cells reach, ``ndarray(int64, (4,))``.
+        """How far the children of a row's cells reach.
 
         The children of cells ``a .. b`` of a row of parity ``o`` lie within
         cells ``a - reach[2 o] .. b + reach[2 o + 1]`` of the next row.
+
+        Returns
+        -------
+        ndarray of int64, shape (4,)
+            ``reach``.
         """
         out = [(max(0, -ds[0]), max(0, ds[-1])) for ds in (self.even, self.odd)]
         return np.array(out, dtype=np.int64).ravel()
@@ -83,19 +88,31 @@ class RowStencil:
     def parent_offsets(self, parity: int) -> tuple[int, ...]:
         """The cell offsets ``e`` of the parents ``(i - 1, k + e)`` of a cell.
 
-        For a cell whose row above has ``parity``; leftmost first (the order
-        its stress is summed in).
+        Parameters
+        ----------
+        parity : int
+            The parity (0 or 1) of the cell's row above.
+
+        Returns
+        -------
+        tuple of int
+            Leftmost first (the order its stress is summed in).
         """
         ds = self.odd if parity else self.even
         return tuple(-d for d in reversed(ds))
 
     def layout(self) -> IntArray:
-        """``ndarray(int64, (7 + 2 P,))``, the stencil as the band kernel reads it.
+        """The stencil as the band kernel reads it.
 
         ``[0:4]`` is :meth:`reach`; ``[4]`` is ``P``, the most parents of a
         cell; ``[5 + o]`` how many parents a cell has whose row above has
         parity ``o``, and ``[7 + P o + j]`` the offset of its ``j``-th one
         (:meth:`parent_offsets`).
+
+        Returns
+        -------
+        ndarray of int64, shape (7 + 2 P,)
+            The layout.
         """
         pm = max(len(self.even), len(self.odd))
         out = np.zeros(7 + 2 * pm, dtype=np.int64)
@@ -108,7 +125,13 @@ class RowStencil:
         return out
 
     def check_width(self, width: int) -> None:
-        """Raise ``ValueError`` if rows of ``width`` cells cannot hold this stencil."""
+        """Raise ``ValueError`` if rows of ``width`` cells cannot hold this stencil.
+
+        Parameters
+        ----------
+        width : int
+            Cells per row.
+        """
         for ds in (self.even, self.odd):
             if self.periodic and ds[-1] - ds[0] >= width:
                 raise ValueError(
@@ -120,6 +143,18 @@ class RowStencil:
         """The :class:`LatticeGraph` arrays of ``height x width`` rows.
 
         Read-only and shared between calls (see :func:`_row_arrays`).
+
+        Parameters
+        ----------
+        height : int
+            Rows.
+        width : int
+            Cells per row.
+
+        Returns
+        -------
+        dict of str to ndarray of int64
+            The arrays, by :class:`LatticeGraph` field name.
         """
         return _row_arrays(self, int(height), int(width))
 

@@ -31,9 +31,18 @@ class LoadingProtocol(Configurable, ABC):
     def load(self, state: PileState) -> int:
         """Drive the pile up to the start of the next avalanche.
 
-        Changes ``state.scale`` (and, for protocols that do, ``state.f``) and
-        returns the grain that triggers the avalanche, or ``-1`` when no
-        finite force can crack another grain (the run then stops, ``no_load``).
+        Changes ``state.scale`` (and, for protocols that do, ``state.f``).
+
+        Parameters
+        ----------
+        state : PileState
+            The pile.
+
+        Returns
+        -------
+        int
+            The grain that triggers the avalanche, or ``-1`` when no finite force can
+            crack another grain (the run then stops, ``no_load``).
         """
 
     #: The compiled engine runs ``load`` as :attr:`load_hook`, not as Python.
@@ -44,7 +53,13 @@ class LoadingProtocol(Configurable, ABC):
     load_hook: ClassVar[Any] = None
 
     def hook_parameters(self) -> tuple[float, ...]:
-        """The numbers :attr:`load_hook` reads as ``params`` (``float64``); default none."""
+        """The numbers :attr:`load_hook` reads as ``params``; default none.
+
+        Returns
+        -------
+        tuple of float
+            Passed to the hook as ``float64``.
+        """
         return ()
 
     def __init_subclass__(cls, **kwargs: Any) -> None:

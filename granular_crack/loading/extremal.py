@@ -26,9 +26,17 @@ class ExtremalLoading(LoadingProtocol):
     name = "extremal"
 
     def load(self, state: PileState) -> int:
-        """Scale the load until the most loaded intact grain is at threshold; return that grain.
+        """Scale the load until the most loaded intact grain is at threshold.
 
-        ``-1`` when no intact grain carries load.
+        Parameters
+        ----------
+        state : PileState
+            The pile; ``state.scale`` is changed.
+
+        Returns
+        -------
+        int
+            That grain; ``-1`` when no intact grain carries load.
         """
         ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
         trigger = int(np.argmax(ratio))

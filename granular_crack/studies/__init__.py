@@ -35,7 +35,19 @@ STUDIES = {
 
 @attrs.frozen
 class Part:
-    """One ensemble of a study: a base scene, a grid over it and the seeds (as in a sweep file)."""
+    """One ensemble of a study: a base scene, a grid over it and the seeds (as in a sweep file).
+
+    Attributes
+    ----------
+    name : str
+        The part's name, a key of the data :func:`analyse` gets.
+    base : Mapping of str to Any
+        The base scene's fields.
+    grid : Mapping of str to tuple
+        Scene field -> the values it takes.
+    seeds : tuple of int
+        The seeds of every grid point.
+    """
 
     name: str
     base: Mapping[str, Any]
@@ -45,14 +57,30 @@ class Part:
 
 @attrs.frozen
 class Group:
-    """The runs of one grid point of a part, one per seed."""
+    """The runs of one grid point of a part, one per seed.
+
+    Attributes
+    ----------
+    point : Mapping of str to Any
+        The grid point, scene field -> value.
+    results : list of Result
+        Its runs.
+    """
 
     point: Mapping[str, Any]
     results: list[Result]
 
 
 class Report:
-    """The page of a study being written: markdown blocks and figures."""
+    """The page of a study being written: markdown blocks and figures.
+
+    Parameters
+    ----------
+    name : str
+        The study's name (the page is ``NAME.md``).
+    folder : Path
+        The folder of the page and its figures.
+    """
 
     def __init__(self, name: str, folder: Path) -> None:
         self.name = name
@@ -61,11 +89,25 @@ class Report:
         self.figures: list[Path] = []
 
     def text(self, block: str) -> None:
-        """Add a markdown paragraph (or any block)."""
+        """Add a markdown paragraph (or any block).
+
+        Parameters
+        ----------
+        block : str
+            The markdown.
+        """
         self.blocks.append(block.strip("\n"))
 
     def table(self, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
-        """Add a markdown table."""
+        """Add a markdown table.
+
+        Parameters
+        ----------
+        header : sequence of str
+            The column names.
+        rows : sequence of sequence
+            The rows, one value per column.
+        """
         lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
         lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
         self.blocks.append("\n".join(lines))
@@ -73,7 +115,19 @@ class Report:
     def figure(
         self, tag: str, draw: Callable[[Any], None], caption: str, *, size: tuple[float, float] = (6, 4)
     ) -> None:
-        """Draw ``draw(fig)`` into ``NAME-tag.png`` beside the page and link it."""
+        """Draw ``draw(fig)`` into ``NAME-tag.png`` beside the page and link it.
+
+        Parameters
+        ----------
+        tag : str
+            The figure's part of the file name.
+        draw : callable
+            Draws into the matplotlib figure it is given.
+        caption : str
+            The caption under the link.
+        size : tuple of (float, float), optional
+            The figure's size (inches).
+        """
         from granular_crack.figures import _plt
         from granular_crack.io import atomic_path
 
@@ -92,7 +146,23 @@ class Report:
 
 
 def study_module(name: str) -> Any:
-    """The module of study ``name``; a clear error naming the allowed ones otherwise."""
+    """The module of study ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`STUDIES`.
+
+    Returns
+    -------
+    module
+        The study's module (with ``plan`` and ``analyse``).
+
+    Raises
+    ------
+    ValueError
+        An unknown study, naming the allowed ones.
+    """
     if name not in STUDIES:
         raise ValueError(f"study {name!r} does not exist: the studies are {', '.join(STUDIES)}")
     return importlib.import_module(f"granular_crack.studies.{STUDIES[name]}")
@@ -130,6 +200,11 @@ def run_study(
         The command line to print on the page.
     on_done : callable or None, optional
         Called with ``(done, total)`` after each run, for progress bars.
+
+    Returns
+    -------
+    Path
+        The page written.
     """
     from granular_crack.io import atomic_path, load
     from granular_crack.sweep import Sweep, execute

@@ -11,7 +11,18 @@ QUESTION = "The paper says that tau does not depend on the ductility alpha. Is t
 
 
 def plan(quick: bool) -> list[Part]:
-    """Alpha 0.1 to 0.9 at beta 0.25, 200 x 200 and 20 seeds (``quick``: 128 x 128, 6 seeds)."""
+    """Alpha 0.1 to 0.9 at beta 0.25, 200 x 200 and 20 seeds.
+
+    Parameters
+    ----------
+    quick : bool
+        The small version: 128 x 128, 6 seeds.
+
+    Returns
+    -------
+    list of Part
+        The study's ensembles.
+    """
     w = 128 if quick else 200
     base = {
         "beta": 0.25,
@@ -25,7 +36,15 @@ def plan(quick: bool) -> list[Part]:
 
 
 def analyse(data: dict[str, list[Group]], report: Report) -> None:
-    """Write the study's tables, figures and answer to ``report`` (``data``: :func:`plan`'s runs, by part)."""
+    """Write the study's tables, figures and answer to ``report``.
+
+    Parameters
+    ----------
+    data : dict of str to list of Group
+        :func:`plan`'s runs, by part name.
+    report : Report
+        The page being written.
+    """
     groups = data["alpha"]
     rows, fits = tau_rows(groups, lambda g: [g.point["alpha"]])
     w = groups[0].results[0].scene.width

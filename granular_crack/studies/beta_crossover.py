@@ -16,7 +16,15 @@ QUESTION = (
 def plan(quick: bool) -> list[Part]:
     """Beta 0.5 to 1 in steps of 0.05 at alpha 0.9, 200 x 200, 20 seeds.
 
-    ``quick``: steps of 0.1, 128 x 128, 6 seeds.
+    Parameters
+    ----------
+    quick : bool
+        The small version: steps of 0.1, 128 x 128, 6 seeds.
+
+    Returns
+    -------
+    list of Part
+        The study's ensembles.
     """
     betas = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0) if quick else tuple(round(0.5 + 0.05 * i, 2) for i in range(11))
     w = 128 if quick else 200
@@ -31,7 +39,15 @@ def plan(quick: bool) -> list[Part]:
 
 
 def analyse(data: dict[str, list[Group]], report: Report) -> None:
-    """Write the study's tables, figures and answer to ``report`` (``data``: :func:`plan`'s runs, by part)."""
+    """Write the study's tables, figures and answer to ``report``.
+
+    Parameters
+    ----------
+    data : dict of str to list of Group
+        :func:`plan`'s runs, by part name.
+    report : Report
+        The page being written.
+    """
     groups = data["beta"]
     rows, fits = tau_rows(groups, lambda g: [g.point["beta"]])
     w = groups[0].results[0].scene.width

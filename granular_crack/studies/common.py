@@ -15,7 +15,18 @@ TAU_HEADER += ["tau at x_min/2, 2x_min", "tail favours", "p"]
 
 
 def tau_cell(fit: est.TauFit) -> str:
-    """``tau ± error``, or why there is none."""
+    """``tau ± error``, or why there is none.
+
+    Parameters
+    ----------
+    fit : TauFit
+        A fit of :func:`~granular_crack.studies.estimators.fit_tau`.
+
+    Returns
+    -------
+    str
+        The table cell.
+    """
     if not np.isfinite(fit.tau):
         return "no power law (fit at the bound)" if fit.n_runs else "no data"
     return f"{fit.tau:.3f} ± {fit.error:.3f}"
@@ -24,7 +35,20 @@ def tau_cell(fit: est.TauFit) -> str:
 def tau_rows(
     groups: list[Group], label: Callable[[Group], list[Any]]
 ) -> tuple[list[list[Any]], list[est.TauFit]]:
-    """One row per group: ``label(group)``, then the columns of :data:`TAU_HEADER`."""
+    """One row per group: ``label(group)``, then the columns of :data:`TAU_HEADER`.
+
+    Parameters
+    ----------
+    groups : list of Group
+        The grid points.
+    label : callable
+        ``label(group)`` -> the row's first cells.
+
+    Returns
+    -------
+    tuple of (list of list, list of TauFit)
+        The rows, and the fit of each group.
+    """
     rows, fits = [], []
     for g in groups:
         sizes = est.sizes_in(g.results)
@@ -51,7 +75,23 @@ def common_x_min(
 ) -> tuple[tuple[float, float, int], list[est.TauFit]]:
     """Refit every group at the largest of their x_min (one tail for all), as a table.
 
-    Returns :func:`~granular_crack.studies.estimators.consistent` of the refitted values, and the refits.
+    Parameters
+    ----------
+    report : Report
+        Where the table goes.
+    groups : list of Group
+        The grid points.
+    fits : list of TauFit
+        Their fits, as :func:`tau_rows` gives them.
+    label : str
+        The header of the groups' column.
+    names : list of str
+        Each group's name in that column.
+
+    Returns
+    -------
+    tuple of (tuple of (float, float, int), list of TauFit)
+        :func:`~granular_crack.studies.estimators.consistent` of the refitted values, and the refits.
     """
     x_min = max(f.x_min for f in fits)
     refits = [est.fit_tau(est.sizes_in(g.results), x_min=x_min) for g in groups]
@@ -66,7 +106,21 @@ def common_x_min(
 def survival_figure(
     report: Report, tag: str, groups: list[Group], name: Callable[[Group], str], caption: str
 ) -> None:
-    """``P^>(s)`` of each group's pooled window sizes, log-log."""
+    """``P^>(s)`` of each group's pooled window sizes, log-log.
+
+    Parameters
+    ----------
+    report : Report
+        Where the figure goes.
+    tag : str
+        The figure's part of the file name.
+    groups : list of Group
+        The grid points.
+    name : callable
+        ``name(group)`` -> its legend entry.
+    caption : str
+        The figure's caption.
+    """
 
     def draw(fig: Any) -> None:
         ax = fig.add_subplot()
@@ -82,7 +136,13 @@ def survival_figure(
 
 
 def window_note() -> str:
-    """The paragraph that says how every number of a study's tables is estimated."""
+    """The paragraph that says how every number of a study's tables is estimated.
+
+    Returns
+    -------
+    str
+        Markdown.
+    """
     return (
         f"Every number uses the avalanches with nu in [{est.NU_WINDOW[0]}, {est.NU_WINDOW[1]}] after them. "
         "tau: discrete MLE of the sizes pooled over runs, above the KS-chosen x_min; its error resamples "

@@ -21,7 +21,18 @@ BASE = {"alpha": 0.9, "beta": 0.25, "max_cracked_fraction": est.NU_WINDOW[1], "c
 
 
 def plan(quick: bool) -> list[Part]:
-    """Squares L = 100 to 1000 and two other aspect ratios, 20 seeds (``quick``: L = 64 to 256, 6 seeds)."""
+    """Squares L = 100 to 1000 and two other aspect ratios, 20 seeds.
+
+    Parameters
+    ----------
+    quick : bool
+        The small version: L = 64 to 256, 6 seeds.
+
+    Returns
+    -------
+    list of Part
+        The study's ensembles.
+    """
     squares = (64, 128, 256) if quick else (100, 200, 300, 500, 700, 1000)
     other = ((128, 64), (128, 256)) if quick else ((300, 150), (300, 600))
     seeds = tuple(range(1, 7 if quick else 21))
@@ -35,13 +46,37 @@ def _density(sizes: NDArray[np.int64], edges: NDArray[np.float64]) -> NDArray[np
 
 
 def moment_ratio(sizes: NDArray[np.int64]) -> float:
-    """``<s^3> / <s^2>``: for ``P(s) = s^-tau G(s / L^D)`` with ``tau < 3`` it grows as ``L^D``."""
+    """``<s^3> / <s^2>``: for ``P(s) = s^-tau G(s / L^D)`` with ``tau < 3`` it grows as ``L^D``.
+
+    Parameters
+    ----------
+    sizes : ndarray of int64, shape (n,)
+        Avalanche sizes (grains).
+
+    Returns
+    -------
+    float
+        The ratio.
+    """
     x = sizes.astype(np.float64)
     return float((x**3).mean() / (x**2).mean()) if x.size else float("nan")
 
 
 def fit_d(groups: list[tuple[float, list[NDArray[np.int64]]]], seed: int = 0) -> tuple[float, float]:
-    """``D`` from the slope of ``log <s^3>/<s^2>`` against ``log L``; its sd over bootstraps of the runs."""
+    """``D`` from the slope of ``log <s^3>/<s^2>`` against ``log L``; its sd over bootstraps of the runs.
+
+    Parameters
+    ----------
+    groups : list of tuple of (float, list of ndarray of int64)
+        Per size, ``(L, sizes of each run)``.
+    seed : int, optional
+        Seed of the 200 bootstrap resamples.
+
+    Returns
+    -------
+    tuple of (float, float)
+        ``(D, sd)``.
+    """
     logl = np.log([L for L, _ in groups])
 
     def slope(sample: list[NDArray[np.int64]]) -> float:
@@ -62,7 +97,15 @@ SUB_WINDOWS = ((0.15, 0.3), (0.3, 0.5))
 
 
 def analyse(data: dict[str, list[Group]], report: Report) -> None:
-    """Write the study's tables, figures and answer to ``report`` (``data``: :func:`plan`'s runs, by part)."""
+    """Write the study's tables, figures and answer to ``report``.
+
+    Parameters
+    ----------
+    data : dict of str to list of Group
+        :func:`plan`'s runs, by part name.
+    report : Report
+        The page being written.
+    """
     groups = [gs[0] for gs in data.values()]
     rows, fits = tau_rows(groups, lambda g: [g.results[0].scene.width, g.results[0].scene.height])
     report.text(

@@ -16,7 +16,18 @@ NU_EARLY = (0.0, 0.3)
 
 
 def plan(quick: bool) -> list[Part]:
-    """Alpha 0.05 to 0.5 on five shapes L x H, 10 seeds, up to ``NU_EARLY[1]`` (``quick``: fewer, 4 seeds)."""
+    """Alpha 0.05 to 0.5 on five shapes L x H, 10 seeds, up to ``NU_EARLY[1]``.
+
+    Parameters
+    ----------
+    quick : bool
+        The small version: fewer, 4 seeds.
+
+    Returns
+    -------
+    list of Part
+        The study's ensembles.
+    """
     alphas = (0.1, 0.2, 0.3, 0.5) if quick else (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
     shapes = (
         ((64, 64), (128, 128), (64, 128))
@@ -32,7 +43,15 @@ def plan(quick: bool) -> list[Part]:
 
 
 def analyse(data: dict[str, list[Group]], report: Report) -> None:
-    """Write the study's tables, figures and answer to ``report`` (``data``: :func:`plan`'s runs, by part)."""
+    """Write the study's tables, figures and answer to ``report``.
+
+    Parameters
+    ----------
+    data : dict of str to list of Group
+        :func:`plan`'s runs, by part name.
+    report : Report
+        The page being written.
+    """
     rows = []
     onset: dict[tuple[int, int], list[float]] = {}
     curves: dict[tuple[int, int], list[tuple[float, float, float]]] = {}

@@ -15,7 +15,18 @@ SCHEDULES = ("parallel", "sequential", "random")
 
 
 def plan(quick: bool) -> list[Part]:
-    """Each schedule at L = H = 100, 200, 400 with 20 seeds (``quick``: 128, 256 with 6 seeds)."""
+    """Each schedule at L = H = 100, 200, 400 with 20 seeds.
+
+    Parameters
+    ----------
+    quick : bool
+        The small version: 128, 256 with 6 seeds.
+
+    Returns
+    -------
+    list of Part
+        The study's ensembles.
+    """
     sizes = (128, 256) if quick else (100, 200, 400)
     seeds = tuple(range(1, 7 if quick else 21))
     base = {"alpha": 0.9, "beta": 0.25, "max_cracked_fraction": est.NU_WINDOW[1], "crack_map": False}
@@ -27,7 +38,15 @@ def plan(quick: bool) -> list[Part]:
 
 
 def analyse(data: dict[str, list[Group]], report: Report) -> None:
-    """Write the study's tables, figures and answer to ``report`` (``data``: :func:`plan`'s runs, by part)."""
+    """Write the study's tables, figures and answer to ``report``.
+
+    Parameters
+    ----------
+    data : dict of str to list of Group
+        :func:`plan`'s runs, by part name.
+    report : Report
+        The page being written.
+    """
     groups = [g for gs in data.values() for g in gs]
 
     def label(g: Group) -> list[object]:

@@ -26,7 +26,20 @@ FloatArray = NDArray[np.float64]
 
 
 def stick_breaking(variates: FloatArray, n_children: int) -> FloatArray:
-    """Shares ``(c,)`` from ``c - 1`` variates in [0, 1] (the engine's one convention)."""
+    """Shares from ``c - 1`` variates in [0, 1] (the engine's one convention).
+
+    Parameters
+    ----------
+    variates : ndarray of float64, shape (c - 1,)
+        Variates in [0, 1].
+    n_children : int
+        ``c``, the grain's children.
+
+    Returns
+    -------
+    ndarray of float64, shape (c,)
+        Shares summing to 1.
+    """
     shares = np.empty(n_children, dtype=np.float64)
     rem = 1.0
     for j in range(n_children - 1):
@@ -49,16 +62,40 @@ class TransferRule(Configurable, ABC):
 
     @abstractmethod
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
-        """Draw ``n`` independent variates, ``ndarray(float64, (n,))`` in [0, 1].
+        """Draw ``n`` independent variates in [0, 1].
 
         Must consume ``rng`` deterministically (same state, same output).
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The generator to draw from.
+        n : int
+            How many.
+
+        Returns
+        -------
+        ndarray of float64, shape (n,)
+            The variates.
         """
 
     def initial_shares(self, graph: LatticeGraph, rng: np.random.Generator) -> FloatArray:
-        """Shares of every edge before any crack, ``ndarray(float64, (E,))``.
+        """Shares of every edge before any crack.
 
         Draws ``c - 1`` variates per grain with ``c`` children, grains in
         order, in one call to :meth:`sample`.
+
+        Parameters
+        ----------
+        graph : LatticeGraph
+            The lattice.
+        rng : numpy.random.Generator
+            The run's generator.
+
+        Returns
+        -------
+        ndarray of float64, shape (E,)
+            Share of its parent's load per edge.
         """
         n_children = graph.n_children()
         need = np.maximum(n_children - 1, 0)

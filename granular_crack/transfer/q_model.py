@@ -40,14 +40,30 @@ class QDistribution(Configurable, ABC):
 
     @abstractmethod
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
-        """Draw ``n`` values of q, ``ndarray(float64, (n,))`` in [0, 1]."""
+        """Draw ``n`` values of q in [0, 1].
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The generator to draw from.
+        n : int
+            How many.
+
+        Returns
+        -------
+        ndarray of float64, shape (n,)
+            The values.
+        """
 
 
 @attrs.frozen
 class UniformQ(QDistribution):
     """q uniform on ``((1 - beta) / 2, (1 + beta) / 2)`` (the paper's law).
 
-    ``beta = 0`` is the deterministic limit: every q is exactly 1/2.
+    Parameters
+    ----------
+    beta : float
+        The disorder, in [0, 1]; ``beta = 0`` is the deterministic limit: every q is exactly 1/2.
     """
 
     name = "uniform"
@@ -56,14 +72,33 @@ class UniformQ(QDistribution):
     beta: float = attrs.field(validator=in_interval("beta", 0.0, 1.0))
 
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
-        """Draw ``n`` values uniform on ``((1 - beta) / 2, (1 + beta) / 2)``, ``ndarray(float64, (n,))``."""
+        """Draw ``n`` values uniform on ``((1 - beta) / 2, (1 + beta) / 2)``.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The generator to draw from.
+        n : int
+            How many.
+
+        Returns
+        -------
+        ndarray of float64, shape (n,)
+            The values.
+        """
         low = 0.5 * (1.0 - self.beta)
         return low + self.beta * rng.random(n)
 
 
 @attrs.frozen
 class QModel(TransferRule):
-    """The scalar q-model: variates are the q values of ``distribution``."""
+    """The scalar q-model: variates are the q values of ``distribution``.
+
+    Parameters
+    ----------
+    distribution : QDistribution
+        The law of q.
+    """
 
     name = "q-model"
 
@@ -71,7 +106,20 @@ class QModel(TransferRule):
 
     @classmethod
     def from_scene(cls, scene: Scene, registry: Registry) -> Self:
-        """The q-model with the q distribution ``scene.q_distribution`` (and ``scene.q_params``)."""
+        """The q-model with the q distribution ``scene.q_distribution`` (and ``scene.q_params``).
+
+        Parameters
+        ----------
+        scene : Scene
+            The scene.
+        registry : Registry
+            Where the q distribution is looked up.
+
+        Returns
+        -------
+        Self
+            The q-model.
+        """
         if "distribution" in scene.transfer_params:
             raise ValueError(
                 f"transfer_params={dict(scene.transfer_params)!r} is not allowed: the q-model's "
@@ -85,5 +133,18 @@ class QModel(TransferRule):
         return construct(cls, scene, {**scene.transfer_params, "distribution": law_object})
 
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
-        """Draw ``n`` q values of :attr:`distribution`, ``ndarray(float64, (n,))``."""
+        """Draw ``n`` q values of :attr:`distribution`.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The generator to draw from.
+        n : int
+            How many.
+
+        Returns
+        -------
+        ndarray of float64, shape (n,)
+            The values.
+        """
         return self.distribution.sample(rng, n)

@@ -39,7 +39,13 @@ class HardWallLattice(Lattice):
     stencil: ClassVar[RowStencil] = RowStencil(even=(-1, 0), odd=(0, 1), periodic=False)
 
     def graph(self) -> LatticeGraph:
-        """The ``height x width`` rows of :attr:`stencil`, declared (the compiled band update runs on it)."""
+        """The ``height x width`` rows of :attr:`stencil`, declared (the compiled band update runs on it).
+
+        Returns
+        -------
+        LatticeGraph
+            The lattice, with its stencil.
+        """
         # Ascending offsets are left-top first: there is no wrap-around.
         return LatticeGraph.from_rows(self.height, self.width, self.stencil)
 
@@ -69,7 +75,13 @@ class ThreeChildLattice(Lattice):
     stencil: ClassVar[RowStencil] = RowStencil(even=(-1, 0, 1), odd=(-1, 0, 1), periodic=True)
 
     def graph(self) -> LatticeGraph:
-        """The ``height x width`` rows of :attr:`stencil`, declared (the compiled band update runs on it)."""
+        """The ``height x width`` rows of :attr:`stencil`, declared (the compiled band update runs on it).
+
+        Returns
+        -------
+        LatticeGraph
+            The lattice, with its stencil.
+        """
         return LatticeGraph.from_rows(self.height, self.width, self.stencil)
 
 
@@ -153,7 +165,18 @@ class DagLattice(Lattice):
 
     @classmethod
     def from_networkx(cls, digraph: Any) -> DagLattice:
-        """The lattice of a ``networkx.DiGraph``."""
+        """The lattice of a ``networkx.DiGraph``.
+
+        Parameters
+        ----------
+        digraph : networkx.DiGraph
+            A non-empty DAG; a node's optional ``column`` attribute is its piston segment.
+
+        Returns
+        -------
+        DagLattice
+            The lattice.
+        """
         return cls(digraph=digraph)
 
     def _graph(self) -> Any:
@@ -172,8 +195,16 @@ class DagLattice(Lattice):
     def graph(self) -> LatticeGraph:
         """The DAG as flat arrays, its nodes numbered in topological order.
 
-        Raises ``ValueError`` for no graph (or an unreadable file), a graph that is not a non-empty
-        DAG, or bad ``column`` node attributes.
+        Returns
+        -------
+        LatticeGraph
+            The lattice.
+
+        Raises
+        ------
+        ValueError
+            No graph (or an unreadable file), a graph that is not a non-empty
+            DAG, or bad ``column`` node attributes.
         """
         import networkx as nx
 

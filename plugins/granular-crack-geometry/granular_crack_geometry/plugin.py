@@ -12,14 +12,35 @@ from granular_crack_geometry.rules import RandomThresholdCrackRule, UniformAddit
 
 @hookimpl
 def register_lattices() -> list[type[Lattice]]:
+    """The plugin's lattices.
+
+    Returns
+    -------
+    list of type of Lattice
+        ``[HardWallLattice, ThreeChildLattice, DagLattice]``.
+    """
     return [HardWallLattice, ThreeChildLattice, DagLattice]
 
 
 @hookimpl
 def register_crack_rules() -> list[type[CrackRule]]:
+    """The plugin's crack rule.
+
+    Returns
+    -------
+    list of type of CrackRule
+        ``[RandomThresholdCrackRule]``.
+    """
     return [RandomThresholdCrackRule]
 
 
 @hookimpl
 def register_loading_protocols() -> list[type[LoadingProtocol]]:
+    """The plugin's loading protocol.
+
+    Returns
+    -------
+    list of type of LoadingProtocol
+        ``[UniformAdditiveLoading]``.
+    """
     return [UniformAdditiveLoading]

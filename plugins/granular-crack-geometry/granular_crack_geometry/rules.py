@@ -43,7 +43,20 @@ class RandomThresholdCrackRule(ThresholdCrackRule):
     spread: float = attrs.field(default=0.1, validator=in_interval("spread", 0.0, 1.0, high_open=True))
 
     def thresholds(self, graph: LatticeGraph, rng: np.random.Generator) -> NDArray[np.float64]:
-        """Thresholds uniform on ``threshold * (1 - spread, 1 + spread)``, ``ndarray(float64, (N,))``."""
+        """Thresholds uniform on ``threshold * (1 - spread, 1 + spread)``.
+
+        Parameters
+        ----------
+        graph : LatticeGraph
+            The lattice.
+        rng : numpy.random.Generator
+            The run's generator.
+
+        Returns
+        -------
+        ndarray of float64, shape (N,)
+            The thresholds.
+        """
         u = rng.random(graph.n_grains)
         return self.threshold * (1.0 - self.spread + 2.0 * self.spread * u)
 
@@ -71,7 +84,18 @@ class UniformAdditiveLoading(LoadingProtocol):
     step: float = attrs.field(default=0.0, validator=in_interval("step", 0.0, 1e300))
 
     def load(self, state: PileState) -> int:
-        """Add ``d`` to every column's force (see the class); return the trigger grain, or -1."""
+        """Add ``d`` to every column's force (see the class).
+
+        Parameters
+        ----------
+        state : PileState
+            The pile; ``state.f`` is changed.
+
+        Returns
+        -------
+        int
+            The trigger grain, or -1.
+        """
         g = state.graph
         if not state.cracked.any():
             # Before the first avalanche the piston starts from zero force.

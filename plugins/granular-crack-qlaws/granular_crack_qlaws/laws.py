@@ -39,7 +39,20 @@ class BetaQ(QDistribution):
     a: float = attrs.field(default=1.0, validator=_positive)
 
     def sample(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
-        """Draw ``n`` values of Beta(a, a), ``ndarray(float64, (n,))``."""
+        """Draw ``n`` values of Beta(a, a).
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The generator to draw from.
+        n : int
+            How many.
+
+        Returns
+        -------
+        ndarray of float64, shape (n,)
+            The values, in [0, 1].
+        """
         return rng.beta(self.a, self.a, size=n)
 
 
@@ -49,6 +62,11 @@ class TwoPointQ(QDistribution):
 
     The same mean and range as the paper's uniform law, the largest variance
     ``beta**2 / 4`` a law on that range can have. ``beta = 0`` is q = 1/2.
+
+    Parameters
+    ----------
+    beta : float
+        The scene's disorder, in [0, 1].
     """
 
     name = "two-point"
@@ -57,7 +75,20 @@ class TwoPointQ(QDistribution):
     beta: float = attrs.field(validator=in_interval("beta", 0.0, 1.0))
 
     def sample(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
-        """Draw ``n`` values, each of the two with probability 1/2, ``ndarray(float64, (n,))``."""
+        """Draw ``n`` values, each of the two with probability 1/2.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The generator to draw from.
+        n : int
+            How many.
+
+        Returns
+        -------
+        ndarray of float64, shape (n,)
+            The values, in [0, 1].
+        """
         low = 0.5 * (1.0 - self.beta)
         return np.where(rng.random(n) < 0.5, low, 1.0 - low)
 
@@ -68,6 +99,11 @@ class TriangularQ(QDistribution):
 
     The sum of two independent uniform variates of half the width, so its
     variance is ``beta**2 / 24``, half that of the paper's uniform law.
+
+    Parameters
+    ----------
+    beta : float
+        The scene's disorder, in [0, 1].
     """
 
     name = "triangular"
@@ -76,7 +112,20 @@ class TriangularQ(QDistribution):
     beta: float = attrs.field(validator=in_interval("beta", 0.0, 1.0))
 
     def sample(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
-        """Draw ``n`` triangular values, ``ndarray(float64, (n,))``."""
+        """Draw ``n`` triangular values.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The generator to draw from.
+        n : int
+            How many.
+
+        Returns
+        -------
+        ndarray of float64, shape (n,)
+            The values, in [0, 1].
+        """
         u = rng.random((2, n))
         low = 0.5 * (1.0 - self.beta)
         # Clip: low + beta * (u0 + u1) / 2 can exceed the upper end by one ulp.

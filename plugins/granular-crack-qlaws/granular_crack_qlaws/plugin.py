@@ -9,4 +9,11 @@ from granular_crack_qlaws.laws import BetaQ, TriangularQ, TwoPointQ
 
 @hookimpl
 def register_q_distributions() -> list[type[QDistribution]]:
+    """The plugin's q distributions.
+
+    Returns
+    -------
+    list of type of QDistribution
+        ``[BetaQ, TwoPointQ, TriangularQ]``.
+    """
     return [BetaQ, TwoPointQ, TriangularQ]
