@@ -84,8 +84,10 @@ CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (sta
     I_NO_INV,
 ) = range(22)
 N_STATE_I = 22
-# Float state: scale, the two values a failed check reports, the scale the run resumed from.
-N_STATE_F = 4
+# Float state: scale, the two values a failed check reports, the scale the run resumed from,
+# and a lower bound of every ``thresholds[g] * limit_factor`` (0 until the first call sets it).
+N_STATE_F = 5
+F_LIM = 4
 # Phases: between avalanches; candidates of the next sweep collected, not yet cracked.
 PH_LOAD, PH_APPLY = 0, 1
 # Waiting for a plain-Python load() or crack(): the kernel resumes in these phases.
@@ -192,7 +194,9 @@ def build_blocks(stress, thresholds, cracked, bmax, smax, bstale, inv):
         smax[s] = super_max(s, bmax)
 
 
-@njit(cache=True, nogil=True)
+# error_model="numpy": thresholds are positive, and without numba's zero-division check
+# (error_model "python") the division of the per-grain path vectorises.
+@njit(cache=True, nogil=True, error_model="numpy")
 def refresh_blocks(
     stress, thresholds, cracked, bmax, smax, bstale, stale, n_stale, sstale, inv, stress_bits, peek, peek_bits
 ):  # fmt: skip
@@ -213,6 +217,8 @@ def refresh_blocks(
     turn the bits back into a float.
     """
     n = stress.shape[0]
+    ratio = np.empty(1 << BLOCK_SHIFT, dtype=np.float64)
+    ratio_bits = ratio.view(np.int64)
     for i in range(n_stale):
         b = stale[i]
         lo = b << BLOCK_SHIFT
@@ -228,10 +234,17 @@ def refresh_blocks(
                 peek_bits[0] = mb
                 m = peek[0] * inv
             else:
+                # The ratios into a buffer (a vectorised division), then their maximum over
+                # the bits, as above: ratios are never negative.
                 for k in range(hi - lo):
                     x = stress[lo + k] / thresholds[lo + k]  # loaded unconditionally: a select, no branch
-                    r = 0.0 if cracked[lo + k] else x
-                    m = r if r > m else m
+                    ratio[k] = 0.0 if cracked[lo + k] else x
+                mb = 0
+                for k in range(hi - lo):
+                    x = ratio_bits[k]
+                    mb = x if x > mb else mb
+                ratio_bits[0] = mb
+                m = ratio[0]
         bmax[b] = m
         bstale[b] = 0
         sstale[b >> SUPER_SHIFT] = 1
@@ -410,8 +423,10 @@ def recompute_rows(
     the crack rule's reroute keeps it so). Reading one ``q`` per parent from
     the row above, instead of two shares per grain, halves that memory traffic.
     ``one`` is 1 in the field's precision, so that ``one - q`` is rounded as
-    the stored share is (float32 runs). ``lim_u > 0`` says every
-    ``thresholds[g] * limit_factor`` equals ``lim_u``. ``drop > 0`` (the
+    the stored share is (float32 runs). ``lim_u`` is at most every
+    ``thresholds[g] * limit_factor`` (their minimum or less): a stressed cell
+    below it is below its own threshold, so the thresholds are read only for
+    the rows where some cell reaches it. ``drop > 0`` (the
     approximate ``tolerance`` setting): the changed arc is bounded by changes
     larger than ``drop``, so smaller ones at its edges are not kept; 0 is exact.
 
@@ -567,16 +582,12 @@ def recompute_rows(
             if at < 0:  # never; tells LLVM the stores below need no negative-index wraparound
                 continue
             n_hit = 0
-            if lim_u > 0.0:  # every threshold * limit_factor is lim_u: one stream less
-                for k in range(last + 1 - first):
-                    new = tmp[first + k]
-                    stress[at + k] = new
-                    n_hit += scale * new >= lim_u
-            else:
-                for k in range(last + 1 - first):
-                    new = tmp[first + k]
-                    stress[at + k] = new
-                    n_hit += scale * new >= thresholds[at + k] * limit_factor
+            # A filter against the lowest limit, not each grain's: one stream less. The cells
+            # that pass it are tested against their own thresholds below.
+            for k in range(last + 1 - first):
+                new = tmp[first + k]
+                stress[at + k] = new
+                n_hit += scale * new >= lim_u
             if n_hit:
                 # Unchanged intact grains are below threshold, so no test of "changed" is needed
                 # (but for those a one-grain sweep left at threshold: keep_pending skips them).
@@ -766,8 +777,9 @@ def run(
     limit_factor = 1.0 - tie_tol
     if state_i[I_NO_INV]:
         inv = 0.0
-    # Uniform power-of-two thresholds (inv > 0): the same limit for every grain, bit for bit.
-    lim_u = (1.0 / inv) * limit_factor if inv > 0.0 else 0.0
+    if state_f[F_LIM] <= 0.0:
+        state_f[F_LIM] = lowest_limit(thresholds, limit_factor)
+    lim_u = state_f[F_LIM]  # lowered where thresholds are written: lower_limit
     while True:
         if state_i[I_PHASE] == PH_LOAD:
             t = state_i[I_T]
@@ -791,7 +803,7 @@ def run(
                 inv, lim_u = _apply_log(
                     log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
                     share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale,
-                    state_i, inv, lim_u,
+                    state_i, inv, lim_u, thresholds, limit_factor, state_f,
                 )  # fmt: skip
                 _update(width, band or state_i[I_BAND] != 0, f, q, stress, thresholds, cracked, state_f[0],
                         limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, one,
@@ -839,6 +851,7 @@ def run(
                 child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty, seg_lo, seg_hi, bounds,
                 row_lo, row_n, bstale, stale, state_i,
             )  # fmt: skip
+            lim_u = lower_limit(lim_u, ch_grains, thresholds, limit_factor, state_f)
             band_now = band or state_i[I_BAND] != 0
             if state_i[I_CH_STRESS]:
                 # The protocol wrote the field itself: the field is a function of f and the
@@ -906,6 +919,7 @@ def run(
             if state_i[I_CH_CRACKED]:
                 state_i[I_CRACKED] = count_cracked(cracked)
                 state_i[I_CH_CRACKED] = 0
+            lim_u = lower_limit(lim_u, ch_grains, thresholds, limit_factor, state_f)
             band_now = band or state_i[I_BAND] != 0
             m = _update(width, band_now, f, q, stress, thresholds, cracked, scale, limit_factor, row_lo,
                         row_n, bounds, bstale, stale, state_i, candidates, tmp, one, reach, child_ptr,
@@ -964,11 +978,8 @@ def run(
                 state_i[I_NSTALE] = 0
                 state_i[I_LAST_FULL] = state_i[I_ALL_SWEEPS]
             continue
-        if EXTRAS:
-            # Every update keeps the candidates in grain order (the row updates, keep_pending's
-            # merge); this copy sorts them anyway after what plain-Python events added. The
-            # copies per path compile no sort at all.
-            candidates[:m].sort()
+        # Every update keeps the candidates in grain order (the row and graph updates, the
+        # first sweep's scan, insert_sorted, keep_pending's merge): no sort is compiled.
         # The grains candidates[lo:hi] crack in this sweep: all, or one (sequential, random).
         lo, hi = 0, m
         if schedule != PARALLEL and m > 1:
@@ -1019,7 +1030,7 @@ def run(
         inv, lim_u = _apply_log(
             log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
             share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i,
-            inv, lim_u,
+            inv, lim_u, thresholds, limit_factor, state_f,
         )  # fmt: skip
         state_i[I_CRACKED] += hi - lo
         state_i[I_SIZE] += hi - lo
@@ -1060,27 +1071,47 @@ def run(
 
 
 @njit(cache=True, nogil=True)
+def insert_sorted(candidates, m, g):
+    """Insert grain ``g`` into the sorted ``candidates[:m]`` unless it is there; return the count.
+
+    Bisection, then a shift of the entries above: these lists are short, and
+    no sort nor ``np.searchsorted`` is compiled (numba's sort alone took 2.3 s
+    of a cold compilation).
+    """
+    lo, hi = 0, m
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if candidates[mid] < g:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < m and candidates[lo] == g:
+        return m
+    for i in range(m, lo, -1):
+        candidates[i] = candidates[i - 1]
+    candidates[lo] = g
+    return m + 1
+
+
+@njit(cache=True, nogil=True)
 def _with_trigger(m, trigger, candidates):
     """Add ``trigger`` to the sorted ``candidates[:m]`` if missing; return the count.
 
     The trigger cracks whatever its stress (the protocol names it), as in the reference backend.
     """
-    at = np.searchsorted(candidates[:m], trigger)
-    if not (at < m and candidates[at] == trigger):
-        candidates[m] = trigger
-        m += 1
-        candidates[:m].sort()
-    return m
+    return insert_sorted(candidates, m, trigger)
 
 
 @njit(cache=True, nogil=True)
 def _apply_log(
     log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
     share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i, inv, lim_u,
+    thresholds, limit_factor, state_f,
 ):  # fmt: skip
     """Mark what a hook noted in ``log`` (:func:`apply_changes`); return ``(inv, lim_u)``.
 
-    A written threshold sets both to 0: thresholds are no longer known to be uniform.
+    A written threshold sets ``inv`` to 0 (thresholds are no longer known to be
+    uniform) and lowers ``lim_u`` to it if needed (:func:`lower_limit`).
     """
     ng = log.n[2]
     apply_changes(
@@ -1088,9 +1119,11 @@ def _apply_log(
         edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty,
         seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i,
     )  # fmt: skip
-    if ng > 0 and inv > 0.0:
-        state_i[I_NO_INV] = 1
-        return 0.0, 0.0
+    if ng > 0:
+        lim_u = lower_limit(lim_u, log.grains[:ng], thresholds, limit_factor, state_f)
+        if inv > 0.0:
+            state_i[I_NO_INV] = 1
+            return 0.0, lim_u
     return inv, lim_u
 
 
@@ -1130,6 +1163,34 @@ def first_sweep(
                     candidates[m] = g
                     m += 1
     return m
+
+
+@njit(cache=True, nogil=True)
+def lowest_limit(thresholds, limit_factor):
+    """``min(thresholds) * limit_factor``: at most every ``thresholds[g] * limit_factor``.
+
+    Rounding a product by a positive number is monotone, so the bound holds
+    bit for bit. 1.0 for no grains (nothing is tested then).
+    """
+    if thresholds.shape[0] == 0:
+        return 1.0
+    low = thresholds[0]
+    for g in range(thresholds.shape[0]):
+        low = thresholds[g] if thresholds[g] < low else low
+    return low * limit_factor
+
+
+@njit(cache=True, nogil=True)
+def lower_limit(lim_u, grains, thresholds, limit_factor, state_f):
+    """``lim_u`` lowered to the written ``thresholds[grains] * limit_factor`` (kept in ``state_f``).
+
+    The bound is never raised: a threshold that grows leaves it valid, only looser.
+    """
+    for i in range(grains.shape[0]):
+        v = thresholds[grains[i]] * limit_factor
+        lim_u = v if v < lim_u else lim_u
+    state_f[F_LIM] = lim_u
+    return lim_u
 
 
 @njit(cache=True, nogil=True)
@@ -1195,17 +1256,21 @@ def apply_changes(
 def _update(width, band, f, q, stress, thresholds, cracked, scale, limit_factor, row_lo, row_n, bounds,
             bstale, stale, state_i, candidates, tmp, one, reach, child_ptr, child_idx, parent_ptr, parent_idx,
             column, in_share, dirty, seg_lo, seg_hi, lim_u):  # fmt: skip
-    """Recompute the marked grains (exact: no drop); return the number of candidates found."""
-    if width > 0:
-        return recompute_rows(
-            width, f, q, stress, thresholds, cracked,
-            scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
-            lim_u, 0.0, one, band, reach, parent_ptr, parent_idx, column, in_share,
+    """Recompute the marked grains (exact: no drop); return the number of candidates found.
+
+    The copies per path (:data:`RUNS`) compile only their own update, as :func:`run` does
+    (numba drops the branches on :data:`ROWS` before typing).
+    """
+    if ROWS == "none" or (ROWS == "both" and width <= 0):
+        return recompute(
+            child_ptr, child_idx, parent_ptr, parent_idx, column,
+            f, in_share, stress, thresholds, cracked,
+            scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates, 0.0,
         )  # fmt: skip
-    return recompute(
-        child_ptr, child_idx, parent_ptr, parent_idx, column,
-        f, in_share, stress, thresholds, cracked,
-        scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates, 0.0,
+    return recompute_rows(
+        width, f, q, stress, thresholds, cracked,
+        scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
+        lim_u, 0.0, one, band, reach, parent_ptr, parent_idx, column, in_share,
     )  # fmt: skip
 
 
@@ -1248,25 +1313,10 @@ def add_threshold_candidates(m, ch_grains, scale, limit_factor, stress, threshol
     ``ch_grains`` are those whose thresholds were written; return the new
     count, the candidates sorted, without duplicates.
     """
-    if ch_grains.shape[0] == 0:
-        return m
-    m0 = m
     for i in range(ch_grains.shape[0]):
         g = ch_grains[i]
         if not cracked[g] and scale * stress[g] >= thresholds[g] * limit_factor:
-            at = np.searchsorted(candidates[:m0], g)
-            if at < m0 and candidates[at] == g:
-                continue
-            candidates[m] = g
-            m += 1
-    if m > m0:
-        candidates[:m].sort()
-        k = 1
-        for i in range(1, m):
-            if candidates[i] != candidates[k - 1]:
-                candidates[k] = candidates[i]
-                k += 1
-        m = k
+            m = insert_sorted(candidates, m, g)
     return m
 
 
@@ -1330,10 +1380,18 @@ def _copy(kernel: Any, name: str, **constants: Any) -> Any:
 
 recompute_rows_square = _copy(recompute_rows, "recompute_rows_square", ROWS="square")
 recompute_rows_band = _copy(recompute_rows, "recompute_rows_band", ROWS="band")
+_UPDATES = {
+    "square": _copy(_update, "_update_square", ROWS="square", recompute_rows=recompute_rows_square),
+    "band": _copy(_update, "_update_band", ROWS="band", recompute_rows=recompute_rows_band),
+    "graph": _copy(_update, "_update_graph", ROWS="none"),
+}
 #: :func:`run` per update, compiling only that path and no plain-Python events nor the check
 #: (``run`` itself has them all): a run compiles, or loads from numba's cache, what it takes.
 RUNS = {
-    "square": _copy(run, "run_square", ROWS="square", EXTRAS=False, recompute_rows=recompute_rows_square),
-    "band": _copy(run, "run_band", ROWS="band", EXTRAS=False, recompute_rows=recompute_rows_band),
-    "graph": _copy(run, "run_graph", ROWS="none", EXTRAS=False),
+    path: _copy(run, f"run_{path}", ROWS=rows, EXTRAS=False, _update=_UPDATES[path], **rows_update)
+    for path, rows, rows_update in (
+        ("square", "square", {"recompute_rows": recompute_rows_square}),
+        ("band", "band", {"recompute_rows": recompute_rows_band}),
+        ("graph", "none", {}),
+    )
 }

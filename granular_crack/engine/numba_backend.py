@@ -136,7 +136,10 @@ def _choose_update(
         square = rotated_square_width(graph)
         # The square rows read one q per parent: every split must be (q, 1.0 - q) bit for bit.
         if square and np.array_equal(share[left_edge + 1], one - share[left_edge]):
-            return square, False, np.array([1, 0, 0, 1], dtype=np.int64)
+            # The stencil's whole layout (its first four entries are the square reach), so that
+            # square rows that meet a split other than (q, 1 - q) can go on as band rows.
+            assert graph.stencil is not None
+            return square, False, graph.stencil.layout()
         if update == "square":
             raise ValueError(
                 "update='square' needs the rotated square lattice (a graph declaring the stencil "
@@ -336,9 +339,9 @@ def run(
     candidates = np.empty(n, dtype=np.int64)
     scratch = np.empty(n if check_every else 0, dtype=dtype)
     # A plain-Python component may write splits that are not (q, 1 - q), which the square rows
-    # cannot read: such runs take the band rows of the lattice's stencil from the start.
-    mode = "band" if (py_crack or py_load) and update == "auto" and g.stencil is not None else update
-    width, band, reach = _choose_update(mode, g, share, left_edge, one)
+    # cannot read: the rows then go on as band rows (incremental.apply_changes), whose shares
+    # (in_share) are kept from the start for that.
+    width, band, reach = _choose_update(update, g, share, left_edge, one)
     # Square rows: q[p], the share of p's load to its left child; the right one
     # gets 1.0 - q[p], which _choose_update checked is the stored share bit for bit.
     q = np.zeros(n if width and not band else 0, dtype=dtype)
