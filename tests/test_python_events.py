@@ -88,6 +88,22 @@ class LopsidedSplits(ThresholdCrackRule):
 
 
 @attrs.frozen
+class StressWriter(ThresholdCrackRule):
+    """The paper's rule, and crack() then zeroes the whole stress field.
+
+    The field is a function of ``f`` and the shares: both backends recompute it
+    whole after such a write, which the write therefore does not survive. (An
+    incremental update alone would heal only the grains below the cracks.)
+    """
+
+    name = "stress-writer"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        state.stress[:] = 0.0
+
+
+@attrs.frozen
 class NumpyExtremal(LoadingProtocol):
     """The extremal loading again, in NumPy."""
 
@@ -123,7 +139,7 @@ class Overshoot(LoadingProtocol):
 class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
-        return [RandomWeakening, NoReroute, Contagious, LopsidedSplits]
+        return [RandomWeakening, NoReroute, Contagious, LopsidedSplits, StressWriter]
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
@@ -162,6 +178,7 @@ COMPONENTS = [
     {"crack": "no-reroute"},
     {"crack": "contagious"},
     {"crack": "lopsided"},
+    {"crack": "stress-writer"},
     {"loading": "numpy-extremal"},
     {"loading": "overshoot"},
     {"loading": "uniform-additive"},
@@ -190,13 +207,14 @@ def test_the_python_rules_are_not_the_papers(registry: Registry) -> None:
     """The equality above could not hold by accident: each rule changes the run."""
     scene = gc.Scene(width=12, height=10, alpha=0.7, beta=0.5, seed=1, max_avalanches=60)
     paper = gc.simulate(scene, registry=registry)
+    same_as_paper = ({"loading": "numpy-extremal"}, {"crack": "stress-writer"})
     for parts in COMPONENTS:
-        if parts == {"loading": "numpy-extremal"} or "crack_params" in parts:
+        if parts in same_as_paper or "crack_params" in parts:
             continue
         other = gc.simulate(attrs.evolve(scene, **parts), registry=registry)
         assert not np.array_equal(other.crack_time, paper.crack_time), parts
-    same = gc.simulate(attrs.evolve(scene, loading="numpy-extremal"), registry=registry)
-    _same(paper, same)
+    for parts in same_as_paper:  # the paper's model written again; a stress write is recomputed away
+        _same(paper, gc.simulate(attrs.evolve(scene, **parts), registry=registry))
 
 
 @pytest.mark.parametrize(

@@ -920,33 +920,21 @@ def run(
                 state_i[I_CRACKED] = count_cracked(cracked)
                 state_i[I_CH_CRACKED] = 0
             lim_u = lower_limit(lim_u, ch_grains, thresholds, limit_factor, state_f)
-            band_now = band or state_i[I_BAND] != 0
-            m = _update(width, band_now, f, q, stress, thresholds, cracked, scale, limit_factor, row_lo,
-                        row_n, bounds, bstale, stale, state_i, candidates, tmp, one, reach, child_ptr,
-                        child_idx, parent_ptr, parent_idx, column, in_share, dirty, seg_lo, seg_hi,
-                        lim_u)  # fmt: skip
             if state_i[I_CH_STRESS]:
-                # The field was written by a component: recompute it whole, search every grain.
+                # The field was written by a component: it is a function of f and the shares, so
+                # it is recomputed whole (as after load(), and in the reference backend), and
+                # every grain is searched; the marks are dropped, not recomputed first.
+                clear_marks(width, row_n, dirty, seg_lo, seg_hi, bounds)
                 m = full_update(
-                    parent_ptr,
-                    parent_idx,
-                    parent_edge,
-                    column,
-                    f,
-                    share,
-                    stress,
-                    thresholds,
-                    cracked,
-                    bmax,
-                    smax,
-                    bstale,
-                    inv,
-                    scale,
-                    limit_factor,
-                    candidates,
-                    state_i,
-                )
+                    parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
+                    bmax, smax, bstale, inv, scale, limit_factor, candidates, state_i,
+                )  # fmt: skip
             else:
+                band_now = band or state_i[I_BAND] != 0
+                m = _update(width, band_now, f, q, stress, thresholds, cracked, scale, limit_factor, row_lo,
+                            row_n, bounds, bstale, stale, state_i, candidates, tmp, one, reach, child_ptr,
+                            child_idx, parent_ptr, parent_idx, column, in_share, dirty, seg_lo, seg_hi,
+                            lim_u)  # fmt: skip
                 m = add_threshold_candidates(m, ch_grains, scale, limit_factor, stress, thresholds, cracked,
                                              candidates)  # fmt: skip
                 if n_pend:
