@@ -24,6 +24,10 @@ Each variant runs once to warm up (numba compiles on first use), then
 is not used: the time is measured around ``simulate``), the backend that ran and
 the ratio of the best time to the built-in's best on the same scene.
 ``numpy-loading`` must give the built-in's run (checked and printed).
+``in Python s`` is the time spent inside the plain-Python components' own
+``crack()`` / ``load()`` in that best run (``super().crack()`` included), and
+``engine/builtin`` the rest of the run against the built-in: what the
+engine adds around a user's Python, apart from the Python itself.
 
     .venv/bin/python benchmarks/user_components.py [--repeat 3] [--only builtin] [--scenes 300]
 """
@@ -33,8 +37,10 @@ from __future__ import annotations
 import argparse
 import platform
 import statistics
+import sys
 import time
 import warnings
+from pathlib import Path
 from typing import Any
 
 import attrs
@@ -45,71 +51,53 @@ import granular_crack as gc
 from granular_crack import hooks
 from granular_crack._kernels.compilation import kernel_time
 from granular_crack.components import build
-from granular_crack.crack import ThresholdCrackRule
 from granular_crack.engine import initial_state
-from granular_crack.loading import LoadingProtocol
 from granular_crack.registry import Registry
+
+# The components are the tests' own (one copy of each), imported under the names pytest gives
+# them (--import-mode=importlib), which numba's cache of the hook records.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from tests.test_hooks import Weakening, WeakeningHook, weaken
+from tests.test_python_events import NumpyExtremal
+
+#: Seconds spent inside the plain-Python components' crack() / load() (what the user's own
+#: Python costs, super().crack() included), summed by the runs; read and reset by main().
+IN_COMPONENT = [0.0]
 
 
 @attrs.frozen
-class WeakeningRule(ThresholdCrackRule):
-    """The paper's rule, and every crack weakens its intact neighbours' thresholds by ``factor``."""
+class WeakeningRule(Weakening):
+    """tests/test_hooks.py's plain-Python weakening rule, its ``crack()`` timed."""
 
     name = "weakening"
     factor: float = 0.98
 
     def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        start = time.perf_counter()
         super().crack(state, grains, stream)
-        g = state.graph
-        for grain in grains.tolist():
-            parents = g.parent_idx[g.parent_ptr[grain] : g.parent_ptr[grain + 1]]
-            children = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
-            near = np.concatenate([parents, children])
-            near = near[~state.cracked[near]]
-            state.thresholds[near] *= self.factor
-
-
-@numba.njit(cache=True)
-def weaken(grains, params, pile, log):  # type: ignore[no-untyped-def]
-    """The crack hook of the weakening rule: params = (alpha, factor)."""
-    hooks.threshold_crack(grains, params[0], pile, log)
-    for g in grains:
-        for j in range(pile.parent_ptr[g], pile.parent_ptr[g + 1]):
-            p = pile.parent_idx[j]
-            if not pile.cracked[p]:
-                hooks.set_threshold(pile, log, p, pile.thresholds[p] * params[1])
-        for e in range(pile.child_ptr[g], pile.child_ptr[g + 1]):
-            c = pile.child_idx[e]
-            if not pile.cracked[c]:
-                hooks.set_threshold(pile, log, c, pile.thresholds[c] * params[1])
+        IN_COMPONENT[0] += time.perf_counter() - start
 
 
 @attrs.frozen
-class WeakeningHookRule(ThresholdCrackRule):
-    """:class:`WeakeningRule` written with a compiled hook."""
+class WeakeningHookRule(WeakeningHook):
+    """tests/test_hooks.py's weakening rule written with a compiled hook (:func:`weaken`)."""
 
     name = "weakening-hook"
     factor: float = 0.98
-    crack_hook = weaken
-
-    def hook_parameters(self) -> tuple[float, ...]:
-        return (self.alpha, self.factor)
 
 
 @attrs.frozen
-class NumpyExtremalLoading(LoadingProtocol):
-    """The paper's extremal loading, written again in plain NumPy."""
+class NumpyExtremalLoading(NumpyExtremal):
+    """tests/test_python_events.py's extremal loading written again in NumPy, its ``load()`` timed."""
 
     name = "numpy-extremal"
 
     def load(self, state) -> int:  # type: ignore[no-untyped-def]
-        ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
-        trigger = int(np.argmax(ratio))
-        peak = ratio[trigger]
-        if not peak > 0.0 or not np.isfinite(1.0 / peak):
-            return -1
-        state.scale = float(1.0 / peak)
-        return trigger
+        start = time.perf_counter()
+        try:
+            return super().load(state)
+        finally:
+            IN_COMPONENT[0] += time.perf_counter() - start
 
 
 class Plugin:
@@ -179,25 +167,33 @@ def main() -> None:
         base = scene_of(size)
         print(f"\nscene {size}: {base.width} x {base.height}, alpha={base.alpha}, beta={base.beta}, "
               f"seed={base.seed}, {base.max_avalanches} avalanches")  # fmt: skip
-        print(f"{'variant':16} {'backend':10} {'best s':>8} {'median s':>9} {'best/builtin':>13}")
+        print(f"{'variant':18} {'backend':8} {'best s':>8} {'median s':>9} {'best/builtin':>13} "
+              f"{'in Python s':>12} {'engine/builtin':>15}")  # fmt: skip
         best_builtin = None
         results: dict[str, gc.Result] = {}
         for variant in args.only:
             scene = attrs.evolve(base, **VARIANTS[variant])
             times = []
+            in_python = []
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 gc.simulate(attrs.evolve(scene, max_avalanches=20), registry=registry)  # warm-up
                 for _ in range(args.repeat):
+                    IN_COMPONENT[0] = 0.0
                     start = time.perf_counter()
                     result = gc.simulate(scene, registry=registry)
                     times.append(time.perf_counter() - start)
+                    in_python.append(IN_COMPONENT[0])
             results[variant] = result
             best = min(times)
             if variant == "builtin":
                 best_builtin = best
             ratio = f"{best / best_builtin:12.2f}x" if best_builtin else " " * 13
-            print(f"{variant:16} {result.backend:10} {best:8.3f} {statistics.median(times):9.3f} {ratio}")
+            # The best run's time less what its component's own Python took: the engine's share.
+            k = times.index(best)
+            engine = f"{(best - in_python[k]) / best_builtin:14.2f}x" if best_builtin else " " * 15
+            print(f"{variant:18} {result.backend:8} {best:8.3f} {statistics.median(times):9.3f} {ratio} "
+                  f"{in_python[k]:12.3f} {engine}")  # fmt: skip
         for a, b in (
             ("builtin", "numpy-loading"),
             ("weakening", "weakening-hook"),

@@ -393,25 +393,33 @@ def run(
     load_hook, load_params = _hook(
         loading, "load", py_load, _pile(g, state, share, stress, stream, bmax, smax), log
     )
+    # The kernel's arguments but the changes, built once: the arrays are the run's own and the
+    # kernel mutates them in place. Only a refill that reallocates the variates rebuilds them;
+    # a plain-Python component costs one kernel call per event, so the call itself stays cheap.
+    buffer = None
     while True:
         state_i[incremental.I_POS] = stream.pos
-        pile = _pile(g, state, share, stress, stream, bmax, smax)
-        code = kernel_run(
-            g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
-            top_ptr, top_idx,
-            state.f, share, stress, state.thresholds, state.cracked, state.crack_time,
-            alpha, tie_tol, max_av, max_frac, int(check_every or 0),
-            float(tolerance), int(recompute_every or 0), thr_ref,
-            float(force_step),
-            stream.buffer, state_i, state_f,
-            trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
-            trace.trigger,
-            candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
-            width, q, row_lo, row_n, tmp, inv, one, *renormalise, stress.view(bits), peek, peek.view(bits),
-            band, reach, in_share, edge_pos, schedule, key, pending, flag,
-            py_load, py_crack, edge_parent, *changes.arrays,
-            crack_hook, crack_params, load_hook, load_params, pile, log,
-        )  # fmt: skip
+        if stream.buffer is not buffer:
+            buffer = stream.buffer
+            pile = _pile(g, state, share, stress, stream, bmax, smax)
+            head = (
+                g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
+                top_ptr, top_idx,
+                state.f, share, stress, state.thresholds, state.cracked, state.crack_time,
+                alpha, tie_tol, max_av, max_frac, int(check_every or 0),
+                float(tolerance), int(recompute_every or 0), thr_ref,
+                float(force_step),
+                buffer, state_i, state_f,
+                trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
+                trace.trigger,
+                candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
+                width, q, row_lo, row_n, tmp, inv, one, *renormalise,
+                stress.view(bits), peek, peek.view(bits),
+                band, reach, in_share, edge_pos, schedule, key, pending, flag,
+                py_load, py_crack, edge_parent,
+            )  # fmt: skip
+            tail = (crack_hook, crack_params, load_hook, load_params, pile, log)
+        code = kernel_run(*head, *changes.arrays, *tail)
         stream.pos = int(state_i[incremental.I_POS])
         changes.clear()
         if code == incremental.NEED_VARIATES:
