@@ -501,12 +501,13 @@ def test_verdicts_compare_within_the_stated_uncertainties() -> None:
     assert verdict(falls, Measurement([0.6, 0.5, 0.4], [0.01] * 3, "")) == "agrees"
     assert verdict(falls, Measurement([0.6, 0.59, 0.4], [0.01] * 3, "")) == "not resolved"
     assert verdict(falls, Measurement([0.5, 0.6], [0.01] * 2, "")) == "differs"
-    above = Claim("z", "oscillates", "yes", "above")
-    assert verdict(above, Measurement(0.5, 0.02, "", extra=0.04)) == "agrees"
-    assert verdict(above, Measurement(0.05, 0.02, "", extra=0.04)) == "differs"
-    absent = Claim("w", "no oscillations", "none", "not_above")
-    assert verdict(absent, Measurement(0.05, 0.02, "", extra=0.04)) == "agrees"
-    assert verdict(absent, Measurement(0.5, 0.02, "", extra=0.04)) == "differs"
+    present = Claim("z", "oscillates", "yes", "significant")
+    assert verdict(present, Measurement(0.001, float("nan"), "")) == "agrees"
+    assert verdict(present, Measurement(0.2, float("nan"), "")) == "differs"
+    assert verdict(present, Measurement(float("nan"), float("nan"), "")) == "not resolved"
+    absent = Claim("w", "no oscillations", "none", "not_significant")
+    assert verdict(absent, Measurement(0.2, float("nan"), "")) == "agrees"
+    assert verdict(absent, Measurement(0.001, float("nan"), "")) == "differs"
     with pytest.raises(ValueError, match="unknown test"):
         verdict(Claim("v", "?", "?", "vibes"), Measurement(1.0, 0.1, ""))
 
@@ -520,8 +521,8 @@ def test_every_claim_has_a_measurement_key_and_a_known_test() -> None:
     assert {c.test for c in CLAIMS} <= {
         "equal",
         "decreasing",
-        "above",
-        "not_above",
+        "significant",
+        "not_significant",
         "p_value",
         "not_power_law",
     }
@@ -571,3 +572,22 @@ def test_spectral_peak_window_and_refusals() -> None:
     with pytest.raises(ValueError, match="no avalanche has nu"):
         spectral_peak(f, nu, nu_range=(2.0, 3.0))
     assert spectral_peak(np.linspace(1, 2, 100)).p_value == 1.0  # a straight line
+
+
+def test_fishers_combination_of_p_values() -> None:
+    """combined_p against values worked by hand, and its calibration on uniform p-values."""
+    from granular_crack.reproduce.measures import combined_p
+
+    # One p-value combines to itself: chi2 with 2 dof has sf(x) = exp(-x / 2).
+    assert combined_p([0.3]) == pytest.approx(0.3, rel=1e-12)
+    # Two: sf of chi2(4) at x is exp(-x/2) (1 + x/2); x = -2 ln(0.1 * 0.2).
+    x = -2.0 * np.log(0.02)
+    assert combined_p([0.1, 0.2]) == pytest.approx(np.exp(-x / 2) * (1 + x / 2), rel=1e-12)
+    # Many weak effects add up; a zero p-value does not break it.
+    assert combined_p([0.04] * 10) < 1e-5  # chi2(20) beyond 64.4
+    assert combined_p([0.0, 0.5]) < 1e-250
+    assert np.isnan(combined_p([]))
+    # Under the null (uniform p-values, 5 seeds) it rejects at 0.01 about 1 % of the time.
+    rng = np.random.default_rng(3)
+    rejected = np.mean([combined_p(rng.random(5)) < 0.01 for _ in range(4000)])
+    assert 0.005 < rejected < 0.016

@@ -12,8 +12,9 @@ Tests, all at two standard deviations (``Z``):
 - ``decreasing``: every step of a sequence falls by more than ``Z`` of its
   error (agrees); any step rises by more than that (differs); otherwise
   not resolved;
-- ``above`` / ``not_above``: the value stands more than ``Z`` errors above
-  a threshold (present), or does not;
+- ``significant`` / ``not_significant``: the ensemble's p-value (the
+  seeds' p-values combined by Fisher's method) is below :data:`SIGNIFICANCE`
+  (present), or not (not detected);
 - ``p_value``: a goodness-of-fit p-value of at least 0.05;
 - ``not_power_law``: a likelihood-ratio test does not favour the power law.
 
@@ -38,6 +39,8 @@ from granular_crack.reproduce.experiments import BETAS, OSC_NU_RANGES, Experimen
 
 #: Standard deviations within which a measurement agrees with the paper.
 Z = 2.0
+#: The p-value below which an effect counts as present (``significant``).
+SIGNIFICANCE = 0.01
 NAN = float("nan")
 
 
@@ -54,9 +57,10 @@ class Claim:
     paper : str
         The paper's value as written.
     test : str
-        ``equal``, ``decreasing``, ``above``, ``not_above``, ``p_value`` or ``not_power_law``.
+        ``equal``, ``decreasing``, ``significant``, ``not_significant``, ``p_value`` or
+        ``not_power_law``.
     value : float
-        The paper's value (``equal``) or the threshold (``above``, ``not_above``).
+        The paper's value (``equal``).
     err : float
         The paper's stated or implied uncertainty (``equal``).
     """
@@ -104,8 +108,8 @@ CLAIMS: tuple[Claim, ...] = (
     ),
     Claim("nu_max_order", "nu_max larger at alpha = 0.1 than at 0.9", "yes", "decreasing"),
     Claim("tau", "tau, 500 x 500, alpha 0.9, beta 0.25, t in (1000, 5000]", "2.4 +- 0.1", "equal", 2.4, 0.1),
-    Claim("osc_1", "force oscillations at alpha = 0.1 (nu <= 0.3)", "yes", "above"),
-    Claim("osc_3", "no oscillations at alpha = 0.3 (nu <= 0.3)", "none", "not_above"),
+    Claim("osc_1", "force oscillations at alpha = 0.1 (nu <= 0.3)", "yes", "significant"),
+    Claim("osc_3", "no oscillations at alpha = 0.3 (nu <= 0.3)", "none", "not_significant"),
     Claim("early", "early avalanches (t <= 100) typically about 400 grains", "~400", "equal", 400.0, 50.0),
     Claim("beta_1", "beta = 1: near-exponential, not a power law", "yes", "not_power_law"),
     Claim("changes", "upward force changes exponential", "yes", "p_value"),
@@ -140,16 +144,38 @@ def verdict(claim: Claim, m: Measurement) -> str:
         if np.all(steps > Z * errs):
             return "agrees"
         return "differs" if np.any(steps < -Z * errs) else "not resolved"
-    threshold = m.extra if claim.test in ("above", "not_above") else None
-    if claim.test == "above":
-        return "agrees" if m.value - threshold > Z * m.err else "differs"
-    if claim.test == "not_above":
-        return "differs" if m.value - threshold > Z * m.err else "agrees"
+    if claim.test in ("significant", "not_significant"):
+        if not math.isfinite(m.value):
+            return "not resolved"
+        present = m.value < SIGNIFICANCE
+        return "agrees" if present == (claim.test == "significant") else "differs"
     if claim.test == "p_value":
         return "agrees" if m.value >= 0.05 else "differs"
     if claim.test == "not_power_law":
         return "agrees" if m.extra != "power law" else "differs"
     raise ValueError(f"claim {claim.key!r} has the unknown test {claim.test!r}")
+
+
+def combined_p(p_values: Sequence[float]) -> float:
+    """Fisher's combination of independent p-values (one per seed); NaN for none.
+
+    Parameters
+    ----------
+    p_values : sequence of float
+        The seeds' p-values, each in ``[0, 1]``.
+
+    Returns
+    -------
+    float
+        The probability, if no seed's series held the effect, of a statistic
+        ``-2 sum(ln p)`` this large (chi-squared with ``2 k`` degrees of freedom).
+    """
+    from scipy import stats
+
+    p = np.clip(np.asarray(p_values, dtype=np.float64), 1e-300, 1.0)
+    if p.size == 0:
+        return NAN
+    return float(stats.chi2.sf(-2.0 * np.log(p).sum(), 2 * p.size))
 
 
 def _ensemble(values: Sequence[float], errors: Sequence[float] | None = None) -> an.EnsembleMean:
@@ -300,32 +326,33 @@ def measure(
     else:
         out["beta_1"] = Measurement(NAN, NAN, "too few avalanches", extra="neither")
 
-    # Oscillations, nu <= 0.3: the autocorrelation peak against the level noise would give.
-    osc: dict[float, dict[tuple[float, float], list[an.Oscillation | None]]] = {}
+    # Oscillations, nu <= 0.3: each seed's highest periodogram peak against red noise (an AR(1)
+    # spectrum fitted to the same series), the seeds' p-values combined by Fisher's method.
+    osc: dict[float, dict[tuple[float, float], list[an.SpectralPeak | None]]] = {}
     for alpha, tag in ((0.1, "f-1-25"), (0.3, "f-3-25"), (0.9, "f-9-25")):
         osc[alpha] = {}
         for nu_range in OSC_NU_RANGES:
-            row: list[an.Oscillation | None] = []
+            row: list[an.SpectralPeak | None] = []
             for n in members(exps, tag):
                 r = runs[n]
                 try:
-                    row.append(an.oscillation(r.force, r.cracked_fraction, nu_range=nu_range))
+                    row.append(an.spectral_peak(r.force, r.cracked_fraction, nu_range=nu_range))
                 except ValueError:
                     row.append(None)
             osc[alpha][nu_range] = row
     out["oscillations"] = osc
     for key, alpha in (("osc_1", 0.1), ("osc_3", 0.3)):
         good = [o for o in osc[alpha][OSC_NU_RANGES[0]] if o is not None]
-        strength = _ensemble([o.strength for o in good])
-        threshold = 2 * float(np.mean([o.noise for o in good])) if good else NAN
+        combined = combined_p([o.p_value for o in good])
         periods = _ensemble([o.period for o in good])
+        hits = sum(o.p_value < SIGNIFICANCE for o in good)
         out[key] = Measurement(
-            strength.mean,
-            strength.err,
-            f"autocorrelation peak {strength.mean:.2f} +- {strength.err:.2f} at lag "
-            f"{periods.mean:.0f} +- {periods.err:.0f} avalanches against the noise level "
-            f"{threshold:.3f} (twice 2 / sqrt(n)), {len(good)} seeds",
-            extra=threshold,
+            combined,
+            NAN,
+            f"periodogram peak over red noise at a period of {periods.mean:.0f} +- {periods.err:.0f} "
+            f"avalanches; p < {SIGNIFICANCE:g} in {hits} of {len(good)} seeds, combined p = {combined:.2g} "
+            "(Fisher)",
+            extra=hits,
         )
 
     # Early avalanches: where the cracked grains go (the size-weighted median), t <= 100.

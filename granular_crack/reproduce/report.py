@@ -14,7 +14,7 @@ import numpy as np
 from granular_crack._version import __version__
 from granular_crack.reproduce.experiments import BETAS, SEED, Experiment, members
 from granular_crack.reproduce.figures import FIGURES
-from granular_crack.reproduce.measures import CLAIMS, Measurement, Z, verdict
+from granular_crack.reproduce.measures import CLAIMS, SIGNIFICANCE, Measurement, Z, combined_p, verdict
 
 #: The verdicts of the single-seed reproduction this one replaced (docs/reproduction.md of 2026-12-12),
 #: and what changed in the way the claim is tested.
@@ -51,9 +51,7 @@ def _measured(key: str, m: Measurement) -> str:
     if isinstance(m.value, list):
         cells = ", ".join(_pm(v, e, 3 if abs(v) < 10 else 0) for v, e in zip(m.value, m.err, strict=True))
         return f"{cells} ({m.text})"
-    if key == "changes":
-        return m.text
-    if key == "beta_1":
+    if key in ("changes", "beta_1", "osc_1", "osc_3"):  # a test's outcome, told in words
         return m.text
     digits = 0 if key == "early" else 3
     return f"{_pm(m.value, m.err, digits)} ({m.text})"
@@ -239,24 +237,26 @@ def render(
     add("")
     add(f"## Oscillations (200 x 200, beta = 0.25, {seeds} seeds)")
     add("")
-    add("| alpha | nu range | ACF peak | period (avalanches) | noise level 2 / sqrt(n) |")
+    add("| alpha | nu range | period (avalanches) | seeds with p < 0.01 | combined p (Fisher) |")
     add("| --- | --- | --- | --- | --- |")
     for alpha, by_nu in numbers["oscillations"].items():
         for (a, b), row in by_nu.items():
             good = [o for o in row if o is not None]
             if not good:
                 continue
-            st = np.array([o.strength for o in good])
             pe = np.array([o.period for o in good], dtype=float)
-            sem = st.std(ddof=1) / np.sqrt(st.size) if st.size > 1 else float("nan")
+            sem = pe.std(ddof=1) / np.sqrt(pe.size) if pe.size > 1 else float("nan")
+            hits = sum(o.p_value < SIGNIFICANCE for o in good)
             add(
-                f"| {alpha:g} | {a:g}..{b:g} | {_pm(float(st.mean()), float(sem), 2)} | "
-                f"{pe.mean():.0f} | {np.mean([o.noise for o in good]):.3f} |"
+                f"| {alpha:g} | {a:g}..{b:g} | {_pm(float(pe.mean()), float(sem), 0)} | "
+                f"{hits} of {len(good)} | {combined_p([o.p_value for o in good]):.2g} |"
             )
     add("")
     add(
-        "The ACF peak is the highest autocorrelation of the detrended force after its first zero "
-        "(`granular_crack.analysis.oscillation`); a force that is only noisy gives about the noise level."
+        "Each seed's force over the nu range is detrended and its periodogram divided by the spectrum of "
+        "an AR(1) process fitted to the same series (red noise); the p-value of the highest peak counts "
+        "every frequency looked at (`granular_crack.analysis.spectral_peak`). The seeds' p-values are "
+        "combined by Fisher's method (`granular_crack.reproduce.measures.combined_p`)."
     )
     add("")
     add(f"## Morphology (500 x 500, {seeds} seeds)")
@@ -317,10 +317,10 @@ REASONS: dict[str, str] = {
     "nu_max_9": "nu_max is now the fitted onset of the final rise of <F>(nu) over the seeds.",
     "nu_max_order": "The difference must now exceed its bootstrap error.",
     "tau": "tau is now one fit to all seeds, its error holds the seed-to-seed spread.",
-    "osc_1": "The test is now the autocorrelation peak against the noise level, over seeds.",
+    "osc_1": "The test is now a periodogram peak against red noise, the seeds' p-values combined.",
     "osc_3": (
-        "The test is now whether the autocorrelation peak stands above the noise level: at alpha 0.3 the "
-        "swings are smaller but still regular, which the amplitude-weighted measure hid."
+        "The test is now whether the periodogram has a peak above red noise: at alpha 0.3 the swings are "
+        "smaller but still periodic, which the amplitude-weighted measure hid."
     ),
     "early": (
         "The typical size is now that of the avalanche a cracked grain belongs to (most cracked grains go "
