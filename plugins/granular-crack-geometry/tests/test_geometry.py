@@ -131,7 +131,7 @@ def test_uniform_additive_loading_brings_exactly_one_grain_to_threshold() -> Non
     scene = gc.Scene(width=8, height=8, alpha=0.9, beta=0.5, seed=5, max_avalanches=1,
                      loading="uniform-additive")  # fmt: skip
     result = gc.simulate(scene, strict=True)  # load() runs in Python, on the compiled engine
-    assert result.backend == "numba" and result.update == "band, python load()"
+    assert result.backend == "numba" and result.update == "square, python load()"
     # From zero force, the first avalanche starts when f reaches 1 / max(unit stress).
     unit = gc.stress_field(scene)
     assert result.force[0] == pytest.approx(1.0 / unit.max(), rel=1e-12)
