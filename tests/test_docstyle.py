@@ -362,33 +362,7 @@ def test_the_parameter_check_can_fail() -> None:
 # Public callables whose docstrings still describe their parameters in prose. This list only
 # shrinks: the test below fails on a name that is flagged but not listed, and on a listed name
 # that is no longer flagged (take it off).
-NOT_YET_CONVERTED: frozenset[str] = frozenset(
-    {
-        # engine/state.py and engine/numba_backend.py are being rewritten on another branch:
-        # converted after that lands.
-        "granular_crack.engine.numba_backend.band_reach",
-        "granular_crack.engine.numba_backend.band_shares",
-        "granular_crack.engine.numba_backend.initial_field",
-        "granular_crack.engine.numba_backend.rotated_square_width",
-        "granular_crack.engine.numba_backend.run",
-        "granular_crack.engine.numba_backend.supports",
-        "granular_crack.engine.numba_backend.top_grains",
-        "granular_crack.engine.numba_backend.update_mode",
-        "granular_crack.engine.state.PileState.crack_map",
-        "granular_crack.engine.state.PileState.crack_threshold",
-        "granular_crack.engine.state.Recorded.fill",
-        "granular_crack.engine.state.Recorded.note",
-        "granular_crack.engine.state.Recorded.noted",
-        "granular_crack.engine.state.Recorded.plain",
-        "granular_crack.engine.state.Recorded.put",
-        "granular_crack.engine.state.Recorded.sort",
-        "granular_crack.engine.state.Recorded.take_log",
-        "granular_crack.engine.state.Recorded.wrap",
-        "granular_crack.engine.state.RecordedState",
-        "granular_crack.engine.state.RecordedState.crack_threshold",
-        "granular_crack.engine.state.crack_threshold",
-    }
-)
+NOT_YET_CONVERTED: frozenset[str] = frozenset()
 
 
 def test_every_public_callable_documents_its_parameters() -> None:

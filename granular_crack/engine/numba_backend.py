@@ -33,9 +33,20 @@ UPDATES = ("auto", "square", "band", "graph")
 def supports(crack: CrackRule, loading: LoadingProtocol) -> str:
     """Why the compiled engine cannot run these components, or ``""`` if it can.
 
-    It runs any crack rule whose ``at_threshold`` is the compiled threshold
-    test (``compiled_at_threshold``) and any loading protocol: a plain-Python
-    ``crack()`` or ``load()`` is called at its events.
+    A plain-Python ``crack()`` or ``load()`` is called at its events.
+
+    Parameters
+    ----------
+    crack : CrackRule
+        The crack rule: it runs if its ``at_threshold`` is the compiled
+        threshold test (``compiled_at_threshold``).
+    loading : LoadingProtocol
+        The loading protocol: any one runs.
+
+    Returns
+    -------
+    str
+        The reason, naming the component; ``""`` if the engine runs them.
     """
     if not crack.compiled_at_threshold:
         return (
@@ -47,20 +58,56 @@ def supports(crack: CrackRule, loading: LoadingProtocol) -> str:
 def update_mode(crack: CrackRule, loading: LoadingProtocol) -> str:
     """How the compiled engine runs these components: ``"compiled"`` or ``"python-events"``.
 
-    ``"python-events"``: a plain-Python ``crack()`` or ``load()`` runs at its
-    events, the field is kept and updated in the kernel.
+    Parameters
+    ----------
+    crack : CrackRule
+        The crack rule (its ``compiled_crack``).
+    loading : LoadingProtocol
+        The loading protocol (its ``compiled_load``).
+
+    Returns
+    -------
+    str
+        ``"compiled"`` if both declare a compiled path; else
+        ``"python-events"``: a plain-Python ``crack()`` or ``load()`` runs at
+        its events, the field is kept and updated in the kernel.
     """
     return "compiled" if crack.compiled_crack and loading.compiled_load else "python-events"
 
 
 def initial_field(graph: LatticeGraph, f: NDArray[np.float64], share: NDArray[np.float64],
                   stress: NDArray[np.float64]) -> None:  # fmt: skip
-    """Fill ``stress`` with the field of ``f`` and ``share`` (the start of a run)."""
+    """Fill ``stress`` with the field of ``f`` and ``share`` (the start of a run).
+
+    Parameters
+    ----------
+    graph : LatticeGraph
+        The lattice.
+    f : ndarray of float64, shape (L,)
+        Piston force per column, reduced units.
+    share : ndarray of float64 or float32, shape (E,)
+        Share of its parent's load per edge.
+    stress : ndarray of float64 or float32, shape (N,)
+        Written in place: the reduced stress of every grain, in ``share``'s dtype.
+    """
     full.propagate(graph.parent_ptr, graph.parent_idx, graph.parent_edge, graph.column, f, share, stress)
 
 
 def top_grains(graph: LatticeGraph) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """``(top_ptr (L+1,), top_idx)``: the parentless grains of each column, CSR over columns."""
+    """The parentless grains of each column, CSR over columns.
+
+    Parameters
+    ----------
+    graph : LatticeGraph
+        The lattice (``L`` columns).
+
+    Returns
+    -------
+    top_ptr : ndarray of int64, shape (L + 1,)
+        The top grains of column ``c`` are ``top_idx[top_ptr[c]:top_ptr[c + 1]]``.
+    top_idx : ndarray of int64, shape (number of parentless grains,)
+        The parentless grains, by column.
+    """
     top = np.flatnonzero(np.diff(graph.parent_ptr) == 0)
     cols = graph.column[top]
     order = np.argsort(cols, kind="stable")
@@ -72,11 +119,20 @@ def top_grains(graph: LatticeGraph) -> tuple[NDArray[np.int64], NDArray[np.int64
 def rotated_square_width(graph: LatticeGraph) -> int:
     """``L`` if ``graph`` declares the rotated square lattice's stencil with ``L >= 3``, else 0.
 
-    The stencil is :data:`ROTATED_SQUARE`, whatever lattice class built the
-    graph; such a graph gets the square rows.
-
     The declaration is trusted here because :class:`LatticeGraph` refuses, when it is built, a
     graph whose arrays do not follow its stencil.
+
+    Parameters
+    ----------
+    graph : LatticeGraph
+        The lattice, of shape ``(H, L)``.
+
+    Returns
+    -------
+    int
+        ``L`` (the row width, in cells) if the graph's stencil is
+        :data:`ROTATED_SQUARE`, whatever lattice class built it, and
+        ``L >= 3``: such a graph gets the square rows. Else 0.
     """
     if graph.stencil != ROTATED_SQUARE or graph.shape[1] < 3:
         return 0
@@ -86,15 +142,23 @@ def rotated_square_width(graph: LatticeGraph) -> int:
 def band_reach(graph: LatticeGraph) -> NDArray[np.int64] | None:
     """How far the children of a row's cells reach, if ``graph`` declares a stencil; else None.
 
-    A graph built with :meth:`LatticeGraph.from_rows` declares its
-    :class:`~granular_crack.lattice.rows.RowStencil`: ``shape == (H, L)``,
-    grain ``i * L + k`` is cell ``k`` of row ``i``, and every edge goes from
-    a grain to one in the next row. Returns ``reach (4,)``: the children of
-    cell ``k`` of a row of parity ``o`` lie within cells ``k - reach[2 o] ..
-    k + reach[2 o + 1]`` (modulo ``L``) of the next row. The rotated square
-    lattice gives ``[1, 0, 0, 1]``, hard side walls the same, three children
-    ``[1, 1, 1, 1]``. A graph that declares no stencil (any DAG, even one
-    whose arrays happen to be rows) gets None: nothing is guessed from arrays.
+    Parameters
+    ----------
+    graph : LatticeGraph
+        The lattice. A graph built with :meth:`LatticeGraph.from_rows`
+        declares its :class:`~granular_crack.lattice.rows.RowStencil`:
+        ``shape == (H, L)``, grain ``i * L + k`` is cell ``k`` of row ``i``,
+        and every edge goes from a grain to one in the next row.
+
+    Returns
+    -------
+    ndarray of int64, shape (4,), or None
+        ``reach``: the children of cell ``k`` of a row of parity ``o`` lie
+        within cells ``k - reach[2 o] .. k + reach[2 o + 1]`` (modulo ``L``)
+        of the next row. The rotated square lattice gives ``[1, 0, 0, 1]``,
+        hard side walls the same, three children ``[1, 1, 1, 1]``. None for
+        a graph that declares no stencil (any DAG, even one whose arrays
+        happen to be rows): nothing is guessed from arrays.
     """
     return None if graph.stencil is None else graph.stencil.reach()
 
@@ -104,10 +168,22 @@ def band_shares(
 ) -> tuple[NDArray[np.floating], NDArray[np.int64]]:
     """``(in_share, edge_pos)`` for the band rows: each grain's parent shares by parent slot.
 
-    ``in_share[j * N + g]`` is the share that grain ``g`` gets from its
-    ``j``-th parent (``(P N,)``, ``P`` the stencil's most parents of a cell),
-    so that the band kernel reads the shares of one slot across a row as one
-    contiguous run; ``edge_pos[e]`` is where edge ``e``'s share sits in it.
+    Parameters
+    ----------
+    graph : LatticeGraph
+        The lattice (``N`` grains, ``E`` edges); it must declare a stencil.
+    share : ndarray of float64 or float32, shape (E,)
+        Share of its parent's load per edge.
+
+    Returns
+    -------
+    in_share : ndarray, shape (P N,), of ``share``'s dtype
+        ``in_share[j * N + g]`` is the share that grain ``g`` gets from its
+        ``j``-th parent (``P`` the stencil's most parents of a cell), so that
+        the band kernel reads the shares of one slot across a row as one
+        contiguous run.
+    edge_pos : ndarray of int64, shape (E,)
+        ``edge_pos[e]`` is where edge ``e``'s share sits in ``in_share``.
     """
     assert graph.stencil is not None
     n = graph.n_grains
@@ -240,6 +316,12 @@ def run(
         Run these components' Python methods at their events even
         where they declare a compiled path: ``"crack"``, ``"load"`` (the
         conformance check uses it to find which declaration is wrong).
+
+    Returns
+    -------
+    Trace
+        The per-avalanche trace of avalanches ``1 .. t`` (a resumed run's
+        ``trace`` rows first), with the stop reason.
     """
     why = supports(crack, loading)
     if why:

@@ -103,7 +103,14 @@ class PileState:
     stream: VariateStream | None = None
 
     def crack_map(self) -> NDArray[np.int64]:
-        """``crack_time`` in the lattice's shape, or empty where the scene keeps no crack map."""
+        """``crack_time`` in the lattice's shape, or empty where the scene keeps no crack map.
+
+        Returns
+        -------
+        ndarray of int64, shape ``graph.shape`` or (0,)
+            The avalanche that cracked each grain, 0 if intact (a view of
+            ``crack_time``, not a copy).
+        """
         return self.crack_time.reshape(self.graph.shape) if self.crack_time.size else self.crack_time
 
     def crack_threshold(self, grains: NDArray[np.int64], alpha: float, stream: VariateStream) -> None:
@@ -111,6 +118,15 @@ class PileState:
 
         A method, so that the compiled engine's state (:class:`RecordedState`)
         runs it compiled while this one, the reference backend's, stays plain Python.
+
+        Parameters
+        ----------
+        grains : ndarray of int64, shape (n,)
+            The grains that crack.
+        alpha : float
+            The factor ``f -> alpha f`` of a cracked grain's column.
+        stream : VariateStream
+            The run's variates, for a rerouting split among several children.
         """
         crack_threshold(self, grains, alpha, stream)
 
@@ -120,6 +136,17 @@ def crack_threshold(state: PileState, grains: NDArray[np.int64], alpha: float, s
 
     The oracle of the compiled twin that a :class:`RecordedState` runs
     (``_kernels.incremental.threshold_crack``); both consume the stream alike.
+
+    Parameters
+    ----------
+    state : PileState
+        The pile; its ``f`` and ``share`` are updated in place.
+    grains : ndarray of int64, shape (n,)
+        The grains that crack.
+    alpha : float
+        The factor ``f -> alpha f`` of a cracked grain's column.
+    stream : VariateStream
+        The run's variates, for a rerouting split among several children.
     """
     from granular_crack.crack.threshold import reroute
 
@@ -158,17 +185,43 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
 
     @classmethod
     def wrap(cls, array: NDArray[np.generic]) -> Recorded:
-        """``array`` as a recorded view, with an empty log."""
+        """``array`` as a recorded view, with an empty log.
+
+        Parameters
+        ----------
+        array : ndarray
+            The array to record writes to (not copied).
+
+        Returns
+        -------
+        Recorded
+            A view of ``array``.
+        """
         out = array.view(cls)
         out._log, out._whole, out._root = [], [False], None
         return out
 
     def plain(self) -> NDArray[np.generic]:
-        """The array as a plain ``ndarray`` view (writes to it are not logged)."""
+        """The array as a plain ``ndarray`` view (writes to it are not logged).
+
+        Returns
+        -------
+        ndarray
+            A view of the same memory.
+        """
         return self.view(np.ndarray)
 
     def take_log(self) -> tuple[NDArray[np.int64] | None, bool]:
-        """``(indices written since the last call, or None; whether every entry may have been)``."""
+        """The entries written since the last call, and clear the log.
+
+        Returns
+        -------
+        indices : ndarray of int64, shape (n,), or None
+            The indices written (possibly repeated), or None if none were noted
+            or every entry may have been.
+        whole : bool
+            Whether every entry may have been written.
+        """
         assert self._log is not None and self._whole is not None
         whole = self._whole[0]
         idx = None
@@ -179,12 +232,25 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         return idx, whole
 
     def noted(self, idx: NDArray[np.int64]) -> None:
-        """Note writes to the entries ``idx`` (made by compiled code, which the array cannot see)."""
+        """Note writes to the entries ``idx`` (made by compiled code, which the array cannot see).
+
+        Parameters
+        ----------
+        idx : ndarray of int64, shape (n,)
+            The indices written.
+        """
         if self._log is not None:
             self._log.append(idx)
 
     def note(self, key: object = None) -> None:
-        """Note a write to the entries ``key`` selects (None: every entry)."""
+        """Note a write to the entries ``key`` selects.
+
+        Parameters
+        ----------
+        key : object, optional
+            An index as ``a[key]`` takes it: an int, a slice, an integer or
+            boolean array or list; None (default) or anything else: every entry.
+        """
         if self._log is None or self._whole is None:
             return
         if self._root is not None:  # a derived array: every entry of the root, if it shares memory
@@ -240,17 +306,39 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         return result
 
     def fill(self, value: Any) -> None:
-        """``ndarray.fill``, logged as a write of every entry."""
+        """``ndarray.fill``, logged as a write of every entry.
+
+        Parameters
+        ----------
+        value : scalar
+            The value every entry gets.
+        """
         self.view(np.ndarray).fill(value)
         self.note(None)
 
     def put(self, indices: Any, values: Any, mode: Any = "raise") -> None:
-        """``ndarray.put``, logged as a write of ``indices``."""
+        """``ndarray.put``, logged as a write of ``indices``.
+
+        Parameters
+        ----------
+        indices : array_like of int
+            The flat indices written.
+        values : array_like
+            The values written.
+        mode : {"raise", "wrap", "clip"}, optional
+            How out-of-bounds indices are handled, as in ``ndarray.put``.
+        """
         self.view(np.ndarray).put(_plain(indices), _plain(values), mode)
         self.note(_plain(indices))
 
     def sort(self, *args: Any, **kwargs: Any) -> None:
-        """``ndarray.sort``, logged as a write of every entry."""
+        """``ndarray.sort``, logged as a write of every entry.
+
+        Parameters
+        ----------
+        *args, **kwargs
+            Passed on to ``ndarray.sort`` (``axis``, ``kind``, ``order``).
+        """
         self.view(np.ndarray).sort(*args, **kwargs)
         self.note(None)
 
@@ -273,6 +361,13 @@ class RecordedState(PileState):
     that note the entries written, so that the engine updates only what a
     rule changed. Assigning a whole array (``state.f = g``) copies into the
     engine's array.
+
+    Parameters
+    ----------
+    state : PileState
+        The engine's pile, whose arrays this one shares (no copy).
+    stream : VariateStream
+        The run's variates, as the state's ``stream``.
     """
 
     def __init__(self, state: PileState, stream: VariateStream) -> None:
@@ -297,7 +392,17 @@ class RecordedState(PileState):
         super().__setattr__(name, value)
 
     def crack_threshold(self, grains: NDArray[np.int64], alpha: float, stream: VariateStream) -> None:
-        """:func:`crack_threshold` in the compiled kernel, the writes noted."""
+        """:func:`crack_threshold` in the compiled kernel, the writes noted.
+
+        Parameters
+        ----------
+        grains : ndarray of int64, shape (n,)
+            The grains that crack.
+        alpha : float
+            The factor ``f -> alpha f`` of a cracked grain's column.
+        stream : VariateStream
+            The run's variates, for a rerouting split among several children.
+        """
         from granular_crack._kernels.incremental import threshold_crack, threshold_crack_need
 
         g = self.graph
