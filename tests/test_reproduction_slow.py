@@ -18,12 +18,13 @@ from granular_crack.reproduce import CLAIMS, Runs, experiments, measure, verdict
 
 pytestmark = pytest.mark.slow
 
-#: The ensemble of docs/reproduction.md.
-SEEDS = (1, 2, 3, 4)
+#: The ensemble of docs/reproduction.md: 480 runs, about an hour on one core of the
+#: development machine (3602 s on 2026-12-16, beside other work).
+SEEDS = tuple(range(1, 41))
 
 #: The verdicts docs/reproduction.md states (by claim key).
 EXPECTED = {
-    "fav_25": "agrees",
+    "fav_25": "differs",
     "fav_100": "agrees",
     "fav_10": "agrees",
     "fav_falls": "agrees",
@@ -33,7 +34,7 @@ EXPECTED = {
     "tau": "agrees",
     "osc_1": "agrees",
     "osc_3": "differs",
-    "early": "agrees",
+    "early": "differs",
     "beta_1": "differs",
     "changes": "differs",
     "clusters": "agrees",

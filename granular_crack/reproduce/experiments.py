@@ -7,9 +7,9 @@ experiment's bare name (``f-9-25``) and draws the figures; the others are
 ``f-9-25-s2`` and so on.
 
 The ensemble size is what this project's shared 2-core machine affords:
-:data:`SEEDS`, 4 seeds (48 runs, about 2 minutes of CPU on an idle core;
-``--seeds N`` for more). The errors quoted are those of 4 seeds; 40 seeds
-(480 runs, about 20 minutes on an idle core) would shrink them by about 3.2.
+:data:`SEEDS`, 4 seeds by default (48 runs, about 2 minutes of CPU on an idle core;
+``--seeds N`` for more). docs/reproduction.md uses 40 seeds: 480 runs, which
+took 3602 s on one core of the development machine beside other work.
 """
 
 from __future__ import annotations

@@ -136,8 +136,7 @@ def render(
         f"every step is larger than {Z:g} of its errors and is *not resolved* when the errors are too "
         "large to tell. The claims, their values, uncertainties and tests are one table, "
         "`granular_crack.reproduce.measures.CLAIMS`, which the slow test reads as well. "
-        f"{seeds} seeds is what this 2-core machine affords beside other work (`--seeds N` for more); "
-        f"40 seeds would shrink the errors by about {math.sqrt(40 / seeds):.1f}."
+        f"`--seeds N` sets the ensemble; {4 * seeds} seeds would halve these errors."
     )
     add("")
     add("## Summary")
