@@ -10,6 +10,7 @@ engine or the estimators that moves a verdict fails here.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -47,8 +48,13 @@ def test_every_claim_has_its_expected_verdict_here() -> None:
 
 
 def test_the_verdicts_of_the_reproduction_hold(tmp_path: Path) -> None:
+    """GRANULAR_CRACK_RUNS names a folder of run files to reuse (``granular-crack reproduce --runs``).
+
+    The runs are reused only where scene and version match, as the reproduction reuses them.
+    """
     exps = experiments(seeds=SEEDS)
-    runs = Runs(exps, tmp_path / "runs", fresh=False, quiet=True)
+    folder = Path(os.environ.get("GRANULAR_CRACK_RUNS", tmp_path / "runs"))
+    runs = Runs(exps, folder, fresh=False, quiet=True)
     numbers = measure(runs, exps, n_boot=100)
     got = {c.key: verdict(c, numbers[c.key]) for c in CLAIMS}
     assert got == EXPECTED
