@@ -159,6 +159,9 @@ def verdict(claim: Claim, m: Measurement) -> str:
 def combined_p(p_values: Sequence[float]) -> float:
     """Fisher's combination of independent p-values (one per seed); NaN for none.
 
+    scipy's ``combine_pvalues``, with a p-value of 0 (a peak beyond float64's
+    range) taken as ``1e-300`` so that it does not make the statistic infinite.
+
     Parameters
     ----------
     p_values : sequence of float
@@ -170,12 +173,12 @@ def combined_p(p_values: Sequence[float]) -> float:
         The probability, if no seed's series held the effect, of a statistic
         ``-2 sum(ln p)`` this large (chi-squared with ``2 k`` degrees of freedom).
     """
-    from scipy import stats
+    from scipy.stats import combine_pvalues
 
     p = np.clip(np.asarray(p_values, dtype=np.float64), 1e-300, 1.0)
     if p.size == 0:
         return NAN
-    return float(stats.chi2.sf(-2.0 * np.log(p).sum(), 2 * p.size))
+    return float(combine_pvalues(p, method="fisher").pvalue)
 
 
 def _ensemble(values: Sequence[float], errors: Sequence[float] | None = None) -> an.EnsembleMean:
@@ -352,7 +355,6 @@ def measure(
             f"periodogram peak over red noise at a period of {periods.mean:.0f} +- {periods.err:.0f} "
             f"avalanches; p < {SIGNIFICANCE:g} in {hits} of {len(good)} seeds, combined p = {combined:.2g} "
             "(Fisher)",
-            extra=hits,
         )
 
     # Early avalanches: where the cracked grains go (the size-weighted median), t <= 100.
@@ -367,12 +369,10 @@ def measure(
     )
 
     # Force changes over the window, Lilliefors-tested per seed, p-values combined (Fisher).
-    from scipy.stats import combine_pvalues
-
     fits = [fit_exponential(np.diff(runs[n].force[lo:hi])[np.diff(runs[n].force[lo:hi]) > 0], seed=i)
             for i, n in enumerate(members(exps, "f-9-25"))]  # fmt: skip
     ps = [f.p_value for f in fits if math.isfinite(f.p_value)]
-    combined = float(combine_pvalues(ps, method="fisher").pvalue) if ps else NAN
+    combined = combined_p(ps)
     out["changes_fits"] = fits
     out["changes"] = Measurement(
         combined,
