@@ -767,10 +767,11 @@ def run(
     of their hooks (``granular_crack.hooks``), called with ``crack_params`` /
     ``load_params``, ``pile`` (a ``hooks.Pile`` of these very arrays) and
     ``log`` (a ``hooks.Log``, empty between calls); what a hook noted is
-    updated as a plain-Python component's changes are. A written threshold
-    ends the uniform-threshold shortcut (``inv``) for the rest of the call
-    (``state_i[I_NO_INV]``). A load hook's trigger that is not an intact
-    grain, or a scale that is not positive and finite, returns ``BAD_LOAD``.
+    updated as a plain-Python component's changes are. A threshold written by
+    either ends the uniform-threshold shortcut (``inv``) for as long as
+    ``state_i`` lives (``state_i[I_NO_INV]``, :func:`thresholds_written`).
+    A load hook's trigger that is not an intact grain, or a scale that is
+    not positive and finite, returns ``BAD_LOAD``.
     """
     n = stress.shape[0]
     keep_map = crack_time.shape[0] > 0
@@ -779,7 +780,7 @@ def run(
         inv = 0.0
     if state_f[F_LIM] <= 0.0:
         state_f[F_LIM] = lowest_limit(thresholds, limit_factor)
-    lim_u = state_f[F_LIM]  # lowered where thresholds are written: lower_limit
+    lim_u = state_f[F_LIM]  # lowered where thresholds are written: thresholds_written
     while True:
         if state_i[I_PHASE] == PH_LOAD:
             t = state_i[I_T]
@@ -851,7 +852,7 @@ def run(
                 child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty, seg_lo, seg_hi, bounds,
                 row_lo, row_n, bstale, stale, state_i,
             )  # fmt: skip
-            lim_u = lower_limit(lim_u, ch_grains, thresholds, limit_factor, state_f)
+            inv, lim_u = thresholds_written(ch_grains, inv, lim_u, thresholds, limit_factor, state_i, state_f)
             band_now = band or state_i[I_BAND] != 0
             if state_i[I_CH_STRESS]:
                 # The protocol wrote the field itself: the field is a function of f and the
@@ -919,7 +920,7 @@ def run(
             if state_i[I_CH_CRACKED]:
                 state_i[I_CRACKED] = count_cracked(cracked)
                 state_i[I_CH_CRACKED] = 0
-            lim_u = lower_limit(lim_u, ch_grains, thresholds, limit_factor, state_f)
+            inv, lim_u = thresholds_written(ch_grains, inv, lim_u, thresholds, limit_factor, state_i, state_f)
             if state_i[I_CH_STRESS]:
                 # The field was written by a component: it is a function of f and the shares, so
                 # it is recomputed whole (as after load(), and in the reference backend), and
@@ -1098,8 +1099,7 @@ def _apply_log(
 ):  # fmt: skip
     """Mark what a hook noted in ``log`` (:func:`apply_changes`); return ``(inv, lim_u)``.
 
-    A written threshold sets ``inv`` to 0 (thresholds are no longer known to be
-    uniform) and lowers ``lim_u`` to it if needed (:func:`lower_limit`).
+    Written thresholds update both as :func:`thresholds_written` says.
     """
     ng = log.n[2]
     apply_changes(
@@ -1107,12 +1107,7 @@ def _apply_log(
         edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty,
         seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i,
     )  # fmt: skip
-    if ng > 0:
-        lim_u = lower_limit(lim_u, log.grains[:ng], thresholds, limit_factor, state_f)
-        if inv > 0.0:
-            state_i[I_NO_INV] = 1
-            return 0.0, lim_u
-    return inv, lim_u
+    return thresholds_written(log.grains[:ng], inv, lim_u, thresholds, limit_factor, state_i, state_f)
 
 
 @njit(cache=True, nogil=True)
@@ -1169,16 +1164,23 @@ def lowest_limit(thresholds, limit_factor):
 
 
 @njit(cache=True, nogil=True)
-def lower_limit(lim_u, grains, thresholds, limit_factor, state_f):
-    """``lim_u`` lowered to the written ``thresholds[grains] * limit_factor`` (kept in ``state_f``).
+def thresholds_written(grains, inv, lim_u, thresholds, limit_factor, state_i, state_f):
+    """``(inv, lim_u)`` after a component (hook or plain Python) wrote ``thresholds[grains]``.
 
-    The bound is never raised: a threshold that grows leaves it valid, only looser.
+    Any write ends the uniform-threshold shortcut: ``inv`` becomes 0 from then
+    on (``state_i[I_NO_INV]``). ``lim_u`` is lowered to the
+    written ``thresholds[grains] * limit_factor`` where they are below it (kept
+    in ``state_f``); it is never raised: a threshold that grows leaves it
+    valid, only looser.
     """
+    if grains.shape[0] == 0:
+        return inv, lim_u
     for i in range(grains.shape[0]):
         v = thresholds[grains[i]] * limit_factor
         lim_u = v if v < lim_u else lim_u
     state_f[F_LIM] = lim_u
-    return lim_u
+    state_i[I_NO_INV] = 1
+    return 0.0, lim_u
 
 
 @njit(cache=True, nogil=True)

@@ -408,8 +408,8 @@ def run(
     bmax = np.zeros(nb, dtype=np.float64)
     smax = np.zeros(ns, dtype=np.float64)
     bstale = np.zeros(nb, dtype=np.uint8)
-    # A plain-Python component may write thresholds: no shortcut for uniform ones then.
-    inv = 0.0 if py_crack or py_load else incremental.uniform_inverse(state.thresholds)
+    # Uniform power-of-two thresholds: the kernel drops the shortcut once a component writes one.
+    inv = incremental.uniform_inverse(state.thresholds)
     incremental.build_blocks(stress, state.thresholds, state.cracked, bmax, smax, bstale, inv)
     stale = np.empty(nb, dtype=np.int64)
     sstale = np.zeros(ns, dtype=np.uint8)
