@@ -162,6 +162,15 @@ def new_log(n_columns: int, n_edges: int, n_grains: int) -> Log:
     )
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _list_once(seen, listed, n, slot, i):  # type: ignore[no-untyped-def]
+    """List ``i`` in ``listed`` (its count in ``n[slot]``) once, with ``seen[i]`` as the flag."""
+    if not seen[i]:
+        seen[i] = 1
+        listed[n[slot]] = i
+        n[slot] += 1
+
+
 @njit(cache=True, nogil=True)
 def note_f(log, k):  # type: ignore[no-untyped-def]
     """Note a write to ``f[k]`` (column ``k``).
@@ -173,10 +182,7 @@ def note_f(log, k):  # type: ignore[no-untyped-def]
     k : int
         The column.
     """
-    if not log.col_seen[k]:
-        log.col_seen[k] = 1
-        log.cols[log.n[N_COLS]] = k
-        log.n[N_COLS] += 1
+    _list_once(log.col_seen, log.cols, log.n, N_COLS, k)
 
 
 @njit(cache=True, nogil=True)
@@ -190,10 +196,7 @@ def note_share(log, e):  # type: ignore[no-untyped-def]
     e : int
         The edge.
     """
-    if not log.edge_seen[e]:
-        log.edge_seen[e] = 1
-        log.edges[log.n[N_EDGES]] = e
-        log.n[N_EDGES] += 1
+    _list_once(log.edge_seen, log.edges, log.n, N_EDGES, e)
 
 
 @njit(cache=True, nogil=True)
@@ -207,10 +210,7 @@ def note_threshold(log, g):  # type: ignore[no-untyped-def]
     g : int
         The grain.
     """
-    if not log.grain_seen[g]:
-        log.grain_seen[g] = 1
-        log.grains[log.n[N_GRAINS]] = g
-        log.n[N_GRAINS] += 1
+    _list_once(log.grain_seen, log.grains, log.n, N_GRAINS, g)
 
 
 @njit(cache=True, nogil=True)

@@ -836,11 +836,10 @@ def run(
             bound = limit_factor / scale * (1.0 - MARGIN)
             if 1.0 / scale < TINY:
                 bound = 0.0
-            state_i[I_M] = _with_trigger(
-                first_sweep(bound, scale, trigger, limit_factor, stress, thresholds, cracked, smax, bmax,
-                            candidates, state_i),
-                trigger, candidates,
-            )  # fmt: skip
+            m = first_sweep(bound, scale, trigger, limit_factor, stress, thresholds, cracked, smax, bmax,
+                            candidates, state_i)  # fmt: skip
+            # The trigger cracks whatever its stress (the protocol names it), as in the reference backend.
+            state_i[I_M] = insert_sorted(candidates, m, trigger)
             state_i[I_PHASE] = PH_APPLY
         elif EXTRAS and state_i[I_PHASE] == PH_PY_LOAD:
             # Back from a plain-Python load(): bring the field up to what it changed.
@@ -897,7 +896,7 @@ def run(
             bound = limit_factor / scale * (1.0 - MARGIN)
             m = first_sweep(bound, scale, trigger, limit_factor, stress, thresholds, cracked, smax, bmax,
                             candidates, state_i)  # fmt: skip
-            state_i[I_M] = _with_trigger(m, trigger, candidates)
+            state_i[I_M] = insert_sorted(candidates, m, trigger)
             state_i[I_PHASE] = PH_APPLY
         elif EXTRAS and state_i[I_PHASE] == PH_PY_CRACK:
             # Back from a plain-Python crack(): count the sweep, update what it changed.
@@ -1080,15 +1079,6 @@ def insert_sorted(candidates, m, g):
         candidates[i] = candidates[i - 1]
     candidates[lo] = g
     return m + 1
-
-
-@njit(cache=True, nogil=True)
-def _with_trigger(m, trigger, candidates):
-    """Add ``trigger`` to the sorted ``candidates[:m]`` if missing; return the count.
-
-    The trigger cracks whatever its stress (the protocol names it), as in the reference backend.
-    """
-    return insert_sorted(candidates, m, trigger)
 
 
 @njit(cache=True, nogil=True)
