@@ -19,40 +19,62 @@ or over many scenes with hypothesis::
         check_scene(scene)
 
 :func:`check_scene` raises :class:`ConformanceError` (an ``AssertionError``)
-naming the failed property and returns a :class:`ConformanceReport` of what
-it checked and what it skipped (with why). The properties:
+naming the failed check, the component it blames (its scene field, name and
+class: ``crack='mine' (MyRule object`` for a component object in the scene)
+and the seed, and returns a :class:`ConformanceReport` of what it checked
+and what it skipped (with why). The components may be registered names or
+objects, plain Python or compiled hooks (:mod:`granular_crack.hooks`). The
+checks:
 
-- the transfer rule's ``sample`` returns the asked shape, values in [0, 1],
-  and the same values for the same generator state;
+- the transfer rule's (and its q distribution's) ``sample`` returns the
+  asked shape, values in [0, 1], and the same values for the same
+  generator state;
 - the lattice's graph is deterministic, topologically ordered, with
   columns in range;
-- no stress and no share is ever negative, and every grain's shares sum to
-  one, before the run and after it;
+- the reference backend runs the scene with every ``crack()`` (a hook's
+  included) and ``load()`` checked as it happens, and a failure blamed on
+  the crack rule or the loading protocol whose event it was: every
+  threshold in [1e-300, 1e300] (not NaN), piston forces and shares finite
+  and not negative, every grain's shares summing to one, no negative
+  stress ("thresholds in range", "no negative shares", "shares sum to one",
+  "no negative stress"); ``load()`` returns an intact grain or -1, with a
+  positive finite scale ("valid trigger"); every change of ``f``,
+  ``share``, ``thresholds`` or ``cracked`` is one the compiled engine sees,
+  noted by a hook's helpers or written through the state's arrays ("writes
+  seen");
 - every level (row) carries the total piston force, before and after the
   run, where the lattice claims it (``Lattice.conserves_level_totals``);
 - the run stops with one of the engine's stop reasons, and two runs with the
-  same seed give identical results;
+  same seed give identical piles after every event (the first event that
+  differs is blamed) and identical results;
 - where the compiled backend can run the components, it gives the same
-  crack times, avalanche sizes and forces as the Python (reference) path.
+  crack times, avalanche sizes and forces as the Python (reference) path;
+  if not, the component whose compiled path (its hook) disagrees with its
+  Python method is blamed.
 
 Hypothesis is needed only for the strategies (``pip install hypothesis``).
 """
 
 from __future__ import annotations
 
+import hashlib
 import warnings
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn, cast
 
 import attrs
 import numpy as np
 
+from granular_crack import hooks
 from granular_crack.components import Components, build
+from granular_crack.crack.base import _crack_through_hook
 from granular_crack.engine import BackendFallbackWarning, compiled_support, initial_state, simulate
 from granular_crack.engine import reference as _reference
+from granular_crack.engine.state import RecordedState
 from granular_crack.engine.trace import STOP_REASONS, Limits
 from granular_crack.lattice.base import LatticeGraph
+from granular_crack.loading.base import _load_through_hook
 from granular_crack.result import Result
-from granular_crack.scene import Scene
+from granular_crack.scene import THRESHOLD_RANGE, Scene
 
 if TYPE_CHECKING:
     from hypothesis.strategies import SearchStrategy
@@ -99,14 +121,32 @@ class ConformanceReport:
     skipped: dict[str, str]
 
 
-def _fail(scene: Scene, check: str, detail: str) -> None:
-    components = (
-        f"lattice={scene.lattice!r}, transfer={scene.transfer!r}, q_distribution={scene.q_distribution!r}, "
+#: The scene fields of the components, in the order messages list them.
+_KEYS = ("lattice", "transfer", "q_distribution", "crack", "loading")
+
+
+def _who(scene: Scene, key: str, component: Any) -> str:
+    """``crack='threshold' (ThresholdCrackRule`` for a registered name, ``crack='mine' (Mine object``."""
+    value = getattr(scene, key)
+    kind = type(component).__qualname__
+    if isinstance(value, str):
+        return f"{key}={value!r} ({kind}"
+    return f"{key}={getattr(component, 'name', '?')!r} ({kind} object"
+
+
+def _blamed(scene: Scene, key: str, component: Any, check: str, detail: str) -> ConformanceError:
+    """The failure of ``check``, blamed on the component of scene field ``key``."""
+    return ConformanceError(
+        f"conformance check {check!r} failed for {_who(scene, key, component)}, seed={scene.seed}): {detail}"
     )
-    components += f"crack={scene.crack!r}, loading={scene.loading!r}"
-    raise ConformanceError(
-        f"conformance check {check!r} failed for {components} (seed={scene.seed}): {detail}"
-    )
+
+
+def _fail(scene: Scene, components: Components, check: str, detail: str) -> NoReturn:
+    """Fail ``check`` without knowing which component is at fault: name them all."""
+    parts = {key: getattr(components, key, None) for key in _KEYS}
+    parts["q_distribution"] = getattr(components.transfer, "distribution", None)
+    names = ", ".join(f"{_who(scene, key, c)})" for key, c in parts.items() if c is not None)
+    raise ConformanceError(f"conformance check {check!r} failed for {names} (seed={scene.seed}): {detail}")
 
 
 def level_totals(graph: LatticeGraph, stress: np.ndarray) -> np.ndarray:
@@ -125,6 +165,30 @@ def level_totals(graph: LatticeGraph, stress: np.ndarray) -> np.ndarray:
         One total per level.
     """
     return np.bincount(graph.level, weights=stress, minlength=int(graph.level.max()) + 1)
+
+
+def _sample_problem(rule: Any, seed: int, n: int) -> str:
+    """What is wrong with ``rule.sample`` alone (shape, range, determinism), or ``""``."""
+    for size in (0, 1, n):
+        a = np.asarray(rule.sample(np.random.default_rng(seed), size), dtype=np.float64)
+        if a.shape != (size,):
+            return f"sample(rng, {size}) has shape {a.shape}"
+        if size and not ((a >= 0.0).all() and (a <= 1.0).all()):
+            return "sample() returned values outside [0, 1]"
+        b = np.asarray(rule.sample(np.random.default_rng(seed), size), dtype=np.float64)
+        if not np.array_equal(a, b):
+            return (
+                "sample() gave different values for the same seed; "
+                "draw every random number from the rng argument"
+            )
+    return ""
+
+
+def _laws(rule: Any) -> list[tuple[str, Any]]:
+    """``[("q_distribution", law), ("transfer", rule)]``: a rule's q distribution first, if it has one."""
+    law = getattr(rule, "distribution", None)
+    own = [("q_distribution", law)] if law is not None and callable(getattr(law, "sample", None)) else []
+    return [*own, ("transfer", rule)]
 
 
 def check_transfer_rule(rule: Any, seed: int = 0, n: int = 1000) -> None:
@@ -148,65 +212,207 @@ def check_transfer_rule(rule: Any, seed: int = 0, n: int = 1000) -> None:
     ConformanceError
         A check fails.
     """
-    law = getattr(rule, "distribution", None)
-    if law is not None and callable(getattr(law, "sample", None)):
-        check_transfer_rule(law, seed, n)
-    label = f"{getattr(rule, 'interface', 'transfer rule')} {rule.name!r}"
-    for size in (0, 1, n):
-        a = np.asarray(rule.sample(np.random.default_rng(seed), size), dtype=np.float64)
-        if a.shape != (size,):
-            raise ConformanceError(f"{label}: sample(rng, {size}) has shape {a.shape}")
-        if size and not ((a >= 0.0).all() and (a <= 1.0).all()):
-            raise ConformanceError(f"{label}: sample() returned values outside [0, 1]")
-        b = np.asarray(rule.sample(np.random.default_rng(seed), size), dtype=np.float64)
-        if not np.array_equal(a, b):
-            raise ConformanceError(
-                f"{label}: sample() gave different values for the same seed; "
-                "draw every random number from the rng argument"
-            )
+    for _, part in _laws(rule):
+        problem = _sample_problem(part, seed, n)
+        if problem:
+            label = f"{getattr(part, 'interface', 'transfer rule')} {part.name!r}"
+            raise ConformanceError(f"{label}: {problem}")
 
 
 def _check_graph(scene: Scene, components: Components) -> LatticeGraph:
-    graph = components.lattice.graph()
-    again = components.lattice.graph()
+    lattice = components.lattice
+
+    def fail(check: str, detail: str) -> None:
+        raise _blamed(scene, "lattice", lattice, check, detail)
+
+    graph = lattice.graph()
+    again = lattice.graph()
     for field in ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", "column", "level"):
         if not np.array_equal(getattr(graph, field), getattr(again, field)):
-            _fail(scene, "lattice deterministic", f"graph().{field} differs between two calls")
+            fail("lattice deterministic", f"graph().{field} differs between two calls")
     n = graph.n_grains
     if int(np.prod(graph.shape)) != n:
-        _fail(scene, "lattice shape", f"shape {graph.shape} does not hold {n} grains")
+        fail("lattice shape", f"shape {graph.shape} does not hold {n} grains")
     parents = np.repeat(np.arange(n), graph.n_children())
     if graph.n_edges and not (graph.child_idx > parents).all():
-        _fail(scene, "lattice topological order", "some child is numbered below its parent")
+        fail("lattice topological order", "some child is numbered below its parent")
     if n and not ((graph.column >= 0).all() and (graph.column < graph.n_columns).all()):
-        _fail(scene, "lattice columns", f"columns must lie in 0 .. {graph.n_columns - 1}")
+        fail("lattice columns", f"columns must lie in 0 .. {graph.n_columns - 1}")
     return graph
 
 
-def _check_field(scene: Scene, components: Components, when: str, graph: LatticeGraph, state: Any) -> None:
-    share = state.share
-    if (share < 0.0).any():
-        _fail(scene, "no negative shares", f"{when}: share {share.min()!r} < 0")
-    n_children = graph.n_children()
-    sums = np.add.reduceat(share, graph.child_ptr[:-1][n_children > 0]) if graph.n_edges else np.zeros(0)
-    if sums.size and not np.allclose(sums, 1.0, rtol=0.0, atol=1e-12):
-        _fail(
-            scene, "shares sum to one", f"{when}: a grain's shares sum to {sums[np.argmax(abs(sums - 1))]!r}"
+def _pile_problem(plan: _reference.LevelPlan, state: Any) -> tuple[str, str]:
+    """``(check, detail)`` of the first invariant the pile breaks, or ``("", "")``.
+
+    Every threshold in :data:`~granular_crack.scene.THRESHOLD_RANGE`, piston
+    forces and shares finite and not negative, each grain's shares summing
+    to one, and so no negative stress (docs/model.md, "Stress transfer").
+    """
+    graph = plan.graph
+    thresholds = np.asarray(state.thresholds)
+    low, high = THRESHOLD_RANGE
+    bad = np.flatnonzero(~((thresholds >= low) & (thresholds <= high)))
+    if bad.size:
+        return "thresholds in range", (
+            f"grain {bad[0]} has threshold {float(thresholds[bad[0]])!r}; every threshold must be in "
+            f"[{low:g}, {high:g}]"
         )
-    stress = _reference.stress_field(graph, state.f, share)
-    if (stress < 0.0).any():
-        _fail(scene, "no negative stress", f"{when}: stress {stress.min()!r} < 0")
-    if components.lattice.conserves_level_totals:
-        totals = level_totals(graph, stress)
-        top = totals[0]
-        if not np.allclose(totals, top, rtol=RTOL, atol=RTOL * abs(top)):
-            worst = int(np.argmax(abs(totals - top)))
-            _fail(
-                scene,
-                "level totals conserved",
-                f"{when}: level {worst} carries {totals[worst]!r}, the top level {top!r} "
-                f"(set conserves_level_totals = False on a lattice that does not conserve load)",
+    f, share = np.asarray(state.f), np.asarray(state.share)
+    bad = np.flatnonzero(~((f >= 0.0) & np.isfinite(f)))
+    if bad.size:
+        return "no negative stress", f"column {bad[0]} has piston force {float(f[bad[0]])!r}"
+    bad = np.flatnonzero(~(share >= 0.0))
+    if bad.size:
+        return "no negative shares", f"edge {bad[0]} has share {float(share[bad[0]])!r}"
+    parents = graph.child_ptr[:-1][graph.n_children() > 0]
+    sums = np.add.reduceat(share, parents) if graph.n_edges else np.zeros(0)
+    bad = np.flatnonzero(abs(sums - 1.0) > 1e-12)
+    if bad.size:
+        grain = int(np.flatnonzero(graph.n_children() > 0)[bad[0]])
+        return "shares sum to one", f"grain {grain}'s shares sum to {float(sums[bad[0]])!r}"
+    stress = plan.propagate(f, share)
+    bad = np.flatnonzero(~(stress >= 0.0))
+    if bad.size:
+        return "no negative stress", f"grain {bad[0]} has stress {float(stress[bad[0]])!r}"
+    return "", ""
+
+
+def _check_totals(
+    scene: Scene, components: Components, plan: _reference.LevelPlan, state: Any, when: str
+) -> None:
+    if not components.lattice.conserves_level_totals:
+        return
+    totals = level_totals(plan.graph, plan.propagate(state.f, state.share))
+    top = totals[0]
+    if not np.allclose(totals, top, rtol=RTOL, atol=RTOL * abs(top)):
+        worst = int(np.argmax(abs(totals - top)))
+        raise _blamed(
+            scene, "lattice", components.lattice, "level totals conserved",
+            f"{when}: level {worst} carries {totals[worst]!r}, the top level {top!r} "
+            f"(set conserves_level_totals = False on a lattice that does not conserve load)",
+        )  # fmt: skip
+
+
+#: The event method of the crack rule and of the loading protocol.
+_EVENT = {"crack": "crack", "loading": "load"}
+
+#: The arrays of the pile whose writes the compiled engine must see.
+_FOLLOWED = ("f", "share", "thresholds", "cracked")
+
+
+def _changed(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    differ = before != after
+    if before.dtype.kind == "f":
+        differ &= ~(np.isnan(before) & np.isnan(after))
+    return np.flatnonzero(differ)
+
+
+class _Component:
+    """A component whose event method (``crack`` or ``load``) is watched; the rest is the component's."""
+
+    def __init__(self, component: Any, event: str, method: Any) -> None:
+        self._component = component
+        setattr(self, event, method)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._component, name)
+
+
+class _Watch:
+    """The reference backend's run with every ``crack()`` and ``load()`` checked as it happens.
+
+    Each event runs on a :class:`~granular_crack.engine.state.RecordedState`
+    of the pile, as on the compiled engine: the writes the engine would not
+    see (not noted) are found by comparing the pile before and after. After
+    each event the pile's invariants (:func:`_pile_problem`) are checked, and
+    a digest of the pile is kept, so that two runs can be compared event by
+    event. A failure is blamed on the component whose event it was.
+    """
+
+    def __init__(self, scene: Scene, components: Components, plan: _reference.LevelPlan) -> None:
+        self.scene, self.components, self.plan = scene, components, plan
+        self.t = self.sweep = 0
+        self.digests: list[tuple[str, str, str]] = []  # (scene key, when, digest) per event
+
+    def run(self, state: Any, stream: Any) -> Any:
+        crack = _Component(self.components.crack, "crack", self.crack)
+        loading = _Component(self.components.loading, "load", self.load)
+        limits = Limits(self.scene.max_avalanches, self.scene.max_cracked_fraction)
+        self.keep("", "before the run", state)
+        return _reference.run(state, stream, cast(Any, crack), cast(Any, loading), limits)
+
+    def keep(self, key: str, when: str, state: Any, trigger: int = -1) -> None:
+        """Keep a digest of the pile (and of the trigger) after an event."""
+        h = hashlib.sha256(f"{float(state.scale)!r} {trigger}".encode())
+        for name in _FOLLOWED:
+            h.update(np.ascontiguousarray(getattr(state, name)).tobytes())
+        self.digests.append((key, when, h.hexdigest()))
+
+    def crack(self, state: Any, grains: np.ndarray, stream: Any) -> None:
+        self.sweep += 1
+        when = f"in avalanche {self.t}, sweep {self.sweep}"
+        self.event(state, "crack", when, lambda view: self.components.crack.crack(view, grains, stream))
+        self.keep("crack", when, state)
+
+    def load(self, state: Any) -> int:
+        self.t, self.sweep = self.t + 1, 0
+        when = f"before avalanche {self.t}"
+        trigger = self.event(state, "loading", when, self.components.loading.load)
+        n = state.graph.n_grains
+        if not isinstance(trigger, int | np.integer) or isinstance(trigger, bool) or not -1 <= trigger < n:
+            problem = f"load() returned {trigger!r}; it must return a grain number in 0 .. {n - 1}, or -1"
+        elif trigger >= 0 and state.cracked[trigger]:
+            problem = (
+                f"load() returned grain {trigger}, which is cracked; the trigger must be an intact grain"
             )
+        elif trigger >= 0 and not (state.scale > 0.0 and np.isfinite(state.scale)):
+            problem = f"load() set scale {state.scale!r}; it must be positive and finite"
+        else:
+            self.keep("loading", when, state, int(trigger))
+            return int(trigger)
+        raise self.blame("loading", "valid trigger", f"{when}: {problem}")
+
+    def blame(self, key: str, check: str, detail: str) -> ConformanceError:
+        return _blamed(self.scene, key, getattr(self.components, key), check, detail)
+
+    def event(self, state: Any, key: str, when: str, call: Any) -> Any:
+        event = _EVENT[key]
+        component = getattr(self.components, key)
+        view = RecordedState(state, state.stream)
+        before = {name: getattr(state, name).copy() for name in _FOLLOWED}
+        try:
+            out = call(view)
+        except ValueError as err:
+            if key != "loading":
+                raise
+            # The engine's own check of what a load hook returned (hooks.run_load_hook).
+            raise self.blame(key, "valid trigger", f"{when}: {err}") from err
+        state.scale = view.scale
+        check, detail = _pile_problem(self.plan, state)
+        if check:
+            raise self.blame(key, check, f"after {event}() {when}: {detail}")
+        hooked = getattr(type(component), event) in (_crack_through_hook, _load_through_hook)
+        for name in _FOLLOWED:
+            noted, whole = getattr(view, name).take_log()
+            missing = np.setdiff1d(
+                _changed(before[name], getattr(state, name)), [] if noted is None else noted
+            )
+            if not whole and missing.size:
+                i = missing[0]
+                if not hooked:
+                    how = f"write through state.{name}, not np.asarray(state.{name}) or a plain view of it"
+                elif name == "cracked":
+                    how = "a hook never writes cracked"
+                else:
+                    one = name.removesuffix("s")
+                    how = f"write through hooks.set_{one} or note the write with hooks.note_{one}"
+                raise self.blame(
+                    key, "writes seen",
+                    f"{event}() {when} changed {name}[{i}] from {before[name][i].item()!r} to "
+                    f"{getattr(state, name)[i].item()!r} without noting it, so the compiled engine would "
+                    f"not see the change ({how})",
+                )  # fmt: skip
+        return out
 
 
 def _same(a: Result, b: Result) -> str:
@@ -221,8 +427,19 @@ def _same(a: Result, b: Result) -> str:
     return ""
 
 
+def _watched_run(scene: Scene, components: Components, plan: _reference.LevelPlan) -> tuple[_Watch, Any, Any]:
+    state, stream = initial_state(scene, components)
+    watch = _Watch(scene, components, plan)
+    return watch, watch.run(state, stream), state
+
+
 def check_scene(scene: Scene, *, registry: Registry | None = None) -> ConformanceReport:
-    """Run the conformance checks on the components ``scene`` names (keep it small: ~20 x 20).
+    """Run the conformance checks on the components of ``scene`` (keep it small: ~20 x 20).
+
+    The components may be registered names or component objects
+    (``Scene(crack=MyRule(alpha=0.9))``), in plain Python or with compiled
+    hooks (:mod:`granular_crack.hooks`). A failure names the check, the
+    component it blames (its scene field, name and class) and the seed.
 
     Parameters
     ----------
@@ -240,39 +457,69 @@ def check_scene(scene: Scene, *, registry: Registry | None = None) -> Conformanc
     Raises
     ------
     ConformanceError
-        A check fails; the message names the components.
+        A check fails; the message names the component blamed.
     """
     passed: list[str] = []
     skipped: dict[str, str] = {}
     components = build(scene, registry)
-    check_transfer_rule(components.transfer, seed=scene.seed)
+    for key, part in _laws(components.transfer):
+        problem = _sample_problem(part, scene.seed, 1000)
+        if problem:
+            raise _blamed(scene, key, part, "transfer sample", problem)
     passed.append("transfer sample")
     graph = _check_graph(scene, components)
     passed.append("lattice graph")
+    plan = _reference.LevelPlan(graph)
 
-    state, stream = initial_state(scene, components)
-    _check_field(scene, components, "before the run", graph, state)
-    limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
-    trace = _reference.run(state, stream, components.crack, components.loading, limits)
+    state, _ = initial_state(scene, components)
+    check, detail = _pile_problem(plan, state)
+    if check:  # before the run the thresholds are the crack rule's, the shares the transfer rule's
+        key = "crack" if check == "thresholds in range" else "transfer"
+        raise _blamed(scene, key, getattr(components, key), check, f"before the run: {detail}")
+    _check_totals(scene, components, plan, state, "before the run")
+
+    watch, trace, state = _watched_run(scene, components, plan)
     if trace.stop_reason not in STOP_REASONS:
-        _fail(scene, "stop rule", f"stop reason {trace.stop_reason!r} is not one of {STOP_REASONS}")
+        _fail(
+            scene, components, "stop rule", f"stop reason {trace.stop_reason!r} is not one of {STOP_REASONS}"
+        )
     if (trace.sizes < 1).any():
-        _fail(scene, "avalanche sizes", "an avalanche cracked no grain")
-    _check_field(scene, components, "after the run", graph, state)
-    passed += ["no negative stress", "shares sum to one"]
+        raise _blamed(
+            scene, "crack", components.crack, "avalanche sizes", "select() left an avalanche with no crack"
+        )
+    _check_totals(scene, components, plan, state, "after the run")
+    passed += [
+        "thresholds in range",
+        "no negative shares",
+        "no negative stress",
+        "shares sum to one",
+        "valid trigger",
+        "writes seen",
+    ]
     if components.lattice.conserves_level_totals:
         passed.append("level totals conserved")
     else:
-        skipped["level totals conserved"] = f"lattice {scene.lattice!r} does not claim conservation"
+        skipped["level totals conserved"] = f"lattice {components.lattice.name!r} does not claim conservation"
 
+    check = "deterministic under a seed"
+    again, _, _ = _watched_run(scene, components, plan)
+    for (key, when, a), (_, _, b) in zip(watch.digests, again.digests, strict=False):
+        if a != b:
+            if not key:  # the initial pile: shares from the transfer rule, thresholds from the crack rule
+                _fail(scene, components, check, f"two runs with seed {scene.seed} start from different piles")
+            raise _blamed(
+                scene, key, getattr(components, key), check,
+                f"two runs with seed {scene.seed} differ after {_EVENT[key]}() {when}; "
+                "draw random numbers only from the stream the engine gives, and keep no state between runs",
+            )  # fmt: skip
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", BackendFallbackWarning)
         first = simulate(scene, backend="reference", registry=registry)
         second = simulate(scene, backend="reference", registry=registry)
     diff = _same(first, second)
     if diff:
-        _fail(scene, "deterministic under a seed", f"two runs with seed {scene.seed}: {diff}")
-    passed.append("deterministic under a seed")
+        _fail(scene, components, check, f"two runs with seed {scene.seed}: {diff}")
+    passed.append(check)
 
     why = compiled_support(components)
     if why:
@@ -297,11 +544,11 @@ def _compiled_run(scene: Scene, components: Components, python: tuple[str, ...])
 
 
 def _blame(scene: Scene, components: Components, reference: Result, diff: str) -> None:
-    """Fail "python and compiled paths agree", naming the component whose declaration is wrong.
+    """Fail "python and compiled paths agree", naming the component whose compiled path is wrong.
 
     The compiled engine runs a component's Python method instead of its
-    declared compiled path, one at a time: the component whose Python
-    method brings the run back to the reference one declares a compiled
+    declared compiled path (its hook), one at a time: the component whose
+    Python method brings the run back to the reference one has a compiled
     path that does not do what its Python method does.
     """
     check = "python and compiled paths agree"
@@ -310,13 +557,18 @@ def _blame(scene: Scene, components: Components, reference: Result, diff: str) -
         ("loading", "load", components.loading, "compiled_load"),
     ):
         if getattr(component, flag) and not _same(reference, _compiled_run(scene, components, (event,))):
-            raise ConformanceError(
-                f"conformance check {check!r} failed for {key}={getattr(scene, key)!r} "
-                f"({type(component).__qualname__}, seed={scene.seed}): it declares {flag} = True, but "
-                f"its Python {event}() does something else ({diff} between the reference and numba "
-                f"backends; with its Python {event}() on the compiled engine the runs agree)"
+            # A compiled flag without a hook fails in the engine before this (numba_backend._hook).
+            hook = getattr(hooks.declared_hook(component, f"{event}_hook"), "__name__", "?")
+            what = (
+                f"the compiled engine runs its {event}_hook {hook!r} ({flag} = True), but its Python "
+                f"{event}() does something else"
             )
-    _fail(scene, check, f"reference and numba backends: {diff}")
+            raise _blamed(
+                scene, key, component, check,
+                f"{what} ({diff} between the reference and numba backends; with its Python {event}() "
+                "on the compiled engine the runs agree)",
+            )  # fmt: skip
+    _fail(scene, components, check, f"reference and numba backends: {diff}")
 
 
 # -- hypothesis strategies ----------------------------------------------------------------------

@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import re
+
 import attrs
+import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
 
 import granular_crack as gc
+from granular_crack import hooks
 from granular_crack.crack import ThresholdCrackRule
 from granular_crack.crack.threshold import reroute
 from granular_crack.lattice import Lattice, LatticeGraph
+from granular_crack.loading import LoadingProtocol
 from granular_crack.registry import Registry
 from granular_crack.testing import (
     ConformanceError,
@@ -150,6 +155,328 @@ def test_a_python_path_disagreeing_with_its_compiled_path_fails() -> None:
     with pytest.raises(
         ConformanceError,
         match=r"'python and compiled paths agree' failed for crack='mislabelled' \(MislabelledRule.*"
-        r"declares compiled_crack = True",
+        r"runs its crack_hook 'threshold_crack_hook' \(compiled_crack = True\)",
+    ):
+        check_scene(scene, registry=registry)
+
+
+# -- components users write themselves: plain Python and compiled hooks (docs/plugins.md, 7 and 8) --
+
+SCENE = {"width": 8, "height": 8, "alpha": 0.9, "beta": 0.25, "seed": 3, "max_avalanches": 30}
+
+
+def _blamed_on(check: str, part: str) -> str:
+    """The start of a failure blamed on one component: ``part`` is ``crack='x' (Class object``."""
+    return re.escape(f"conformance check {check!r} failed for {part}, seed={SCENE['seed']}): ")
+
+
+@attrs.frozen
+class PlainWeakening(ThresholdCrackRule):
+    """Plain Python (docs/plugins.md, section 7): the paper's rule, then random weakening of the children."""
+
+    name = "plain-weakening"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        g = state.graph
+        for grain in grains.tolist():
+            kids = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
+            kids = kids[~state.cracked[kids]]
+            state.thresholds[kids] *= 1.0 - 0.2 * stream.uniform(len(kids))
+
+
+@attrs.frozen
+class NumpyLoading(LoadingProtocol):
+    """Plain Python: the extremal loading again, in NumPy."""
+
+    name = "numpy-loading"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
+        trigger = int(np.argmax(ratio))
+        if not ratio[trigger] > 0.0:
+            return -1
+        state.scale = float(1.0 / ratio[trigger])
+        return trigger
+
+
+@numba.njit(cache=True)
+def weaken_children(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    """The paper's rule, then each crack multiplies its intact children's thresholds by ``params[1]``."""
+    hooks.threshold_crack(grains, params[0], pile, log)
+    for g in grains:
+        for e in range(pile.child_ptr[g], pile.child_ptr[g + 1]):
+            c = pile.child_idx[e]
+            if not pile.cracked[c]:
+                hooks.set_threshold(pile, log, c, pile.thresholds[c] * params[1])
+
+
+@attrs.frozen
+class HookWeakening(ThresholdCrackRule):
+    """A compiled hook (docs/plugins.md, section 8) and no Python crack() of its own."""
+
+    name = "hook-weakening"
+    factor: float = 0.8
+    crack_hook = weaken_children
+
+    def hook_parameters(self) -> tuple[float, ...]:
+        return (self.alpha, self.factor)
+
+
+@attrs.frozen
+class TwinForgets(HookWeakening):
+    """The hook above, and a Python crack() that forgets the weakening: the two disagree."""
+
+    name = "twin-forgets"
+    crack_hook = weaken_children  # declared next to crack(): the compiled engine runs the hook
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        state.crack_threshold(grains, self.alpha, stream)
+
+
+@numba.njit(cache=True)
+def set_children_thresholds(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    """The paper's rule, then each crack sets its intact children's thresholds to ``params[1]``."""
+    hooks.threshold_crack(grains, params[0], pile, log)
+    for g in grains:
+        for e in range(pile.child_ptr[g], pile.child_ptr[g + 1]):
+            if not pile.cracked[pile.child_idx[e]]:
+                hooks.set_threshold(pile, log, pile.child_idx[e], params[1])
+
+
+@attrs.frozen
+class SetThresholds(ThresholdCrackRule):
+    name = "set-thresholds"
+    value: float = -1.0
+    crack_hook = set_children_thresholds
+
+    def hook_parameters(self) -> tuple[float, ...]:
+        return (self.alpha, self.value)
+
+
+@numba.njit(cache=True)
+def lopsided(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    """The paper's rule, then every edge below a cracked grain gets share 0.75: they sum to 1.5."""
+    hooks.threshold_crack(grains, params[0], pile, log)
+    for g in grains:
+        for e in range(pile.child_ptr[g], pile.child_ptr[g + 1]):
+            hooks.set_share(pile, log, e, 0.75)
+
+
+@attrs.frozen
+class LopsidedHook(ThresholdCrackRule):
+    name = "lopsided-hook"
+    crack_hook = lopsided
+
+
+@numba.njit(cache=True)
+def halve_unnoted(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    """The paper's rule, then halves the children's thresholds without noting it."""
+    hooks.threshold_crack(grains, params[0], pile, log)
+    for g in grains:
+        for e in range(pile.child_ptr[g], pile.child_ptr[g + 1]):
+            if not pile.cracked[pile.child_idx[e]]:
+                pile.thresholds[pile.child_idx[e]] *= 0.5
+
+
+@attrs.frozen
+class UnnotedHook(ThresholdCrackRule):
+    name = "unnoted-hook"
+    crack_hook = halve_unnoted
+
+
+@numba.njit(cache=True)
+def cracked_trigger(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    """The extremal loading, but once a grain is cracked it returns that grain as the trigger."""
+    for g in range(pile.cracked.shape[0]):
+        if pile.cracked[g]:
+            return 1.0, g
+    return hooks.extremal_load_hook(scale, params, pile, log)
+
+
+@attrs.frozen
+class CrackedTriggerHook(LoadingProtocol):
+    name = "cracked-trigger-hook"
+    load_hook = cracked_trigger
+
+
+@numba.njit(cache=True)
+def push_column(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    """Doubles column 0's force, then the extremal loading."""
+    hooks.set_f(pile, log, 0, pile.f[0] * 2.0)
+    peak, trigger = hooks.most_loaded(pile)
+    if trigger < 0:
+        return 0.0, -1
+    return 1.0 / peak, trigger
+
+
+@attrs.frozen
+class PushHook(LoadingProtocol):
+    name = "push-hook"
+    load_hook = push_column
+
+
+@attrs.frozen
+class CrackedTrigger(LoadingProtocol):
+    """Plain Python: returns a cracked grain once there is one."""
+
+    name = "cracked-trigger"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        if state.cracked.any():
+            return int(np.flatnonzero(state.cracked)[0])
+        return NumpyLoading().load(state)
+
+
+@attrs.frozen
+class GlobalRandomRule(ThresholdCrackRule):
+    """Plain Python drawing from NumPy's global generator: not reproducible from the seed."""
+
+    name = "global-random"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        g = state.graph
+        for grain in grains.tolist():
+            kids = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
+            kids = kids[~state.cracked[kids]]
+            state.thresholds[kids] *= 0.5 + 0.5 * np.random.random(len(kids))
+
+
+@attrs.frozen
+class HiddenWrite(ThresholdCrackRule):
+    """Plain Python writing thresholds through ``np.asarray``, which the compiled engine cannot see."""
+
+    name = "hidden-write"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        g = state.graph
+        for grain in grains.tolist():
+            kids = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
+            np.asarray(state.thresholds)[kids[~state.cracked[kids]]] *= 0.5
+
+
+@pytest.mark.parametrize(
+    "parts",
+    [
+        {"crack": PlainWeakening(alpha=0.9)},
+        {"loading": NumpyLoading()},
+        {"crack": HookWeakening(alpha=0.9)},
+        {"crack": HookWeakening(alpha=0.9), "loading": PushHook()},
+    ],
+    ids=["plain-rule", "plain-loading", "hook-rule", "hook-rule-and-loading"],
+)
+def test_user_components_that_conform_pass_every_check(parts: dict) -> None:
+    report = check_scene(gc.Scene(**SCENE, **parts))
+    assert report.skipped == {}
+    assert set(report.passed) >= {
+        "thresholds in range",
+        "shares sum to one",
+        "valid trigger",
+        "writes seen",
+        "deterministic under a seed",
+        "python and compiled paths agree",
+    }
+
+
+@settings(max_examples=5, deadline=None)
+@given(scenes(max_width=8, max_height=8, max_avalanches=20, crack=HookWeakening(alpha=0.8)))
+def test_a_conforming_hook_rule_conforms_on_random_scenes(scene: gc.Scene) -> None:
+    check_scene(scene)
+
+
+@pytest.mark.parametrize(
+    ("parts", "check", "part", "detail"),
+    [
+        (
+            {"crack": SetThresholds(alpha=0.9)},
+            "thresholds in range",
+            "crack='set-thresholds' (SetThresholds object",
+            "after crack() in avalanche 1, sweep 1: grain 56 has threshold -1.0",
+        ),
+        (
+            {"crack": SetThresholds(alpha=0.9, value=float("nan"))},
+            "thresholds in range",
+            "crack='set-thresholds' (SetThresholds object",
+            "has threshold nan",
+        ),
+        (
+            {"crack": LopsidedHook(alpha=0.9)},
+            "shares sum to one",
+            "crack='lopsided-hook' (LopsidedHook object",
+            "shares sum to 1.5",
+        ),
+        (
+            {"crack": UnnotedHook(alpha=0.9)},
+            "writes seen",
+            "crack='unnoted-hook' (UnnotedHook object",
+            "without noting it, so the compiled engine would not see the change (write through "
+            "hooks.set_threshold",
+        ),
+        (
+            {"loading": CrackedTriggerHook()},
+            "valid trigger",
+            "loading='cracked-trigger-hook' (CrackedTriggerHook object",
+            "before avalanche 2: loading protocol 'cracked-trigger-hook': load_hook returned scale 1.0",
+        ),
+        (
+            {"crack": TwinForgets(alpha=0.9)},
+            "python and compiled paths agree",
+            "crack='twin-forgets' (TwinForgets object",
+            "the compiled engine runs its crack_hook 'weaken_children' (compiled_crack = True), but its "
+            "Python crack() does something else",
+        ),
+        (
+            {"loading": CrackedTrigger()},
+            "valid trigger",
+            "loading='cracked-trigger' (CrackedTrigger object",
+            "before avalanche 2: load() returned grain",
+        ),
+        (
+            {"crack": GlobalRandomRule(alpha=0.9)},
+            "deterministic under a seed",
+            "crack='global-random' (GlobalRandomRule object",
+            "differ after crack() in avalanche 1, sweep 1",
+        ),
+        (
+            {"crack": HiddenWrite(alpha=0.9)},
+            "writes seen",
+            "crack='hidden-write' (HiddenWrite object",
+            "write through state.thresholds, not np.asarray(state.thresholds)",
+        ),
+    ],
+    ids=[
+        "hook-negative-threshold",
+        "hook-nan-threshold",
+        "hook-shares-not-one",
+        "hook-write-not-noted",
+        "load-hook-cracked-trigger",
+        "hook-and-python-twin-disagree",
+        "python-cracked-trigger",
+        "python-global-rng",
+        "python-hidden-write",
+    ],
+)
+def test_a_broken_user_component_is_blamed(parts: dict, check: str, part: str, detail: str) -> None:
+    # Blamed by name and class, neither a built-in (threshold, extremal, q-model) nor a repr dump.
+    with pytest.raises(ConformanceError, match=_blamed_on(check, part) + ".*" + re.escape(detail)) as err:
+        check_scene(gc.Scene(**SCENE, **parts))
+    assert "alpha=" not in str(err.value)
+
+
+def test_a_registered_broken_hook_is_blamed_by_its_registered_name() -> None:
+    class Plugin:
+        @gc.hookimpl
+        def register_crack_rules(self) -> list:
+            return [SetThresholds]
+
+    registry = Registry(load_entry_points=False)
+    registry.register(Plugin(), name="set-thresholds")
+    scene = gc.Scene(**SCENE, crack="set-thresholds", crack_params={"value": 0.0})
+    with pytest.raises(
+        ConformanceError,
+        match=_blamed_on("thresholds in range", "crack='set-thresholds' (SetThresholds")
+        + r"after crack\(\) in avalanche 1, sweep 1: grain \d+ has threshold 0.0",
     ):
         check_scene(scene, registry=registry)
