@@ -114,8 +114,18 @@ def test_a_law_ignoring_the_seed_fails_determinism(broken: Registry) -> None:
     ):
         check_transfer_rule(QModel(GlobalStateQ()))
     scene = gc.Scene(width=6, height=6, alpha=0.9, beta=0.2, max_avalanches=5, q_distribution="global-state")
-    with pytest.raises(ConformanceError, match="same seed"):
+    with pytest.raises(
+        ConformanceError,
+        match=re.escape("'transfer sample' failed for q_distribution='global-state' (GlobalStateQ, seed=0)")
+        + ".*same seed",
+    ):
         check_scene(scene, registry=broken)
+    # Given to the scene as an object, it is named by its name and class, not its repr.
+    with pytest.raises(
+        ConformanceError,
+        match=re.escape("failed for q_distribution='global-state' (GlobalStateQ object, seed=0)"),
+    ):
+        check_scene(attrs.evolve(scene, q_distribution=GlobalStateQ()))
 
 
 def test_a_lattice_that_leaks_load_fails_conservation(broken: Registry) -> None:
@@ -316,6 +326,19 @@ class PushHook(LoadingProtocol):
     load_hook = push_column
 
 
+@numba.njit(cache=True)
+def push_unnoted(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    """Doubles column 0's force without noting it, then the extremal loading."""
+    pile.f[0] *= 2.0
+    return hooks.extremal_load_hook(scale, params, pile, log)
+
+
+@attrs.frozen
+class PushUnnotedHook(LoadingProtocol):
+    name = "push-unnoted-hook"
+    load_hook = push_unnoted
+
+
 @attrs.frozen
 class CrackedTrigger(LoadingProtocol):
     """Plain Python: returns a cracked grain once there is one."""
@@ -415,6 +438,13 @@ def test_a_conforming_hook_rule_conforms_on_random_scenes(scene: gc.Scene) -> No
             "hooks.set_threshold",
         ),
         (
+            {"loading": PushUnnotedHook()},
+            "writes seen",
+            "loading='push-unnoted-hook' (PushUnnotedHook object",
+            "load() before avalanche 1 changed f[0] from 1.0 to 2.0 without noting it, so the compiled "
+            "engine would not see the change (write through hooks.set_f",
+        ),
+        (
             {"loading": CrackedTriggerHook()},
             "valid trigger",
             "loading='cracked-trigger-hook' (CrackedTriggerHook object",
@@ -451,6 +481,7 @@ def test_a_conforming_hook_rule_conforms_on_random_scenes(scene: gc.Scene) -> No
         "hook-nan-threshold",
         "hook-shares-not-one",
         "hook-write-not-noted",
+        "load-hook-write-not-noted",
         "load-hook-cracked-trigger",
         "hook-and-python-twin-disagree",
         "python-cracked-trigger",
