@@ -230,9 +230,10 @@ def any_dag(draw: st.DrawFn) -> tuple[list[list[int]], list[int], int, list[list
     for g, cs in enumerate(children):
         for c in cs:
             parents[c].append(g)
-    # Every parent (once or twice), shuffled, plus grains that are not parents (ignored).
+    # Every parent (once or twice), shuffled, plus grains that are not parents or not grains at
+    # all (both ignored).
     order = [draw(st.permutations(ps + draw(st.lists(st.sampled_from(ps), max_size=2)) if ps else []))
-             + draw(st.lists(st.integers(0, n - 1), max_size=2)) for ps in parents]  # fmt: skip
+             + draw(st.lists(st.integers(-2, n + 1), max_size=2)) for ps in parents]  # fmt: skip
     return children, column, 3, order
 
 

@@ -34,48 +34,37 @@ def _frozen_array(value: object) -> IntArray:
     return array
 
 
-def _parent_order(parent_order: list[list[int]], n: int, parent: IntArray, child: IntArray) -> IntArray:
+def _parent_order(
+    parent_order: list[list[int]], parent_ptr: IntArray, parent: IntArray, child: IntArray
+) -> IntArray:
     """Reorder edges sorted by ``(child, parent)`` into each child's ``parent_order``.
 
     ``parent``, ``child``: ``(E,)`` each edge's ends, sorted by child and then
-    parent. Returns the permutation of those edges that lists each child's
+    parent; ``parent_ptr (N+1,)``: where each child's edges start. Returns the permutation of
+    those edges that lists each child's
     parents in the order of its ``parent_order`` list (where a parent is
     listed twice, its last place counts; edges to the same parent keep
     their order).
     """
+    n = parent_ptr.shape[0] - 1
     if len(parent_order) != n:
         raise ValueError(f"parent_order has {len(parent_order)} lists: it needs one per grain, N={n}")
     lengths = np.fromiter(map(len, parent_order), dtype=np.int64, count=n)
-    flat = itertools.chain.from_iterable(parent_order)
-    listed = np.fromiter(flat, dtype=np.int64, count=int(lengths.sum()))
-    of = np.repeat(np.arange(n, dtype=np.int64), lengths)
-    place = np.arange(listed.shape[0], dtype=np.int64) - np.repeat(np.cumsum(lengths) - lengths, lengths)
-    inside = (listed >= 0) & (listed < n)
-    # Keys (child, parent); both sides come grouped by child, so the stable sorts (timsort)
-    # mostly find runs that are already in order.
-    keys = of[inside] * n + listed[inside]
-    place = place[inside]
-    order = np.argsort(keys, kind="stable")  # equal keys stay in place order: the last one counts
-    keys, place = keys[order], place[order]
-    last = np.ones(keys.shape[0], dtype=bool)
-    last[:-1] = keys[1:] != keys[:-1]
-    keys, place = keys[last], place[last]
-    wanted = child * n + parent  # sorted
-    if keys.shape[0]:
-        at = np.minimum(np.searchsorted(keys, wanted), keys.shape[0] - 1)
-        missing = np.flatnonzero(keys[at] != wanted)
-    else:  # nothing listed: every edge's parent is missing
-        at = np.zeros(wanted.shape[0], dtype=np.int64)
-        missing = np.arange(wanted.shape[0])
-    if missing.size:
-        e = int(missing[0])
+    order_ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(lengths, out=order_ptr[1:])
+    listed = np.fromiter(
+        itertools.chain.from_iterable(parent_order), dtype=np.int64, count=int(order_ptr[-1])
+    )
+    perm = np.empty(parent.shape[0], dtype=np.int64)
+    e = graph_kernels.parent_ranks(
+        parent_ptr, parent, order_ptr, listed, np.full(n, -1, dtype=np.int64), perm
+    )
+    if e >= 0:
         raise ValueError(
             f"parent_order[{int(child[e])}] does not list parent {int(parent[e])}: "
             "it must list every parent of the grain"
         )
-    rank = place[at]
-    top = int(rank.max()) + 1 if rank.shape[0] else 1
-    return np.argsort(child * top + rank, kind="stable")
+    return perm
 
 
 @attrs.frozen(eq=False)
@@ -269,10 +258,10 @@ class LatticeGraph:
         # Edges grouped by child; a stable sort keeps each child's parents in edge order, which is
         # ascending parent number (edges are numbered parent by parent).
         by_child = np.argsort(child_idx, kind="stable")
-        if parent_order is not None:
-            by_child = by_child[_parent_order(parent_order, n, owner[by_child], child_idx[by_child])]
         parent_ptr = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(np.bincount(child_idx, minlength=n), out=parent_ptr[1:])
+        if parent_order is not None:
+            by_child = by_child[_parent_order(parent_order, parent_ptr, owner[by_child], child_idx[by_child])]
         parent_idx = owner[by_child]
         parent_edge = by_child.astype(np.int64)
         level = np.zeros(n, dtype=np.int64)
