@@ -330,7 +330,9 @@ def test_recorded_arrays_note_whole_writes(write) -> None:  # type: ignore[no-un
 def test_reading_a_recorded_array_notes_nothing() -> None:
     a = _recorded()
     b = a[np.array([1, 2])]
-    b *= 2.0  # a copy: not the engine's array
+    assert type(b) is np.ndarray  # a copy: a plain array, at NumPy's speed
+    b *= 2.0  # not the engine's array
+    assert type(a[1:3]) is Recorded  # a view still records (test_recorded_arrays_note_whole_writes)
     _ = a * 2.0 + a.sum() + np.where(a > 0, a, 0.0)
     assert type(_) is np.ndarray
     assert a.take_log() == (None, False)

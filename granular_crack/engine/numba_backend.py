@@ -9,7 +9,7 @@ benchmarks and as a second oracle).
 
 from __future__ import annotations
 
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -479,6 +479,7 @@ def run(
     # kernel mutates them in place. Only a refill that reallocates the variates rebuilds them;
     # a plain-Python component costs one kernel call per event, so the call itself stays cheap.
     buffer = None
+    call = kernel_run  # the dispatcher for the first call, then its compiled entry point
     while True:
         state_i[incremental.I_POS] = stream.pos
         if stream.buffer is not buffer:
@@ -501,7 +502,10 @@ def run(
                 py_load, py_crack, edge_parent,
             )  # fmt: skip
             tail = (crack_hook, crack_params, load_hook, load_params, pile, log)
-        code = kernel_run(*head, *changes.arrays, *tail)
+        args = (*head, *changes.arrays, *tail)
+        code = call(*args)
+        if call is kernel_run:
+            call = _entry_point(kernel_run, args)
         stream.pos = int(state_i[incremental.I_POS])
         changes.clear()
         if code == incremental.NEED_VARIATES:
@@ -557,6 +561,20 @@ def run(
         counters["blocks_rescanned"] = int(state_i[incremental.I_RESCANNED])
         counters["blocks_searched"] = int(state_i[incremental.I_SCANNED])
     return trace.finish(int(state_i[incremental.I_T]), STOP_REASONS[code])
+
+
+def _entry_point(dispatcher: Any, args: tuple[Any, ...]) -> Any:
+    """The compiled function ``dispatcher`` runs for ``args``, callable without numba's dispatch.
+
+    A plain-Python component calls the kernel once per event, with the same
+    argument types every time: the dispatcher's type resolution of its 76
+    arguments cost about half of each call (10-35 us against 10 us through the
+    entry point, on this project's machine). Falls back to the dispatcher
+    itself where numba has no overload for exactly these types.
+    """
+    signature = tuple(dispatcher.typeof_pyval(a) for a in args)
+    compiled = dispatcher.overloads.get(signature)
+    return dispatcher if compiled is None else compiled.entry_point
 
 
 _NONE = np.zeros(0, dtype=np.int64)

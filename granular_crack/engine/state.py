@@ -277,6 +277,19 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         else:
             self._whole[0] = True
 
+    def __getitem__(self, key: Any) -> Any:
+        plain = self.view(np.ndarray)
+        result = plain[_plain(key)]
+        # A scalar or a copy (fancy indexing) is not the engine's memory: a plain array, so that
+        # a rule's arithmetic on it (``a[idx] *= w`` reads one) runs at NumPy's speed. A view
+        # keeps recording: a write through it counts as every entry of its root.
+        if not isinstance(result, np.ndarray) or not np.may_share_memory(result, plain):
+            return result
+        out = result.view(Recorded)
+        out._log, out._whole = self._log, self._whole
+        out._root = self._root if self._root is not None else plain
+        return out
+
     def __setitem__(self, key: Any, value: Any) -> None:
         np.ndarray.__setitem__(self.view(np.ndarray), _plain(key), _plain(value))
         self.note(key)
