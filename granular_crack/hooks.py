@@ -543,11 +543,7 @@ def state_pile(state: Any, variates: NDArray[np.float64], blocks: bool) -> Pile:
     stress, thresholds, cracked = _plain(state.stress), _plain(state.thresholds), _plain(state.cracked)
     bmax, smax = _EMPTY, _EMPTY
     if blocks:
-        n = g.n_grains
-        bmax = np.zeros(incremental.n_blocks(n), dtype=np.float64)
-        smax = np.zeros(incremental.n_supers(n), dtype=np.float64)
-        bstale = np.zeros(bmax.shape[0], dtype=np.uint8)
-        incremental.build_blocks(stress, thresholds, cracked, bmax, smax, bstale, 0.0)
+        bmax, smax, _ = incremental.blocks(stress, thresholds, cracked, 0.0)
     return Pile(
         g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
         _plain(state.f), _plain(state.share), thresholds, cracked, stress, variates, bmax, smax,

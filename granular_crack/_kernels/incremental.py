@@ -30,7 +30,7 @@ grain, as in the full kernel's ``r > peak`` scan.
 from __future__ import annotations
 
 import types
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -146,6 +146,88 @@ def n_supers(n: int) -> int:
     """Number of superblocks of ``n`` grains."""
     nb = n_blocks(n)
     return (nb + (1 << SUPER_SHIFT) - 1) >> SUPER_SHIFT
+
+
+class Blocks(NamedTuple):
+    """The max structure of ``stress / threshold`` over a pile's intact grains (:func:`blocks`)."""
+
+    bmax: np.ndarray  # (n_blocks,) float64: max ratio per block of 2**BLOCK_SHIFT grains
+    smax: np.ndarray  # (n_supers,) float64: max of bmax per superblock of 2**SUPER_SHIFT blocks
+    bstale: np.ndarray  # (n_blocks,) uint8: block listed in ``stale``, to be rescanned
+
+
+def blocks(stress: np.ndarray, thresholds: np.ndarray, cracked: np.ndarray, inv: float) -> Blocks:
+    """The max structure of a pile's field, built (``inv`` as in :func:`block_max`)."""
+    nb = n_blocks(stress.shape[0])
+    out = Blocks(
+        np.zeros(nb, dtype=np.float64), np.zeros(n_supers(stress.shape[0]), dtype=np.float64),
+        np.zeros(nb, dtype=np.uint8),
+    )  # fmt: skip
+    build_blocks(stress, thresholds, cracked, out.bmax, out.smax, out.bstale, inv)
+    return out
+
+
+class Work(NamedTuple):
+    """The kernel's own work tables for one run, in :func:`run`'s argument order (:func:`work`)."""
+
+    candidates: np.ndarray  # (N,) int64: grains at threshold found, in grain order
+    dirty: np.ndarray  # (N,) uint8: the graph update's marks
+    seg_lo: np.ndarray  # (n_segments,) int64: lowest marked grain per segment (NO_GRAIN: none)
+    seg_hi: np.ndarray  # (n_segments,) int64: highest marked grain per segment (-1: none)
+    bounds: np.ndarray  # (2,) int64: the range of segments holding marks
+    bmax: np.ndarray  # Blocks.bmax
+    smax: np.ndarray  # Blocks.smax
+    bstale: np.ndarray  # Blocks.bstale
+    stale: np.ndarray  # (n_blocks,) int64: the blocks to rescan
+    sstale: np.ndarray  # (n_supers,) uint8: superblocks to refresh
+    scratch: np.ndarray  # (N,) of the field's dtype, or (0,): the debug check's recomputation
+
+
+def work(stress: np.ndarray, thresholds: np.ndarray, cracked: np.ndarray, inv: float, check: bool) -> Work:
+    """The work tables of a run on this field, its max structure built.
+
+    Parameters
+    ----------
+    stress : ndarray of float64 or float32, shape (N,)
+        The field the kernel keeps (its dtype is the scratch's).
+    thresholds : ndarray of float64, shape (N,)
+        The grains' thresholds.
+    cracked : ndarray of bool, shape (N,)
+        The cracked grains.
+    inv : float
+        As in :func:`block_max`.
+    check : bool
+        Whether the run checks its field (``check_every``): the scratch gets ``N`` entries.
+
+    Returns
+    -------
+    Work
+        The tables, in :func:`run`'s argument order.
+    """
+    n = stress.shape[0]
+    n_seg = n_segments(n)
+    b = blocks(stress, thresholds, cracked, inv)
+    return Work(
+        np.empty(n, dtype=np.int64), np.zeros(n, dtype=np.uint8),
+        np.full(n_seg, NO_GRAIN, dtype=np.int64), np.full(n_seg, -1, dtype=np.int64),
+        np.array([NO_GRAIN, -1], dtype=np.int64), b.bmax, b.smax, b.bstale,
+        np.empty(b.bmax.shape[0], dtype=np.int64), np.zeros(n_supers(n), dtype=np.uint8),
+        np.empty(n if check else 0, dtype=stress.dtype),
+    )  # fmt: skip
+
+
+def counters(start: int, n_cracked: int, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(state_i, state_f)`` of a run resumed after ``start`` avalanches (0: a fresh run).
+
+    ``n_cracked`` grains are cracked already and ``scale`` is the pile's
+    last scale (``state_f[3]``, which the first loading step starts from).
+    """
+    state_i = np.zeros(N_STATE_I, dtype=np.int64)
+    state_i[I_T] = start
+    state_i[I_CRACKED] = n_cracked
+    state_f = np.zeros(N_STATE_F, dtype=np.float64)
+    state_f[3] = scale
+    return state_i, state_f
 
 
 @njit(cache=True, nogil=True, inline="always")

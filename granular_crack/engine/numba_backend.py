@@ -404,22 +404,9 @@ def run(
     )
     initial_field(g, state.f, share, stress)
     top_ptr, top_idx = top_grains(g)
-    nb, ns = incremental.n_blocks(n), incremental.n_supers(n)
-    bmax = np.zeros(nb, dtype=np.float64)
-    smax = np.zeros(ns, dtype=np.float64)
-    bstale = np.zeros(nb, dtype=np.uint8)
     # Uniform power-of-two thresholds: the kernel drops the shortcut once a component writes one.
     inv = incremental.uniform_inverse(state.thresholds)
-    incremental.build_blocks(stress, state.thresholds, state.cracked, bmax, smax, bstale, inv)
-    stale = np.empty(nb, dtype=np.int64)
-    sstale = np.zeros(ns, dtype=np.uint8)
-    n_seg = incremental.n_segments(n)
-    dirty = np.zeros(n, dtype=np.uint8)
-    seg_lo = np.full(n_seg, incremental.NO_GRAIN, dtype=np.int64)
-    seg_hi = np.full(n_seg, -1, dtype=np.int64)
-    bounds = np.array([incremental.NO_GRAIN, -1], dtype=np.int64)
-    candidates = np.empty(n, dtype=np.int64)
-    scratch = np.empty(n if check_every else 0, dtype=dtype)
+    work = incremental.work(stress, state.thresholds, state.cracked, inv, bool(check_every))
     # A plain-Python component may write splits that are not (q, 1 - q), which the square rows
     # cannot read: the rows then go on as band rows (incremental.apply_changes), whose shares
     # (in_share) are kept from the start for that.
@@ -445,10 +432,7 @@ def run(
     row_lo = np.zeros(n_rows, dtype=np.int64)
     row_n = np.zeros(n_rows, dtype=np.int64)
     tmp = np.empty(width, dtype=dtype)
-    state_i = np.zeros(incremental.N_STATE_I, dtype=np.int64)
-    state_i[incremental.I_T] = start
-    state_i[incremental.I_CRACKED] = int(state.cracked.sum())
-    state_f = np.zeros(incremental.N_STATE_F, dtype=np.float64)
+    state_i, state_f = incremental.counters(start, int(state.cracked.sum()), float(state.scale))
     # Integer views for the vectorised block maxima (see incremental.refresh_blocks).
     bits = np.int32 if dtype is np.float32 else np.int64
     peek = np.zeros(1, dtype=dtype)
@@ -466,14 +450,13 @@ def run(
     # The kernel compiled for this path alone, unless plain-Python events or the check need it all.
     path = "graph" if not width else "band" if band else "square"
     kernel_run = incremental.run if events or check_every else incremental.RUNS[path]
-    state_f[3] = state.scale
     stream.ensure(1)
     log = hooks.new_log(g.n_columns, g.parent_idx.shape[0], n)
     crack_hook, crack_params = _hook(
-        crack, "crack", py_crack, _pile(g, state, share, stress, stream, bmax, smax), log
+        crack, "crack", py_crack, _pile(g, state, share, stress, stream, work), log
     )
     load_hook, load_params = _hook(
-        loading, "load", py_load, _pile(g, state, share, stress, stream, bmax, smax), log
+        loading, "load", py_load, _pile(g, state, share, stress, stream, work), log
     )
     # The kernel's arguments but the changes, built once: the arrays are the run's own and the
     # kernel mutates them in place. Only a refill that reallocates the variates rebuilds them;
@@ -484,7 +467,7 @@ def run(
         state_i[incremental.I_POS] = stream.pos
         if stream.buffer is not buffer:
             buffer = stream.buffer
-            pile = _pile(g, state, share, stress, stream, bmax, smax)
+            pile = _pile(g, state, share, stress, stream, work)
             head = (
                 g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
                 top_ptr, top_idx,
@@ -495,7 +478,7 @@ def run(
                 buffer, state_i, state_f,
                 trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
                 trace.trigger,
-                candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
+                *work,
                 width, q, row_lo, row_n, tmp, inv, one, *renormalise,
                 stress.view(bits), peek, peek.view(bits),
                 band, reach, in_share, edge_pos, schedule, key, pending, flag,
@@ -534,7 +517,7 @@ def run(
             assert view is not None
             lo, hi = int(state_i[incremental.I_LO]), int(state_i[incremental.I_HI])
             view.scale = float(state_f[0])
-            crack.crack(view, candidates[lo:hi].copy(), stream)
+            crack.crack(view, work.candidates[lo:hi].copy(), stream)
             changes.collect(view, state_i)
             continue
         if code in (incremental.CHECK_STRESS, incremental.CHECK_BLOCK):
@@ -583,12 +566,12 @@ _NO_PARAMS = np.zeros(0, dtype=np.float64)
 
 def _pile(
     g: LatticeGraph, state: PileState, share: NDArray[np.floating], stress: NDArray[np.floating],
-    stream: VariateStream, bmax: NDArray[np.float64], smax: NDArray[np.float64],
+    stream: VariateStream, work: incremental.Work,
 ) -> hooks.Pile:  # fmt: skip
     """The kernel's arrays as the :class:`~granular_crack.hooks.Pile` its hooks get (no copies)."""
     return hooks.Pile(
         g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
-        state.f, share, state.thresholds, state.cracked, stress, stream.buffer, bmax, smax,
+        state.f, share, state.thresholds, state.cracked, stress, stream.buffer, work.bmax, work.smax,
     )  # fmt: skip
 
 
