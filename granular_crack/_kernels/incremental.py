@@ -181,9 +181,20 @@ class Work(NamedTuple):
     stale: np.ndarray  # (n_blocks,) int64: the blocks to rescan
     sstale: np.ndarray  # (n_supers,) uint8: superblocks to refresh
     scratch: np.ndarray  # (N,) of the field's dtype, or (0,): the debug check's recomputation
+    row_lo: np.ndarray  # (N // width,) int64: first changed grain per row (row updates)
+    row_n: np.ndarray  # (N // width,) int64: number of changed grains per row
+    tmp: np.ndarray  # (width,) of the field's dtype: one row's new stresses
+    stress_bits: np.ndarray  # the field viewed as integers of its width (refresh_blocks)
+    peek: np.ndarray  # (1,) of the field's dtype, and ...
+    peek_bits: np.ndarray  # ... viewed as an integer (refresh_blocks)
+    pending: np.ndarray  # (N,) int64, or (0,) for the parallel update order (keep_pending)
+    flag: np.ndarray  # (N,) uint8, likewise
 
 
-def work(stress: np.ndarray, thresholds: np.ndarray, cracked: np.ndarray, inv: float, check: bool) -> Work:
+def work(
+    stress: np.ndarray, thresholds: np.ndarray, cracked: np.ndarray, inv: float, check: bool,
+    width: int, one_by_one: bool,
+) -> Work:  # fmt: skip
     """The work tables of a run on this field, its max structure built.
 
     Parameters
@@ -198,6 +209,10 @@ def work(stress: np.ndarray, thresholds: np.ndarray, cracked: np.ndarray, inv: f
         As in :func:`block_max`.
     check : bool
         Whether the run checks its field (``check_every``): the scratch gets ``N`` entries.
+    width : int
+        The width of the lattice's rows, or 0 (the graph update: no row tables).
+    one_by_one : bool
+        Whether the update order cracks one grain per sweep (``sequential``, ``random``).
 
     Returns
     -------
@@ -206,6 +221,11 @@ def work(stress: np.ndarray, thresholds: np.ndarray, cracked: np.ndarray, inv: f
     """
     n = stress.shape[0]
     n_seg = n_segments(n)
+    n_rows = n // width if width else 0
+    pend = n if one_by_one else 0
+    # Integer views of the field's own width, for the vectorised block maxima.
+    bits = np.int32 if stress.dtype == np.float32 else np.int64
+    peek = np.zeros(1, dtype=stress.dtype)
     b = blocks(stress, thresholds, cracked, inv)
     return Work(
         np.empty(n, dtype=np.int64), np.zeros(n, dtype=np.uint8),
@@ -213,6 +233,9 @@ def work(stress: np.ndarray, thresholds: np.ndarray, cracked: np.ndarray, inv: f
         np.array([NO_GRAIN, -1], dtype=np.int64), b.bmax, b.smax, b.bstale,
         np.empty(b.bmax.shape[0], dtype=np.int64), np.zeros(n_supers(n), dtype=np.uint8),
         np.empty(n if check else 0, dtype=stress.dtype),
+        np.zeros(n_rows, dtype=np.int64), np.zeros(n_rows, dtype=np.int64),
+        np.empty(width, dtype=stress.dtype), stress.view(bits), peek, peek.view(bits),
+        np.empty(pend, dtype=np.int64), np.zeros(pend, dtype=np.uint8),
     )  # fmt: skip
 
 
@@ -791,8 +814,8 @@ def run(
     variates, state_i, state_f,
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
     candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
-    width, q, row_lo, row_n, tmp, inv, one, renorm_below, renorm_by, stress_bits, peek, peek_bits,
-    band, reach, in_share, edge_pos, schedule, key, pending, flag,
+    row_lo, row_n, tmp, stress_bits, peek, peek_bits, pending, flag,
+    width, q, inv, one, renorm_below, renorm_by, band, reach, in_share, edge_pos, schedule, key,
     py_load, py_crack, edge_parent, ch_cols, ch_edges, ch_grains, ch_cracked,
     crack_hook, crack_params, load_hook, load_params, pile, log,
 ):  # fmt: skip

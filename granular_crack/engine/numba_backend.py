@@ -406,7 +406,6 @@ def run(
     top_ptr, top_idx = top_grains(g)
     # Uniform power-of-two thresholds: the kernel drops the shortcut once a component writes one.
     inv = incremental.uniform_inverse(state.thresholds)
-    work = incremental.work(stress, state.thresholds, state.cracked, inv, bool(check_every))
     # A plain-Python component may write splits that are not (q, 1 - q), which the square rows
     # cannot read: the rows then go on as band rows (incremental.apply_changes), whose shares
     # (in_share) are kept from the start for that.
@@ -428,18 +427,11 @@ def run(
         edge_pos = np.zeros(g.parent_edge.shape[0] if graph_kernels else 0, dtype=np.int64)
         if graph_kernels:
             edge_pos[g.parent_edge] = np.arange(g.parent_edge.shape[0])
-    n_rows = n // width if width else 0
-    row_lo = np.zeros(n_rows, dtype=np.int64)
-    row_n = np.zeros(n_rows, dtype=np.int64)
-    tmp = np.empty(width, dtype=dtype)
-    state_i, state_f = incremental.counters(start, int(state.cracked.sum()), float(state.scale))
-    # Integer views for the vectorised block maxima (see incremental.refresh_blocks).
-    bits = np.int32 if dtype is np.float32 else np.int64
-    peek = np.zeros(1, dtype=dtype)
     schedule, key = _schedule(crack, stream)
-    one_by_one = n if schedule != full.PARALLEL else 0
-    pending = np.empty(one_by_one, dtype=np.int64)
-    flag = np.zeros(one_by_one, dtype=np.uint8)
+    work = incremental.work(
+        stress, state.thresholds, state.cracked, inv, bool(check_every), width, schedule != full.PARALLEL
+    )
+    state_i, state_f = incremental.counters(start, int(state.cracked.sum()), float(state.scale))
     events = py_crack or py_load
     edge_parent = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.child_ptr))
     changes = _Changes()
@@ -479,9 +471,7 @@ def run(
                 trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
                 trace.trigger,
                 *work,
-                width, q, row_lo, row_n, tmp, inv, one, *renormalise,
-                stress.view(bits), peek, peek.view(bits),
-                band, reach, in_share, edge_pos, schedule, key, pending, flag,
+                width, q, inv, one, *renormalise, band, reach, in_share, edge_pos, schedule, key,
                 py_load, py_crack, edge_parent,
             )  # fmt: skip
             tail = (crack_hook, crack_params, load_hook, load_params, pile, log)
