@@ -69,5 +69,6 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
         "Not settled: the claim is about the asymptotic exponent, and at this size the tails above x_min "
         "hold a few hundred avalanches for most alpha and move with x_min by more than their errors "
         "(the x_min/2, 2x_min column), so neither a common tau nor a dependence on alpha is established "
-        "by a single size; the full version (L = 200, 20 seeds) and more sizes are needed."
+        "by a single size: that needs more sizes (the finite-size study measures tau against L at "
+        "alpha 0.9 only)."
     )

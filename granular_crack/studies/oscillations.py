@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from granular_crack.studies import Group, Part, Report
 from granular_crack.studies import estimators as est
 
@@ -108,16 +110,25 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
         f"{max(ratios[(w, h)]):.2f} there"
         for (w, h) in sorted(onset)
     ]
-    # Same L, different H: does the period follow L or H?
+    # Does the period follow L or H? Its log-log slope against each, the other held fixed (the
+    # mean period over the alphas where that shape is regular).
+    mean_period = {shape: shape[0] * sum(rs) / len(rs) for shape, rs in ratios.items()}
     by_width: dict[int, list[tuple[int, float]]] = {}
-    for (w, h), rs in ratios.items():
-        by_width.setdefault(w, []).append((h, w * sum(rs) / len(rs)))
+    for (w, h), per in mean_period.items():
+        by_width.setdefault(w, []).append((h, per))
+    squares = sorted((w, per) for (w, h), per in mean_period.items() if w == h)
+    slope_l = _slope(squares) if len(squares) > 1 else None
     for w, hs in sorted(by_width.items()):
         if len(hs) > 1:
-            periods = [per for _, per in hs]
-            follows = "L, not H" if max(periods) < 1.1 * min(periods) else "H as well as L"
             where = ", ".join(f"{per:.0f} at H = {h}" for h, per in sorted(hs))
-            lines.append(f"L = {w}: mean period {where} avalanches: the period follows {follows}")
+            slope_h = _slope(sorted(hs))
+            against = f", against {slope_l:.2f} for L (H = L)" if slope_l is not None else ""
+            lines.append(
+                f"L = {w}: mean period {where} avalanches, a log-log slope of {slope_h:.2f} for H{against}"
+            )
+    if slope_l is not None:
+        where = ", ".join(f"{per:.0f} at L = {w}" for w, per in squares)
+        lines.append(f"L = H: mean period {where} avalanches, a log-log slope of {slope_l:.2f} for L")
     report.text(
         "## Answer\n\n"
         + "\n".join(f"- {x}." for x in lines or ["no shape has regular oscillations at any alpha"])
@@ -127,3 +138,10 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
         "2/sqrt(n) on the autocorrelation) calls most red noise periodic. Not settled: the onset as a "
         "sharp alpha, and larger L (longer series at the same nu) would sharpen both the period and the test."
     )
+
+
+def _slope(points: list[tuple[int, float]]) -> float:
+    """The least-squares slope of ``log(period)`` against ``log(size)``."""
+    x = np.log([size for size, _ in points])
+    y = np.log([per for _, per in points])
+    return float(np.polyfit(x, y, 1)[0])
