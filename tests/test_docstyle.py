@@ -86,6 +86,9 @@ def _documented_objects() -> list[str]:
                 for member, value in vars(obj).items():
                     if member.startswith("__"):
                         continue
+                    func = getattr(value, "__func__", value)
+                    if getattr(func, "__module__", module.__name__) not in (module.__name__, None):
+                        continue  # written by the standard library (a NamedTuple's _make, _replace)
                     if inspect.isfunction(value) or isinstance(value, property | classmethod | staticmethod):
                         names.append(f"{path}.{member}")
     return sorted(set(names))

@@ -114,9 +114,9 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
     # mean period over the alphas where that shape is regular).
     mean_period = {shape: shape[0] * sum(rs) / len(rs) for shape, rs in ratios.items()}
     by_width: dict[int, list[tuple[int, float]]] = {}
-    for (w, h), per in mean_period.items():
-        by_width.setdefault(w, []).append((h, per))
-    squares = sorted((w, per) for (w, h), per in mean_period.items() if w == h)
+    for (w, h), period in mean_period.items():
+        by_width.setdefault(w, []).append((h, period))
+    squares = sorted((w, period) for (w, h), period in mean_period.items() if w == h)
     slope_l = _slope(squares) if len(squares) > 1 else None
     for w, hs in sorted(by_width.items()):
         if len(hs) > 1:
