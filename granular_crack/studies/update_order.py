@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from granular_crack.studies import Group, Part, Report
 from granular_crack.studies import estimators as est
 from granular_crack.studies.common import TAU_HEADER, common_x_min, survival_figure, tau_rows, window_note
@@ -69,19 +71,42 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
     trend: dict[str, list[tuple[int, float, float]]] = {}
     for g, f in sorted(zip(groups, fits, strict=True), key=lambda gf: gf[0].results[0].scene.width):
         trend.setdefault(str(label(g)[0]), []).append((g.results[0].scene.width, f.tau, f.error))
-    verdict = "consistent with one value" if p > 0.05 else "not consistent with one value"
-    verdict_c = "consistent with one value" if p_c > 0.05 else "not consistent with one value"
+    power = [str(label(g)[0]) for g, f in top if np.isfinite(f.tau)]
+    none = [str(label(g)[0]) for g, f in top if not np.isfinite(f.tau)]
+    if len(power) > 1:
+        verdict = "consistent with one value" if p > 0.05 else "not consistent with one value"
+        verdict_c = "consistent with one value" if p_c > 0.05 else "not consistent with one value"
+        common = (
+            f"; with one tail for all they are {verdict_c} (chi2 = {chi2_c:.1f} for {dof_c}, p = {p_c:.2g})"
+            if np.isfinite(p_c)
+            else ""
+        )
+        compared = (
+            f"- At L = {largest}, the values of tau of {', '.join(power)} (each its own x_min) are "
+            f"{verdict} (chi2 = {chi2:.1f} for {dof} degrees of freedom, p = {p:.2g}){common}.\n"
+        )
+    else:
+        compared = (
+            f"- At L = {largest}, only {', '.join(power) or 'none'} has a power-law tail: there is no "
+            "second exponent to compare it with.\n"
+        )
+    if none:
+        compared += (
+            f"- {', '.join(none)}: no power-law tail at L = {largest} (the exponent's maximum-likelihood "
+            "fit runs to its bound).\n"
+        )
+
+    def tau_at(tau: float, error: float, w: int) -> str:
+        return f"{tau:.2f} ± {error:.2f} at L = {w}" if np.isfinite(tau) else f"no power law at L = {w}"
+
     report.text(
         "## Answer\n\n"
-        f"- At L = {largest}, the three values of tau (each its own x_min) are {verdict} "
-        f"(chi2 = {chi2:.1f} for {dof} degrees of freedom, p = {p:.2g}); with one tail for all they are "
-        f"{verdict_c} (chi2 = {chi2_c:.1f} for {dof_c}, p = {p_c:.2g}).\n"
-        "- The tail test (power law against exponential) favours: "
+        + compared
+        + "- The tail test (power law against exponential) favours: "
         + ", ".join(f"{k}: {v}" for k, v in favours.items())
         + ".\n"
         + "".join(
-            f"- {name}: tau {trend[name][0][1]:.2f} ± {trend[name][0][2]:.2f} at L = {trend[name][0][0]}, "
-            f"{trend[name][-1][1]:.2f} ± {trend[name][-1][2]:.2f} at L = {trend[name][-1][0]}.\n"
+            f"- {name}: tau " + ", ".join(tau_at(t, e, w) for w, t, e in trend[name]) + ".\n"
             for name in trend
         )
         + "- A power law of one exponent would give the same tau at every L and be favoured over the "
@@ -89,6 +114,7 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
         "schedule's sizes are not (yet) that power law at these sizes.\n"
         "- Settled: the update order changes the avalanches qualitatively at these sizes (see the "
         "survival functions: sequential and random avalanches are far smaller, and the force the pile "
-        "holds is higher). Not settled: whether the three share a universality class; that needs the "
-        "exponents' L dependence (the full version's sizes) and cutoff scaling, not one size."
+        "holds is higher); a schedule without a power-law tail at the largest L does not share the "
+        "parallel order's exponent there. Not settled: whether such a schedule crosses over to a power "
+        "law at still larger L, and how the cutoffs scale with L."
     )
