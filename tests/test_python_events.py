@@ -443,3 +443,26 @@ def test_a_contagious_rules_run_file_loads_back(registry: Registry, tmp_path) ->
     back = gc.load(gc.save(run, tmp_path / "c.h5"))
     np.testing.assert_array_equal(back.crack_time, run.crack_time)
     np.testing.assert_array_equal(back.cracked_fraction, run.cracked_fraction)
+
+
+@attrs.frozen
+class FirstGrainAlways(LoadingProtocol):
+    """Returns grain 0 every time, cracked or not."""
+
+    name = "first-grain-always"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        state.scale = 1.0 / float(state.stress[0] / state.thresholds[0])
+        return 0
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+def test_a_cracked_trigger_fails_on_every_backend(backend: str) -> None:
+    # Grain 0 cracks in the first avalanche; the second load() returns it again.
+    scene = gc.Scene(
+        width=6, height=6, alpha=0.9, beta=0.25, seed=1, max_avalanches=5, loading=FirstGrainAlways()
+    )
+    with pytest.raises(
+        ValueError, match=r"'first-grain-always': load\(\) returned grain 0, which is cracked"
+    ):
+        gc.simulate(scene, backend=backend)

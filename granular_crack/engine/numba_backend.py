@@ -22,7 +22,7 @@ from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import STOP_REASONS, Limits, Trace
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.lattice.rows import ROTATED_SQUARE
-from granular_crack.loading.base import LoadingProtocol
+from granular_crack.loading.base import LoadingProtocol, checked_trigger
 
 KERNELS = ("incremental", "full")
 PRECISIONS = ("float64", "float32")
@@ -487,17 +487,7 @@ def run(
         if code == incremental.NEED_LOAD:
             assert view is not None
             view.scale = last_scale
-            trigger = loading.load(view)
-            if not isinstance(trigger, int | np.integer) or not -1 <= int(trigger) < n:
-                raise ValueError(
-                    f"loading protocol {loading.name!r}: load() returned {trigger!r}; it must return a "
-                    f"grain number in 0 .. {n - 1}, or -1"
-                )
-            if trigger >= 0 and state.cracked[int(trigger)]:
-                raise ValueError(
-                    f"loading protocol {loading.name!r}: load() returned grain {int(trigger)}, which is "
-                    "cracked; the trigger must be an intact grain"
-                )
+            trigger = checked_trigger(loading, loading.load(view), state.cracked)
             last_scale = float(view.scale)
             state_f[0] = last_scale
             state_i[incremental.I_TRIGGER] = int(trigger)

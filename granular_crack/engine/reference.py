@@ -16,7 +16,7 @@ from granular_crack.engine.state import LOST_BELOW, RENORMALISE_BELOW, RENORMALI
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
 from granular_crack.lattice.base import LatticeGraph
-from granular_crack.loading.base import LoadingProtocol
+from granular_crack.loading.base import LoadingProtocol, checked_trigger
 
 
 class LevelPlan:
@@ -133,7 +133,7 @@ def run(
             reason = "precision_limit"
         if reason:
             break
-        trigger = loading.load(state)
+        trigger = checked_trigger(loading, loading.load(state), state.cracked)
         # The field is a function of f and the shares: a protocol that changed f (or wrote the
         # field itself) gets it recomputed, so every sweep reads the field of the state it left.
         state.stress = plan.propagate(state.f, state.share)

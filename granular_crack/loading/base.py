@@ -5,6 +5,8 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import numpy as np
+
 from granular_crack.parameters import Configurable
 
 if TYPE_CHECKING:
@@ -84,3 +86,43 @@ def _load_through_hook(self: LoadingProtocol, state: PileState) -> int:
     from granular_crack.hooks import run_load_hook
 
     return run_load_hook(self, state)
+
+
+def checked_trigger(protocol: LoadingProtocol, trigger: Any, cracked: Any) -> int:
+    """``load()``'s return value as a grain number, or a ``ValueError`` saying what is wrong with it.
+
+    Every backend checks it the same way, so that a protocol that returns a
+    cracked grain fails on both (the compiled engine cannot start an
+    avalanche there).
+
+    Parameters
+    ----------
+    protocol : LoadingProtocol
+        The protocol whose ``load()`` returned ``trigger`` (named in the message).
+    trigger : object
+        What ``load()`` returned.
+    cracked : ndarray of bool, shape (N,)
+        The pile's cracked grains.
+
+    Returns
+    -------
+    int
+        The trigger: an intact grain in ``0 .. N-1``, or -1 (no load).
+
+    Raises
+    ------
+    ValueError
+        Not an integer in ``-1 .. N-1``, or a cracked grain.
+    """
+    n = len(cracked)
+    if not isinstance(trigger, int | np.integer) or not -1 <= int(trigger) < n:
+        raise ValueError(
+            f"loading protocol {protocol.name!r}: load() returned {trigger!r}; it must return a "
+            f"grain number in 0 .. {n - 1}, or -1"
+        )
+    if trigger >= 0 and cracked[int(trigger)]:
+        raise ValueError(
+            f"loading protocol {protocol.name!r}: load() returned grain {int(trigger)}, which is "
+            "cracked; the trigger must be an intact grain"
+        )
+    return int(trigger)
