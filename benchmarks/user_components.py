@@ -20,9 +20,12 @@ alpha = 0.9, beta = 0.25, seed 1) runs with
 It first prints what the hook costs to compile (:func:`hook_compile_cost`).
 
 Each variant runs once to warm up (numba compiles on first use), then
-``--repeat`` times; the table gives the best and median wall time (``Result.elapsed``
+``--repeat`` rounds run every variant once each, in turn (so that a slow
+spell of the machine falls on all of them); the table gives the best and median wall time (``Result.elapsed``
 is not used: the time is measured around ``simulate``), the backend that ran and
-the ratio of the best time to the built-in's best on the same scene.
+the ratio of the best time to the built-in's best on the same scene, and
+``round ratio``: the median over the rounds of each round's time against the
+built-in's in the same round (the figure least moved by the machine's noise).
 ``numpy-loading`` must give the built-in's run (checked and printed).
 ``in Python s`` is the time spent inside the plain-Python components' own
 ``crack()`` / ``load()`` in that best run (``super().crack()`` included), and
@@ -168,32 +171,37 @@ def main() -> None:
         print(f"\nscene {size}: {base.width} x {base.height}, alpha={base.alpha}, beta={base.beta}, "
               f"seed={base.seed}, {base.max_avalanches} avalanches")  # fmt: skip
         print(f"{'variant':18} {'backend':8} {'best s':>8} {'median s':>9} {'best/builtin':>13} "
-              f"{'in Python s':>12} {'engine/builtin':>15}")  # fmt: skip
-        best_builtin = None
+              f"{'round ratio':>14} {'in Python s':>12} {'engine/builtin':>15}")  # fmt: skip
         results: dict[str, gc.Result] = {}
-        for variant in args.only:
-            scene = attrs.evolve(base, **VARIANTS[variant])
-            times = []
-            in_python = []
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                gc.simulate(attrs.evolve(scene, max_avalanches=20), registry=registry)  # warm-up
-                for _ in range(args.repeat):
+        times: dict[str, list[float]] = {v: [] for v in args.only}
+        in_python: dict[str, list[float]] = {v: [] for v in args.only}
+        scenes = {v: attrs.evolve(base, **VARIANTS[v]) for v in args.only}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for variant in args.only:  # warm-up: compile or load the kernels and hooks
+                gc.simulate(attrs.evolve(scenes[variant], max_avalanches=20), registry=registry)
+            # Repeat-major: every variant runs once per round, so a slow spell of this noisy
+            # machine falls on all of them rather than on one variant's runs.
+            for _ in range(args.repeat):
+                for variant in args.only:
                     IN_COMPONENT[0] = 0.0
                     start = time.perf_counter()
-                    result = gc.simulate(scene, registry=registry)
-                    times.append(time.perf_counter() - start)
-                    in_python.append(IN_COMPONENT[0])
-            results[variant] = result
-            best = min(times)
-            if variant == "builtin":
-                best_builtin = best
+                    results[variant] = gc.simulate(scenes[variant], registry=registry)
+                    times[variant].append(time.perf_counter() - start)
+                    in_python[variant].append(IN_COMPONENT[0])
+        best_builtin = min(times["builtin"]) if "builtin" in times else None
+        for variant in args.only:
+            best = min(times[variant])
             ratio = f"{best / best_builtin:12.2f}x" if best_builtin else " " * 13
             # The best run's time less what its component's own Python took: the engine's share.
-            k = times.index(best)
-            engine = f"{(best - in_python[k]) / best_builtin:14.2f}x" if best_builtin else " " * 15
-            print(f"{variant:18} {result.backend:8} {best:8.3f} {statistics.median(times):9.3f} {ratio} "
-                  f"{in_python[k]:12.3f} {engine}")  # fmt: skip
+            k = times[variant].index(best)
+            engine = f"{(best - in_python[variant][k]) / best_builtin:14.2f}x" if best_builtin else " " * 15
+            # Per round, against the built-in run of the same round; the median of those.
+            per_round = [t / b for t, b in zip(times[variant], times.get("builtin", []), strict=False)]
+            rounds = f"{statistics.median(per_round):13.2f}x" if per_round else " " * 14
+            median = statistics.median(times[variant])
+            print(f"{variant:18} {results[variant].backend:8} {best:8.3f} {median:9.3f} {ratio} {rounds} "
+                  f"{in_python[variant][k]:12.3f} {engine}")  # fmt: skip
         for a, b in (
             ("builtin", "numpy-loading"),
             ("weakening", "weakening-hook"),
