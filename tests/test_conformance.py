@@ -26,6 +26,7 @@ from granular_crack.testing import (
     scenes,
 )
 from granular_crack.transfer import QDistribution, QModel, UniformQ
+from tests.test_python_events import NumpyExtremal, RandomWeakening
 
 
 def test_the_paper_model_conforms() -> None:
@@ -180,36 +181,6 @@ def _blamed_on(check: str, part: str) -> str:
     return re.escape(f"conformance check {check!r} failed for {part}, seed={SCENE['seed']}): ")
 
 
-@attrs.frozen
-class PlainWeakening(ThresholdCrackRule):
-    """Plain Python (docs/plugins.md, section 7): the paper's rule, then random weakening of the children."""
-
-    name = "plain-weakening"
-
-    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
-        super().crack(state, grains, stream)
-        g = state.graph
-        for grain in grains.tolist():
-            kids = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
-            kids = kids[~state.cracked[kids]]
-            state.thresholds[kids] *= 1.0 - 0.2 * stream.uniform(len(kids))
-
-
-@attrs.frozen
-class NumpyLoading(LoadingProtocol):
-    """Plain Python: the extremal loading again, in NumPy."""
-
-    name = "numpy-loading"
-
-    def load(self, state) -> int:  # type: ignore[no-untyped-def]
-        ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
-        trigger = int(np.argmax(ratio))
-        if not ratio[trigger] > 0.0:
-            return -1
-        state.scale = float(1.0 / ratio[trigger])
-        return trigger
-
-
 @numba.njit(cache=True)
 def weaken_children(grains, params, pile, log):  # type: ignore[no-untyped-def]
     """The paper's rule, then each crack multiplies its intact children's thresholds by ``params[1]``."""
@@ -348,7 +319,7 @@ class CrackedTrigger(LoadingProtocol):
     def load(self, state) -> int:  # type: ignore[no-untyped-def]
         if state.cracked.any():
             return int(np.flatnonzero(state.cracked)[0])
-        return NumpyLoading().load(state)
+        return NumpyExtremal().load(state)
 
 
 @attrs.frozen
@@ -383,8 +354,8 @@ class HiddenWrite(ThresholdCrackRule):
 @pytest.mark.parametrize(
     "parts",
     [
-        {"crack": PlainWeakening(alpha=0.9)},
-        {"loading": NumpyLoading()},
+        {"crack": RandomWeakening(alpha=0.9)},
+        {"loading": NumpyExtremal()},
         {"crack": HookWeakening(alpha=0.9)},
         {"crack": HookWeakening(alpha=0.9), "loading": PushHook()},
     ],
