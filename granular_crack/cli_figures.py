@@ -49,7 +49,10 @@ def plot_command(run_file: Path, out: Path | None, dpi: int) -> None:
     "out",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="MP4 (needs ffmpeg) or GIF to write (default: RUN_FILE with .mp4 if ffmpeg is found, else .gif).",
+    help=(
+        "MP4 (needs ffmpeg, or the video extra) or GIF to write (default: RUN_FILE with .mp4 if "
+        "ffmpeg is found, else .gif)."
+    ),
 )
 @click.option("--frames", default=60, show_default=True, help="Frames, evenly spread over the run.")
 @click.option("--fps", default=10, show_default=True, help="Frames per second.")
@@ -61,14 +64,12 @@ def animate_command(run_file: Path, out: Path | None, frames: int, fps: int, dpi
     A progress bar is drawn on stderr when it is a terminal. The file is
     written atomically: it appears only once complete.
     """
-    from matplotlib import animation
-
     from granular_crack.cli import _check_writable
-    from granular_crack.figures import animate_run
+    from granular_crack.figures import animate_run, ffmpeg_settings
     from granular_crack.io import load
 
     if out is None:
-        out = run_file.with_suffix(".mp4" if animation.writers.is_available("ffmpeg") else ".gif")
+        out = run_file.with_suffix(".mp4" if ffmpeg_settings() is not None else ".gif")
     _check_writable(str(out))
     try:
         result = load(run_file)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -408,6 +408,30 @@ def save_figure(fig: Figure, path: str | Path, *, dpi: int = 110) -> Path:
 ANIMATION_FORMATS = {".gif": "pillow", ".mp4": "ffmpeg"}
 
 
+def ffmpeg_settings() -> dict[str, str] | None:
+    """The matplotlib settings under which it can write MP4, or None where it cannot.
+
+    ``{}`` with ``ffmpeg`` on the PATH; else, with the ``imageio-ffmpeg``
+    wheel installed (the ``video`` extra), its bundled binary as
+    ``animation.ffmpeg_path``; else None. The settings are meant for
+    ``matplotlib.rc_context``, so that the user's own are left alone.
+
+    Returns
+    -------
+    dict of str to str or None
+        The ``rcParams`` to use, or None.
+    """
+    from matplotlib import animation
+
+    if animation.writers.is_available("ffmpeg"):
+        return {}
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return None
+    return {"animation.ffmpeg_path": imageio_ffmpeg.get_ffmpeg_exe()}
+
+
 def growth_image(crack_time: np.ndarray, t: int) -> np.ndarray:
     """The crack map after avalanche ``t`` in the lattice's geometry, for :func:`animate_run`.
 
@@ -547,12 +571,15 @@ def animate_run(
 ) -> Path:
     """Write :func:`crack_animation` to an MP4 (with ffmpeg) or GIF (with Pillow) file, atomically.
 
+    MP4 uses ``ffmpeg`` on the PATH, else the one the ``imageio-ffmpeg`` wheel
+    brings (the ``video`` extra; see :func:`ffmpeg_settings`).
+
     Parameters
     ----------
     result : Result
         The run (see :func:`crack_animation`).
     path : str or path-like
-        ``*.mp4`` (needs ``ffmpeg`` on the PATH) or ``*.gif``.
+        ``*.mp4`` (needs ffmpeg, see above) or ``*.gif``.
     frames, fps : int, optional
         See :func:`crack_animation` (defaults 60 and 10).
     dpi : int, default 100
@@ -588,17 +615,22 @@ def animate_run(
             f"{' or '.join(ANIMATION_FORMATS)}"
         )
     writer_name = ANIMATION_FORMATS[suffix]
-    if not animation.writers.is_available(writer_name):
+    rc = ffmpeg_settings() if writer_name == "ffmpeg" else {}
+    if rc is None:
         raise ValueError(
-            f"{str(path)!r}: writing MP4 needs ffmpeg on the PATH, and it is not found: install "
-            "ffmpeg (e.g. apt-get install ffmpeg), or write a GIF (a .gif file) with Pillow"
+            f"{str(path)!r}: writing MP4 needs ffmpeg, and it is not found: install the video extra "
+            "(pip install 'granular-crack[video]', which brings ffmpeg in the imageio-ffmpeg wheel) or "
+            "ffmpeg itself (e.g. apt-get install ffmpeg), or write a GIF (a .gif file) with Pillow"
         )
     if not (isinstance(dpi, int) and not isinstance(dpi, bool) and dpi >= 10):
         raise ValueError(f"dpi={dpi!r} is not allowed: dpi must be an integer >= 10")
+    import matplotlib
+
     anim = crack_animation(result, frames=frames, fps=fps)
-    writer = animation.writers[writer_name](fps=int(fps))
     try:
-        with atomic_path(path) as tmp:
+        # The writer finds ffmpeg through the settings, when it is made and when it runs.
+        with matplotlib.rc_context(cast(Any, rc)), atomic_path(path) as tmp:
+            writer = animation.writers[writer_name](fps=int(fps))
             # The writers choose the format by the file's suffix: write under the temporary
             # name plus the suffix, then move it onto the name that atomic_path renames.
             named = tmp.with_name(tmp.name + suffix)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ from hypothesis.extra import numpy as hnp
 
 import granular_crack as gc
 from granular_crack.cli import main
-from granular_crack.figures import animation_times, growth_image
+from granular_crack.figures import animation_times, ffmpeg_settings, growth_image
 
 PIL = pytest.importorskip("PIL.Image")
 FAST = ["--frames", "4", "--dpi", "30", "--quiet"]
@@ -84,13 +85,11 @@ def test_animate_writes_a_growing_gif(run_file: Path, tmp_path: Path) -> None:
 
 
 def test_default_output_is_beside_the_run(run_file: Path, tmp_path: Path) -> None:
-    from matplotlib import animation
-
     local = tmp_path / "r.h5"
     local.write_bytes(run_file.read_bytes())
     res = CliRunner().invoke(main, ["animate", str(local), *FAST])
     assert res.exit_code == 0, res.output
-    suffix = ".mp4" if animation.writers.is_available("ffmpeg") else ".gif"
+    suffix = ".mp4" if ffmpeg_settings() is not None else ".gif"
     assert local.with_suffix(suffix).is_file()
 
 
@@ -105,16 +104,16 @@ def test_mp4_without_ffmpeg_says_so(run_file: Path, tmp_path: Path, monkeypatch:
     from matplotlib import animation
 
     monkeypatch.setattr(animation.writers, "is_available", lambda name: name != "ffmpeg")
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # nor the video extra's ffmpeg
     res = CliRunner().invoke(main, ["animate", str(run_file), "--out", str(tmp_path / "a.mp4"), *FAST])
     assert res.exit_code == 2 and "needs ffmpeg" in res.output and "GIF" in res.output
     assert not list(tmp_path.iterdir())
 
 
 def test_mp4_with_ffmpeg(run_file: Path, tmp_path: Path) -> None:
-    from matplotlib import animation
-
-    if not animation.writers.is_available("ffmpeg"):
-        pytest.skip("ffmpeg is not installed")
+    # The test extra brings imageio-ffmpeg, so this runs wherever the README's install ran.
+    if ffmpeg_settings() is None:
+        pytest.skip("neither ffmpeg nor the video extra is installed")
     out = tmp_path / "a.mp4"
     res = CliRunner().invoke(main, ["animate", str(run_file), "--out", str(out), *FAST])
     assert res.exit_code == 0, res.output
@@ -202,3 +201,14 @@ def test_figures_keep_a_notebooks_inline_backend() -> None:
         assert matplotlib.get_backend() == "module://matplotlib_inline.backend_inline"
     finally:
         matplotlib.use(before)
+
+
+def test_mp4_without_ffmpeg_on_the_path_uses_the_video_extra(
+    run_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    pytest.importorskip("imageio_ffmpeg")
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))  # no ffmpeg to find
+    out = tmp_path / "a.mp4"
+    res = CliRunner().invoke(main, ["animate", str(run_file), "--out", str(out), *FAST])
+    assert res.exit_code == 0, res.output
+    assert out.read_bytes()[4:8] == b"ftyp"
