@@ -466,3 +466,31 @@ def test_a_cracked_trigger_fails_on_every_backend(backend: str) -> None:
         ValueError, match=r"'first-grain-always': load\(\) returned grain 0, which is cracked"
     ):
         gc.simulate(scene, backend=backend)
+
+
+@attrs.frozen
+class NotesOddArrays(ThresholdCrackRule):
+    """The paper's rule, then a threshold write noted through an int32, read-only index array."""
+
+    name = "notes-odd-arrays"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        kids = state.graph.child_idx[state.graph.child_ptr[grains[0]] : state.graph.child_ptr[grains[0] + 1]]
+        idx = kids[~state.cracked[kids]].astype(np.int32)
+        idx.setflags(write=False)
+        np.asarray(state.thresholds)[idx] *= 0.9
+        if isinstance(state.thresholds, Recorded):  # the compiled engine's view of the pile
+            state.thresholds.noted(idx)
+
+
+def test_noted_indices_of_any_integer_array_reach_the_kernel() -> None:
+    # The kernel is called through its compiled entry point, which checks no types: the
+    # engine hands it the noted indices as writable int64 arrays, whatever they came as.
+    scene = gc.Scene(
+        width=12, height=12, alpha=0.9, beta=0.25, seed=2, max_avalanches=40, crack=NotesOddArrays(alpha=0.9)
+    )
+    compiled = gc.simulate(scene)
+    reference = gc.simulate(scene, backend="reference")
+    np.testing.assert_array_equal(compiled.crack_time, reference.crack_time)
+    np.testing.assert_array_equal(compiled.sizes, reference.sizes)

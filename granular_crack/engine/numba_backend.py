@@ -599,8 +599,10 @@ class _Changes:
                 idx = np.arange(array.shape[0], dtype=np.int64)
             elif idx is None:
                 idx = _NONE
-            # Duplicates are harmless: the kernel's marks are idempotent.
-            out.append(idx)
+            # Duplicates are harmless: the kernel's marks are idempotent. Always a writable
+            # C-contiguous int64 array, the type the kernel's entry point was resolved for
+            # (Recorded.noted takes what it is given).
+            out.append(np.require(idx, np.int64, ["C", "W"]))
         self.arrays = (out[0], out[1], out[2], out[3])
         if out[3].size:
             state_i[incremental.I_CH_CRACKED] = 1
