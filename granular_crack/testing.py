@@ -72,7 +72,7 @@ from granular_crack.engine import reference as _reference
 from granular_crack.engine.state import RecordedState
 from granular_crack.engine.trace import STOP_REASONS, Limits
 from granular_crack.lattice.base import LatticeGraph
-from granular_crack.loading.base import _load_through_hook
+from granular_crack.loading.base import _load_through_hook, checked_trigger
 from granular_crack.result import Result
 from granular_crack.scene import THRESHOLD_RANGE, Scene
 
@@ -357,20 +357,18 @@ class _Watch:
     def load(self, state: Any) -> int:
         self.t, self.sweep = self.t + 1, 0
         when = f"before avalanche {self.t}"
-        trigger = self.event(state, "loading", when, self.components.loading.load)
-        n = state.graph.n_grains
-        if not isinstance(trigger, int | np.integer) or isinstance(trigger, bool) or not -1 <= trigger < n:
-            problem = f"load() returned {trigger!r}; it must return a grain number in 0 .. {n - 1}, or -1"
-        elif trigger >= 0 and state.cracked[trigger]:
-            problem = (
-                f"load() returned grain {trigger}, which is cracked; the trigger must be an intact grain"
+        loading = self.components.loading
+        try:  # the backends' own check of the trigger
+            trigger = checked_trigger(
+                loading, self.event(state, "loading", when, loading.load), state.cracked
             )
-        elif trigger >= 0 and not (state.scale > 0.0 and np.isfinite(state.scale)):
+        except ValueError as err:
+            raise self.blame("loading", "valid trigger", f"{when}: {err}") from None
+        if trigger >= 0 and not (state.scale > 0.0 and np.isfinite(state.scale)):
             problem = f"load() set scale {state.scale!r}; it must be positive and finite"
-        else:
-            self.keep("loading", when, state, int(trigger))
-            return int(trigger)
-        raise self.blame("loading", "valid trigger", f"{when}: {problem}")
+            raise self.blame("loading", "valid trigger", f"{when}: {problem}")
+        self.keep("loading", when, state, trigger)
+        return trigger
 
     def blame(self, key: str, check: str, detail: str) -> ConformanceError:
         return _blamed(self.scene, key, getattr(self.components, key), check, detail)

@@ -432,7 +432,7 @@ def test_a_conforming_hook_rule_conforms_on_random_scenes(scene: gc.Scene) -> No
             {"loading": CrackedTrigger()},
             "valid trigger",
             "loading='cracked-trigger' (CrackedTrigger object",
-            "before avalanche 2: load() returned grain",
+            "before avalanche 2: loading protocol 'cracked-trigger': load() returned grain",
         ),
         (
             {"crack": GlobalRandomRule(alpha=0.9)},

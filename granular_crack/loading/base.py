@@ -115,7 +115,7 @@ def checked_trigger(protocol: LoadingProtocol, trigger: Any, cracked: Any) -> in
         Not an integer in ``-1 .. N-1``, or a cracked grain.
     """
     n = len(cracked)
-    if not isinstance(trigger, int | np.integer) or not -1 <= int(trigger) < n:
+    if not isinstance(trigger, int | np.integer) or isinstance(trigger, bool) or not -1 <= int(trigger) < n:
         raise ValueError(
             f"loading protocol {protocol.name!r}: load() returned {trigger!r}; it must return a "
             f"grain number in 0 .. {n - 1}, or -1"
