@@ -24,12 +24,15 @@ A hook writes ``f``, ``share`` and ``thresholds`` only through the helpers
 with :func:`note_f`, :func:`note_share`, :func:`note_threshold`), so that
 the kernel updates incrementally what changed; it never writes ``stress`` or
 ``cracked``. Transfer variates (the redraws of the reroute) are taken only by
-:func:`threshold_crack`. On the reference backend a hooked rule without a
+:func:`threshold_crack`; a hook's own random numbers come from
+:func:`uniform`, which draws from the same generator as the Python
+components' ``stream.uniform()``. On the reference backend a hooked rule without a
 Python ``crack()`` of its own runs the same hook, called from Python.
 """
 
 from __future__ import annotations
 
+import ctypes
 from typing import Any, NamedTuple, cast
 
 import numba
@@ -38,6 +41,7 @@ from numba import njit, types
 from numpy.typing import NDArray
 
 from granular_crack._kernels.full import reroute
+from granular_crack._kernels.hookcall import call_next_double
 
 __all__ = [
     "CRACK_FORM",
@@ -59,6 +63,8 @@ __all__ = [
     "set_threshold",
     "threshold_crack",
     "threshold_crack_hook",
+    "uniform",
+    "uniform_source",
 ]
 
 #: Slots of ``Log.n``: entries noted so far in ``cols``, ``edges``, ``grains``; the next variate.
@@ -89,6 +95,10 @@ class Pile(NamedTuple):
     block_max, super_max : ndarray of float64
         Largest intact ``stress / threshold`` of each block of 32 grains and of each
         superblock of 64 blocks (read by :func:`most_loaded`).
+    uniforms : ndarray of int64, shape (2,)
+        Where :func:`uniform` draws: the addresses of the run's uniform
+        generator's state and of its ``next_double`` (:func:`uniform_source`);
+        zeros where the pile has no generator.
     """
 
     child_ptr: NDArray[np.int64]
@@ -105,6 +115,7 @@ class Pile(NamedTuple):
     variates: NDArray[np.float64]
     block_max: NDArray[np.float64]
     super_max: NDArray[np.float64]
+    uniforms: NDArray[np.int64]
 
 
 class Log(NamedTuple):
@@ -268,6 +279,61 @@ def set_threshold(pile, log, g, value):  # type: ignore[no-untyped-def]
     """
     pile.thresholds[g] = value
     note_threshold(log, g)
+
+
+def uniform_source(rng: np.random.Generator | None) -> NDArray[np.int64]:
+    """What :func:`uniform` draws from: ``rng``'s bit generator, as ``Pile.uniforms``.
+
+    The hook calls NumPy's own ``next_double`` on the generator's own state,
+    so its draws and ``rng.random()`` called from Python are one sequence
+    (``rng.random()`` is ``next_double`` too), and a checkpoint that keeps
+    ``rng``'s state keeps the hook's. ``rng`` must outlive every use of the
+    pile (the run's stream holds it).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator or None
+        The generator (the run's ``stream.uniform_rng``); None for none.
+
+    Returns
+    -------
+    ndarray of int64, shape (2,)
+        ``(state address, next_double address)``; zeros for None.
+    """
+    if rng is None:
+        return np.zeros(2, dtype=np.int64)
+    interface = cast(Any, rng.bit_generator).ctypes  # NumPy builds it once per bit generator
+    double = ctypes.cast(interface.next_double, ctypes.c_void_p).value
+    return np.array([interface.state_address, double], dtype=np.int64)
+
+
+@njit(cache=True, nogil=True)
+def uniform(pile):  # type: ignore[no-untyped-def]
+    """One uniform variate on [0, 1), from the run's one random stream.
+
+    The same generator as ``stream.uniform()`` in a Python ``crack()`` or
+    ``load()``: a rule drawing here takes the numbers its plain-Python twin
+    takes with ``stream.uniform()``, in the same order, on both backends and
+    after a resumed checkpoint. The transfer variates are not touched.
+
+    Parameters
+    ----------
+    pile : Pile
+        The kernel's arrays (``pile.uniforms`` says where to draw).
+
+    Returns
+    -------
+    float
+        The variate.
+
+    Raises
+    ------
+    ValueError
+        The pile has no generator (one built by hand without :func:`uniform_source`).
+    """
+    if pile.uniforms[0] == 0 or pile.uniforms[1] == 0:
+        raise ValueError("hooks.uniform: this pile has no generator (Pile.uniforms is zero)")
+    return call_next_double(pile.uniforms[1], pile.uniforms[0])
 
 
 @njit(cache=True, nogil=True)
@@ -520,7 +586,7 @@ def _plain(array: NDArray[Any]) -> NDArray[Any]:
     return array.view(np.ndarray) if type(array) is not np.ndarray else array
 
 
-def state_pile(state: Any, variates: NDArray[np.float64], blocks: bool) -> Pile:
+def state_pile(state: Any, variates: NDArray[np.float64], blocks: bool, stream: Any = None) -> Pile:
     """A :class:`Pile` of a ``PileState``'s arrays (no copies), for a hook called from Python.
 
     Parameters
@@ -531,6 +597,9 @@ def state_pile(state: Any, variates: NDArray[np.float64], blocks: bool) -> Pile:
         The transfer rule's variates for the hook.
     blocks : bool
         Compute the max structure (a load hook reads it), else leave it empty.
+    stream : VariateStream or None, optional
+        Whose uniform generator :func:`uniform` draws from; default ``state.stream``
+        (none if the state has no stream).
 
     Returns
     -------
@@ -542,11 +611,13 @@ def state_pile(state: Any, variates: NDArray[np.float64], blocks: bool) -> Pile:
     g = state.graph
     stress, thresholds, cracked = _plain(state.stress), _plain(state.thresholds), _plain(state.cracked)
     bmax, smax = _EMPTY, _EMPTY
+    stream = getattr(state, "stream", None) if stream is None else stream
     if blocks:
         bmax, smax, _ = incremental.blocks(stress, thresholds, cracked, 0.0)
     return Pile(
         g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
         _plain(state.f), _plain(state.share), thresholds, cracked, stress, variates, bmax, smax,
+        uniform_source(None if stream is None else stream.uniform_rng),
     )  # fmt: skip
 
 
@@ -582,7 +653,7 @@ def run_crack_hook(rule: Any, state: Any, grains: NDArray[np.int64], stream: Any
     grains = np.ascontiguousarray(grains, dtype=np.int64)
     need, _ = threshold_crack_need(grains, g.parent_ptr, g.parent_idx, g.child_ptr)
     stream.ensure(need)
-    pile = state_pile(state, stream.buffer, blocks=False)
+    pile = state_pile(state, stream.buffer, blocks=False, stream=stream)
     log = new_log(g.n_columns, g.parent_idx.shape[0], g.n_grains)
     hook = declared_hook(rule, "crack_hook")
     hook_address(hook, crack_signature(pile, log), f"crack rule {rule.name!r}: crack_hook")

@@ -26,6 +26,7 @@ from granular_crack.testing import (
     scenes,
 )
 from granular_crack.transfer import QDistribution, QModel, UniformQ
+from tests.test_hooks import RandomOvershootHook, RandomWeakeningHook
 from tests.test_python_events import NumpyExtremal, RandomWeakening
 
 
@@ -358,8 +359,9 @@ class HiddenWrite(ThresholdCrackRule):
         {"loading": NumpyExtremal()},
         {"crack": HookWeakening(alpha=0.9)},
         {"crack": HookWeakening(alpha=0.9), "loading": PushHook()},
+        {"crack": RandomWeakeningHook(alpha=0.9), "loading": RandomOvershootHook()},
     ],
-    ids=["plain-rule", "plain-loading", "hook-rule", "hook-rule-and-loading"],
+    ids=["plain-rule", "plain-loading", "hook-rule", "hook-rule-and-loading", "hooks-drawing-uniforms"],
 )
 def test_user_components_that_conform_pass_every_check(parts: dict) -> None:
     report = check_scene(gc.Scene(**SCENE, **parts))

@@ -105,6 +105,78 @@ class PushFirstColumnHook(LoadingProtocol):
         return (1.01,)
 
 
+SPREAD, OVERSHOOT = 0.5, 0.05  # the random rules' spread and overshoot
+
+
+@attrs.frozen
+class RandomWeakening(ThresholdCrackRule):
+    """Plain Python: the paper's rule, then each intact child's threshold times ``1 - spread u``."""
+
+    name = "t-random-weakening"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        g = state.graph
+        for grain in grains.tolist():
+            kids = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
+            kids = kids[~state.cracked[kids]]
+            state.thresholds[kids] *= 1.0 - SPREAD * stream.uniform(len(kids))
+
+
+@numba.njit(cache=True)
+def random_weaken(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    hooks.threshold_crack(grains, params[0], pile, log)
+    for g in grains:
+        for e in range(pile.child_ptr[g], pile.child_ptr[g + 1]):
+            c = pile.child_idx[e]
+            if not pile.cracked[c]:
+                u = hooks.uniform(pile)
+                hooks.set_threshold(pile, log, c, pile.thresholds[c] * (1.0 - params[1] * u))
+
+
+@attrs.frozen
+class RandomWeakeningHook(ThresholdCrackRule):
+    """:class:`RandomWeakening` as a compiled hook drawing from :func:`hooks.uniform`."""
+
+    name = "t-random-weakening-hook"
+    crack_hook = random_weaken
+
+    def hook_parameters(self) -> tuple[float, ...]:
+        return (self.alpha, SPREAD)
+
+
+@attrs.frozen
+class RandomOvershoot(LoadingProtocol):
+    """Plain Python: extremal loading, the scale then overshot by ``1 + overshoot u``."""
+
+    name = "t-random-overshoot"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
+        trigger = int(np.argmax(ratio))
+        if not ratio[trigger] > 0.0:
+            return -1
+        state.scale = float(1.0 / ratio[trigger]) * (1.0 + OVERSHOOT * float(state.stream.uniform()))
+        return trigger
+
+
+@numba.njit(cache=True)
+def random_overshoot(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    peak, trigger = hooks.most_loaded(pile)
+    if trigger < 0:
+        return 0.0, -1
+    return (1.0 / peak) * (1.0 + params[0] * hooks.uniform(pile)), trigger
+
+
+@attrs.frozen
+class RandomOvershootHook(LoadingProtocol):
+    name = "t-random-overshoot-hook"
+    load_hook = random_overshoot
+
+    def hook_parameters(self) -> tuple[float, ...]:
+        return (OVERSHOOT,)
+
+
 def not_jitted(grains, params, pile, log):  # type: ignore[no-untyped-def]
     pass
 
@@ -174,11 +246,14 @@ class NoHook(CrackRule):
 class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
-        return [Weakening, WeakeningHook, NotJitted, ThreeArgs, NoHook]
+        return [Weakening, WeakeningHook, RandomWeakening, RandomWeakeningHook, NotJitted, ThreeArgs, NoHook]
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
-        return [PushFirstColumn, PushFirstColumnHook, ScaleOnly, CrackedTrigger]
+        return [
+            PushFirstColumn, PushFirstColumnHook, RandomOvershoot, RandomOvershootHook, ScaleOnly,
+            CrackedTrigger,
+        ]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -250,6 +325,97 @@ def test_a_checkpointed_hook_run_resumes_bit_for_bit(registry: Registry, tmp_pat
     scene = _scene(
         width=14, height=12, seed=5, max_avalanches=80, crack="t-weakening-hook", loading="t-push-hook"
     )
+    whole = gc.simulate(scene, registry=registry)
+    run = Checkpointed(scene, registry=registry)
+    run.advance(23)
+    path = run.save(tmp_path / "c.h5")
+    back = Checkpointed.restore(path, scene, registry=registry)
+    while not back.done:
+        back.advance(17)
+    resumed = back.result()
+    for name in ("crack_time", "sizes", "sweeps", "trigger", "force", "force_after"):
+        np.testing.assert_array_equal(getattr(resumed, name), getattr(whole, name), err_msg=name)
+
+
+@numba.njit(cache=True)
+def _draw(pile, n):  # type: ignore[no-untyped-def]
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = hooks.uniform(pile)
+    return out
+
+
+def test_uniform_is_the_generators_own_sequence() -> None:
+    """A hook's draws and the generator's ``random()`` from Python are one sequence, both ways."""
+    state, _ = _tiny_state()
+    rng = np.random.Generator(np.random.PCG64(7))
+    twin = np.random.Generator(np.random.PCG64(7)).random(8)
+    pile = hooks.state_pile(state, np.zeros(0), blocks=False)._replace(uniforms=hooks.uniform_source(rng))
+    np.testing.assert_array_equal(_draw(pile, 3), twin[:3])
+    np.testing.assert_array_equal(rng.random(2), twin[3:5])  # Python goes on where the hook stopped
+    np.testing.assert_array_equal(_draw(pile, 3), twin[5:])
+    rng.bit_generator.state = np.random.PCG64(7).state  # a restored state is the one drawn from
+    np.testing.assert_array_equal(_draw(pile, 2), twin[:2])
+
+
+def test_uniform_without_a_generator_raises() -> None:
+    state, _ = _tiny_state()
+    pile = hooks.state_pile(state, np.zeros(0), blocks=False)._replace(uniforms=hooks.uniform_source(None))
+    with pytest.raises(ValueError, match="no generator"):
+        _draw(pile, 1)
+
+
+def _tiny_state():  # type: ignore[no-untyped-def]
+    from granular_crack.components import build
+    from granular_crack.engine.driver import initial_state
+
+    scene = gc.Scene(width=4, height=3, alpha=0.9, beta=0.25, seed=1)
+    return initial_state(scene, build(scene, Registry(load_entry_points=False)))
+
+
+RANDOM = {"crack": ("t-random-weakening", "t-random-weakening-hook")}
+RANDOM_LOAD = {"loading": ("t-random-overshoot", "t-random-overshoot-hook")}
+
+
+@pytest.mark.parametrize(
+    "parts",
+    [RANDOM, RANDOM_LOAD, {**RANDOM, **RANDOM_LOAD}],
+    ids=["crack", "load", "both"],
+)
+@pytest.mark.parametrize("lattice", [{}, {"lattice": "three-children"}], ids=["rotated-square", "three"])
+def test_hooks_drawing_uniforms_give_their_plain_python_twins_reference_run(
+    registry: Registry, parts: dict, lattice: dict
+) -> None:
+    plain = {field: names[0] for field, names in parts.items()}
+    hooked = {field: names[1] for field, names in parts.items()}
+    reference = gc.simulate(_scene(**plain, **lattice), backend="reference", registry=registry)
+    compiled = gc.simulate(_scene(**hooked, **lattice), registry=registry, strict=True)
+    assert "python" not in compiled.update
+    assert compiled.n_avalanches > 5
+    _same(reference, compiled)
+    _same(reference, gc.simulate(_scene(**hooked, **lattice), backend="reference", registry=registry))
+    paper = gc.simulate(_scene(**lattice), registry=registry)
+    assert not np.array_equal(paper.crack_time, compiled.crack_time)
+
+
+def test_a_hook_and_a_python_component_share_the_uniforms(registry: Registry) -> None:
+    """A hooked crack rule and a plain-Python protocol draw alternately from one generator."""
+    reference = gc.simulate(
+        _scene(crack="t-random-weakening", loading="t-random-overshoot"), backend="reference",
+        registry=registry,
+    )  # fmt: skip
+    mixed = gc.simulate(
+        _scene(crack="t-random-weakening-hook", loading="t-random-overshoot"), registry=registry
+    )
+    assert mixed.update.endswith("python load()")
+    _same(reference, mixed)
+
+
+def test_a_checkpointed_run_with_drawing_hooks_resumes_bit_for_bit(registry: Registry, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    scene = _scene(
+        width=14, height=12, seed=5, max_avalanches=80, crack="t-random-weakening-hook",
+        loading="t-random-overshoot-hook",
+    )  # fmt: skip
     whole = gc.simulate(scene, registry=registry)
     run = Checkpointed(scene, registry=registry)
     run.advance(23)

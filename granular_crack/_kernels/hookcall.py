@@ -63,3 +63,22 @@ def call_load_hook(typingctx, addr, scale, params, pile, log):  # type: ignore[n
         return _call(context, builder, LOAD_RESULT, signature.args[1:], args[0], args[1:])
 
     return sig, codegen
+
+
+@intrinsic
+def call_next_double(typingctx, fn, state):  # type: ignore[no-untyped-def]
+    """``fn(state)`` for NumPy's C ``double next_double(void *state)`` at address ``fn``.
+
+    ``fn`` and ``state`` are a bit generator's ``ctypes.next_double`` and
+    ``ctypes.state_address`` (``granular_crack.hooks.uniform_source``): the
+    draw is NumPy's own, on the generator's own state, so a hook and
+    ``Generator.random()`` called from Python take one sequence between them.
+    """
+    sig = types.float64(fn, state)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        fnty = ir.FunctionType(ir.DoubleType(), [cgutils.voidptr_t])
+        fnptr = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(fnptr, [builder.inttoptr(args[1], cgutils.voidptr_t)])
+
+    return sig, codegen

@@ -552,6 +552,7 @@ def _pile(
     return hooks.Pile(
         g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
         state.f, share, state.thresholds, state.cracked, stress, stream.buffer, work.bmax, work.smax,
+        hooks.uniform_source(stream.uniform_rng),
     )  # fmt: skip
 
 
