@@ -168,7 +168,7 @@ def blocks(stress: np.ndarray, thresholds: np.ndarray, cracked: np.ndarray, inv:
 
 
 class Work(NamedTuple):
-    """The kernel's own work tables for one run, in :func:`run`'s argument order (:func:`work`)."""
+    """The kernel's own work tables for one run (:func:`work`), part of :class:`Inputs`."""
 
     candidates: np.ndarray  # (N,) int64: grains at threshold found, in grain order
     dirty: np.ndarray  # (N,) uint8: the graph update's marks
@@ -189,6 +189,117 @@ class Work(NamedTuple):
     peek_bits: np.ndarray  # ... viewed as an integer (refresh_blocks)
     pending: np.ndarray  # (N,) int64, or (0,) for the parallel update order (keep_pending)
     flag: np.ndarray  # (N,) uint8, likewise
+
+
+class Lattice(NamedTuple):
+    """The lattice (``lattice.base.LatticeGraph``'s arrays, int64) and its parentless grains."""
+
+    child_ptr: np.ndarray  # (N + 1,)
+    child_idx: np.ndarray  # (E,)
+    parent_ptr: np.ndarray  # (N + 1,)
+    parent_idx: np.ndarray  # (E,)
+    parent_edge: np.ndarray  # (E,)
+    column: np.ndarray  # (N,)
+    top_ptr: np.ndarray  # (L + 1,): the parentless grains of each column, CSR over columns
+    top_idx: np.ndarray  # (n_top,)
+
+
+class Field(NamedTuple):
+    """The pile the kernel changes in place: the run's own arrays."""
+
+    f: np.ndarray  # (L,) float64: piston force per column, reduced units
+    share: np.ndarray  # (E,) float64 or float32: share of its parent's load per edge
+    stress: np.ndarray  # (N,) float64 or float32: reduced stress
+    thresholds: np.ndarray  # (N,) float64
+    cracked: np.ndarray  # (N,) bool
+    crack_time: np.ndarray  # (N,) int64, or (0,) without a crack map
+
+
+class Settings(NamedTuple):
+    """The run's numbers: the rule's, the limits, the knobs and the update's (see :func:`run`)."""
+
+    alpha: float
+    tie_tol: float
+    max_avalanches: int
+    max_fraction: float
+    check_every: int
+    tolerance: float
+    recompute_every: int
+    thr_ref: float
+    force_step: float
+    width: int
+    inv: float
+    one: Any  # 1.0 in the field's dtype
+    renorm_below: float
+    renorm_by: float
+    band: bool
+    reach: np.ndarray  # int64: the band stencil's layout (recompute_rows)
+    schedule: int
+    key: np.uint64
+    py_load: bool
+    py_crack: bool
+
+
+class Progress(NamedTuple):
+    """Where the run stands: the variates it reads and its counters (``I_*``, ``F_*`` slots)."""
+
+    variates: np.ndarray  # (B,) float64: the transfer rule's variates
+    state_i: np.ndarray  # (N_STATE_I,) int64
+    state_f: np.ndarray  # (N_STATE_F,) float64
+
+
+class Record(NamedTuple):
+    """Per-avalanche outputs (``engine.trace.Trace``'s arrays), written at ``state_i[I_T]``."""
+
+    force: np.ndarray
+    force_after: np.ndarray
+    sizes: np.ndarray
+    sweeps: np.ndarray
+    cracked_fraction: np.ndarray
+    trigger: np.ndarray
+
+
+class Shares(NamedTuple):
+    """The shares in the layouts the row and graph updates read (see :func:`run`)."""
+
+    q: np.ndarray  # (N,) or (0,): each grain's share to its left child (square rows)
+    in_share: np.ndarray  # by parent slot (band rows) or in parent-list order (graph)
+    edge_pos: np.ndarray  # (E,) int64: in_share[edge_pos[e]] is share[e]
+    edge_parent: np.ndarray  # (E,) int64: each edge's parent
+
+
+class Changes(NamedTuple):
+    """What a plain-Python component wrote since the last call (int64 indices, see :func:`run`)."""
+
+    cols: np.ndarray
+    edges: np.ndarray
+    grains: np.ndarray
+    cracked: np.ndarray
+
+
+class Hooks(NamedTuple):
+    """The compiled components' hooks: addresses (0: none), parameters, and their ``Pile``/``Log``."""
+
+    crack_hook: int
+    crack_params: np.ndarray
+    load_hook: int
+    load_params: np.ndarray
+    pile: Any  # granular_crack.hooks.Pile
+    log: Any  # granular_crack.hooks.Log
+
+
+class Inputs(NamedTuple):
+    """Everything :func:`run` takes, as one bundle."""
+
+    lattice: Lattice
+    field: Field
+    settings: Settings
+    progress: Progress
+    record: Record
+    work: Work
+    shares: Shares
+    changes: Changes
+    hooks: Hooks
 
 
 def work(
@@ -217,7 +328,7 @@ def work(
     Returns
     -------
     Work
-        The tables, in :func:`run`'s argument order.
+        The tables.
     """
     n = stress.shape[0]
     n_seg = n_segments(n)
@@ -806,21 +917,10 @@ def check_field(parent_ptr, parent_idx, parent_edge, column, f, share, stress, t
 
 
 @njit(cache=True, nogil=True)
-def run(
-    child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column, top_ptr, top_idx,
-    f, share, stress, thresholds, cracked, crack_time,
-    alpha, tie_tol, max_avalanches, max_fraction, check_every, tolerance, recompute_every, thr_ref,
-    force_step,
-    variates, state_i, state_f,
-    out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger,
-    candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
-    row_lo, row_n, tmp, stress_bits, peek, peek_bits, pending, flag,
-    width, q, inv, one, renorm_below, renorm_by, band, reach, in_share, edge_pos, schedule, key,
-    py_load, py_crack, edge_parent, ch_cols, ch_edges, ch_grains, ch_cracked,
-    crack_hook, crack_params, load_hook, load_params, pile, log,
-):  # fmt: skip
+def run(inputs):  # type: ignore[no-untyped-def]
     """Run avalanches until a stop, a refill, a plain-Python component's turn or a failed check.
 
+    ``inputs`` is one :class:`Inputs`; the names below are its fields' fields.
     The same avalanches, bit for bit, as :func:`full.run`. Resumable: all
     progress lives in the arrays and in ``state_i`` / ``state_f``
     (``state_f[0]`` is the scale). On entry the field and the max structure
@@ -878,6 +978,22 @@ def run(
     A load hook's trigger that is not an intact grain, or a scale that is
     not positive and finite, returns ``BAD_LOAD``.
     """
+    child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column, top_ptr, top_idx = inputs.lattice
+    f, share, stress, thresholds, cracked, crack_time = inputs.field
+    (
+        alpha, tie_tol, max_avalanches, max_fraction, check_every, tolerance, recompute_every, thr_ref,
+        force_step, width, inv, one, renorm_below, renorm_by, band, reach, schedule, key, py_load,
+        py_crack,
+    ) = inputs.settings  # fmt: skip
+    variates, state_i, state_f = inputs.progress
+    out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger = inputs.record
+    (
+        candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
+        row_lo, row_n, tmp, stress_bits, peek, peek_bits, pending, flag,
+    ) = inputs.work  # fmt: skip
+    q, in_share, edge_pos, edge_parent = inputs.shares
+    ch_cols, ch_edges, ch_grains, ch_cracked = inputs.changes
+    crack_hook, crack_params, load_hook, load_params, pile, log = inputs.hooks
     n = stress.shape[0]
     keep_map = crack_time.shape[0] > 0
     limit_factor = 1.0 - tie_tol

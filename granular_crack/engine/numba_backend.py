@@ -444,41 +444,46 @@ def run(
     kernel_run = incremental.run if events or check_every else incremental.RUNS[path]
     stream.ensure(1)
     log = hooks.new_log(g.n_columns, g.parent_idx.shape[0], n)
-    crack_hook, crack_params = _hook(
-        crack, "crack", py_crack, _pile(g, state, share, stress, stream, work), log
-    )
-    load_hook, load_params = _hook(
-        loading, "load", py_load, _pile(g, state, share, stress, stream, work), log
-    )
-    # The kernel's arguments but the changes, built once: the arrays are the run's own and the
-    # kernel mutates them in place. Only a refill that reallocates the variates rebuilds them;
+    pile = _pile(g, state, share, stress, stream, work)
+    crack_hook, crack_params = _hook(crack, "crack", py_crack, pile, log)
+    load_hook, load_params = _hook(loading, "load", py_load, pile, log)
+    # The kernel's inputs, one bundle built once: the arrays are the run's own and the kernel
+    # mutates them in place. Only a refill that reallocates the variates, and the changes a
+    # plain-Python component wrote, replace parts of it;
     # a plain-Python component costs one kernel call per event, so the call itself stays cheap.
-    buffer = None
+    settings = incremental.Settings(
+        alpha, tie_tol, max_av, max_frac, int(check_every or 0), float(tolerance),
+        int(recompute_every or 0), thr_ref, float(force_step), width, inv, one, *renormalise,
+        band, reach, schedule, key, py_load, py_crack,
+    )  # fmt: skip
+    inputs = incremental.Inputs(
+        incremental.Lattice(
+            g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column, top_ptr, top_idx
+        ),
+        incremental.Field(state.f, share, stress, state.thresholds, state.cracked, state.crack_time),
+        settings,
+        incremental.Progress(stream.buffer, state_i, state_f),
+        incremental.Record(
+            trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction, trace.trigger
+        ),
+        work,
+        incremental.Shares(q, in_share, edge_pos, edge_parent),
+        changes.arrays,
+        incremental.Hooks(crack_hook, crack_params, load_hook, load_params, pile, log),
+    )
     call = kernel_run  # the dispatcher for the first call, then its compiled entry point
     while True:
         state_i[incremental.I_POS] = stream.pos
-        if stream.buffer is not buffer:
-            buffer = stream.buffer
-            pile = _pile(g, state, share, stress, stream, work)
-            head = (
-                g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
-                top_ptr, top_idx,
-                state.f, share, stress, state.thresholds, state.cracked, state.crack_time,
-                alpha, tie_tol, max_av, max_frac, int(check_every or 0),
-                float(tolerance), int(recompute_every or 0), thr_ref,
-                float(force_step),
-                buffer, state_i, state_f,
-                trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction,
-                trace.trigger,
-                *work,
-                width, q, inv, one, *renormalise, band, reach, in_share, edge_pos, schedule, key,
-                py_load, py_crack, edge_parent,
-            )  # fmt: skip
-            tail = (crack_hook, crack_params, load_hook, load_params, pile, log)
-        args = (*head, *changes.arrays, *tail)
-        code = call(*args)
+        if stream.buffer is not inputs.progress.variates:
+            inputs = inputs._replace(
+                progress=inputs.progress._replace(variates=stream.buffer),
+                hooks=inputs.hooks._replace(pile=_pile(g, state, share, stress, stream, work)),
+            )
+        if inputs.changes is not changes.arrays:
+            inputs = inputs._replace(changes=changes.arrays)
+        code = call(inputs)
         if call is kernel_run:
-            call = _entry_point(kernel_run, args)
+            call = _entry_point(kernel_run, (inputs,))
         stream.pos = int(state_i[incremental.I_POS])
         changes.clear()
         if code == incremental.NEED_VARIATES:
@@ -531,7 +536,7 @@ def _entry_point(dispatcher: Any, args: tuple[Any, ...]) -> Any:
 
     A plain-Python component calls the kernel once per event, with the same
     argument types every time: the dispatcher's type resolution of its 76
-    arguments cost about half of each call (10-35 us against 10 us through the
+    arguments (now one bundle of them) cost about half of each call (10-35 us against 10 us through the
     entry point, on this project's machine). Falls back to the dispatcher
     itself where numba has no overload for exactly these types.
     """
@@ -541,6 +546,7 @@ def _entry_point(dispatcher: Any, args: tuple[Any, ...]) -> Any:
 
 
 _NONE = np.zeros(0, dtype=np.int64)
+_NO_CHANGES = incremental.Changes(_NONE, _NONE, _NONE, _NONE)
 _NO_PARAMS = np.zeros(0, dtype=np.float64)
 
 
@@ -585,11 +591,10 @@ class _Changes:
     """The entries a plain-Python component wrote, as the kernel's change arrays."""
 
     def __init__(self) -> None:
-        self.arrays: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]
-        self.clear()
+        self.arrays = _NO_CHANGES
 
     def clear(self) -> None:
-        self.arrays = (_NONE, _NONE, _NONE, _NONE)
+        self.arrays = _NO_CHANGES
 
     def collect(self, view: RecordedState, state_i: NDArray[np.int64]) -> None:
         out = []
@@ -604,7 +609,7 @@ class _Changes:
             # C-contiguous int64 array, the type the kernel's entry point was resolved for
             # (Recorded.noted takes what it is given).
             out.append(np.require(idx, np.int64, ["C", "W"]))
-        self.arrays = (out[0], out[1], out[2], out[3])
+        self.arrays = incremental.Changes(out[0], out[1], out[2], out[3])
         if out[3].size:
             state_i[incremental.I_CH_CRACKED] = 1
         written, whole = cast(Recorded, view.stress).take_log()
