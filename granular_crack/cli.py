@@ -255,11 +255,10 @@ def _kernel_note(kernels: Any) -> str:
     """`` + N s compiling ...`` for the summary's wall-time line; empty without compiled kernels."""
     if kernels is None:
         return ""
-    what = (
-        "compiling the kernels (cached for later runs)"
-        if kernels.compiled
-        else "loading the compiled kernels"
-    )
+    from granular_crack._kernels.compilation import cache_write_failed
+
+    cached = "not cached: see the warning" if cache_write_failed() else "cached for later runs"
+    what = f"compiling the kernels ({cached})" if kernels.compiled else "loading the compiled kernels"
     return f" (+ {kernels.seconds:.2f} s {what})"
 
 

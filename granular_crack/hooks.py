@@ -40,6 +40,7 @@ import numpy as np
 from numba import njit, types
 from numpy.typing import NDArray
 
+from granular_crack._kernels.compilation import tolerate_cache_failures
 from granular_crack._kernels.full import reroute
 from granular_crack._kernels.hookcall import call_next_double
 
@@ -549,6 +550,7 @@ def hook_address(hook: Any, signature: Any, what: str) -> int:
     if not isinstance(hook, CPUDispatcher):
         raise TypeError(f"{what} must be a numba.njit function {form}; got {hook!r}, which is not jitted")
     name = getattr(hook, "__name__", repr(hook))
+    tolerate_cache_failures({"hook": hook})  # a user's cache=True hook on a full disk, too
     try:
         result = hook.get_compile_result(signature)
     except Exception as err:  # numba's typing errors are long: keep their first lines
@@ -697,3 +699,7 @@ def run_load_hook(protocol: Any, state: Any) -> int:
             )
         state.scale = float(scale)
     return trigger
+
+
+# A first run on a full disk compiles the kernels in memory instead of failing (compilation.py).
+tolerate_cache_failures(globals())

@@ -948,3 +948,67 @@ def test_thresholds_across_the_accepted_range_give_the_run_at_threshold_1_scaled
 def test_thresholds_outside_the_range_are_refused_naming_it(threshold: float) -> None:
     with pytest.raises(ValueError, match=r"threshold must be a finite number in \[1e-300, 1e\+300\]"):
         gc.Scene(**EXTREME, threshold=threshold)
+
+
+_KERNEL_MODULE = """
+from numba import njit
+
+
+@njit(cache=True)
+def inner(x):
+    return 2 * x
+
+
+@njit(cache=True)
+def outer(x):
+    return inner(x) + 1
+"""
+
+_COMPILE_ON_A_FULL_DISK = """
+import sys, warnings
+sys.path.insert(0, sys.argv[1])
+import kernel_module
+if sys.argv[2] == "tolerant":
+    from granular_crack._kernels.compilation import tolerate_cache_failures
+    tolerate_cache_failures(vars(kernel_module))
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    print(kernel_module.outer(20))
+for w in caught:
+    print(f"{w.category.__name__}: {w.message}")
+"""
+
+
+@pytest.mark.parametrize("mode", ["tolerant", "plain"])
+def test_a_first_compilation_on_a_full_disk_runs_and_warns(tmp_path: Path, mode: str) -> None:
+    """numba writes its cache inside the compilation: a write that fails (here ``ulimit -f``, EFBIG)
+    must not fail the run, only leave the next process to compile again. The plain function shows
+    what numba alone does, so the test can fail."""
+    (tmp_path / "kernel_module.py").write_text(_KERNEL_MODULE)
+    proc = subprocess.run(
+        [sys.executable, "-c", _COMPILE_ON_A_FULL_DISK, str(tmp_path), mode],
+        capture_output=True, text=True, timeout=300, preexec_fn=file_size_limit(512),
+        env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")},
+    )  # fmt: skip
+    if mode == "plain":
+        assert proc.returncode != 0 and "File too large" in proc.stderr, proc.stderr
+        return
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0] == "41"
+    warned = [line for line in lines[1:] if line.startswith("CacheWriteWarning")]
+    assert len(warned) == 1, lines  # once per process, though two kernels failed to save
+    assert "File too large" in warned[0] and str(tmp_path / "cache") in warned[0]
+    # No damaged entry left behind: nothing in the cache folder but what fits the limit.
+    leftovers = [p for p in (tmp_path / "cache").rglob("*") if p.is_file() and ".tmp." in p.name]
+    assert leftovers == []
+
+
+def test_the_summary_does_not_claim_a_cache_that_was_not_written(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from granular_crack import cli
+    from granular_crack._kernels import compilation
+
+    clock = compilation.KernelTime(seconds=3.0, compiled=["run"])
+    assert "cached for later runs" in cli._kernel_note(clock)
+    monkeypatch.setattr(compilation, "_warned", ["run"])
+    assert "not cached" in cli._kernel_note(clock)

@@ -14,10 +14,13 @@ from __future__ import annotations
 
 import contextlib
 import time
+import warnings
 from collections.abc import Callable, Iterator
+from typing import Any
 
 import attrs
 from numba.core import event
+from numba.core.dispatcher import Dispatcher
 
 
 @attrs.define
@@ -93,3 +96,64 @@ def kernel_time(on_first_compile: Callable[[], None] | None = None) -> Iterator[
             yield out
         finally:
             out.seconds = lock.seconds
+
+
+class CacheWriteWarning(RuntimeWarning):
+    """numba could not write a kernel to its on-disk cache; the kernel runs, compiled in memory."""
+
+
+_warned: list[str] = []  # the first failed cache write of this process, warned about once
+
+
+def _tolerant_save(dispatcher: Dispatcher) -> None:
+    """Make a failed write of ``dispatcher``'s cache (full disk, quota, file size limit) a warning.
+
+    numba saves a kernel to its cache inside the compilation, and an
+    ``OSError`` there (``ENOSPC``, ``EDQUOT``, ``EFBIG``, ``EROFS``...) aborts the
+    compilation of the kernel and of every kernel calling it: a first run on
+    a full disk would fail. The kernel is compiled by then; only the copy for
+    later processes is missing. numba writes cache files to a temporary name
+    and renames them, so a failed write leaves no damaged entry.
+    """
+    cache: Any = getattr(dispatcher, "_cache", None)
+    save = getattr(cache, "save_overload", None)
+    if save is None or getattr(save, "tolerant", False):
+        return
+
+    def save_overload(sig: Any, data: Any) -> None:
+        try:
+            save(sig, data)
+        except OSError as err:
+            if not _warned:
+                _warned.append(dispatcher.py_func.__qualname__)
+                warnings.warn(
+                    f"numba could not write the compiled kernels to its cache ({err}; cache folder "
+                    f"{getattr(cache, '_cache_path', '?')}): they run, compiled for this process only, "
+                    "and the next process compiles them again",
+                    CacheWriteWarning,
+                    stacklevel=2,
+                )
+
+    save_overload.tolerant = True  # type: ignore[attr-defined]
+    cache.save_overload = save_overload
+
+
+def cache_write_failed() -> bool:
+    """Whether numba failed to write a kernel of this package to its cache in this process."""
+    return bool(_warned)
+
+
+def tolerate_cache_failures(namespace: dict[str, Any]) -> None:
+    """Let the numba functions of a module (its ``globals()``) compile when their cache cannot be written.
+
+    Dispatchers held in a dict of the module (``incremental.RUNS``) count too.
+
+    Parameters
+    ----------
+    namespace : dict
+        The module's globals.
+    """
+    for value in list(namespace.values()):
+        for item in value.values() if isinstance(value, dict) else (value,):
+            if isinstance(item, Dispatcher):
+                _tolerant_save(item)

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from granular_crack._kernels.compilation import tolerate_cache_failures
+
 # Kernel return codes: 0..3 index trace.STOP_REASONS; NEED_VARIATES asks the
 # caller to refill the variate buffer (state_i[I_NEED] of them) and call again.
 NEED_VARIATES = -1
@@ -315,3 +317,7 @@ def run(
         state_i[I_SWEEPS] += 1
         state_i[I_PHASE] = PH_SWEEP
         propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)
+
+
+# A first run on a full disk compiles the kernels in memory instead of failing (compilation.py).
+tolerate_cache_failures(globals())

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from numba import njit
 
+from granular_crack._kernels.compilation import tolerate_cache_failures
+
 
 @njit(cache=True, nogil=True)
 def levels(parent_ptr, parent_idx, level):
@@ -64,3 +66,7 @@ def parent_ranks(parent_ptr, parent, order_ptr, listed, pos, perm):
         if missing >= 0:
             return missing
     return -1
+
+
+# A first run on a full disk compiles the kernels in memory instead of failing (compilation.py).
+tolerate_cache_failures(globals())

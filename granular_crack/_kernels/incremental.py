@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit
 
 from granular_crack._kernels import full
+from granular_crack._kernels.compilation import tolerate_cache_failures
 from granular_crack._kernels.full import (
     LOST_BELOW,
     PARALLEL,
@@ -1596,3 +1597,6 @@ RUNS = {
         ("graph", "none", {}),
     )
 }
+
+# A first run on a full disk compiles the kernels in memory instead of failing (compilation.py).
+tolerate_cache_failures(globals())
