@@ -145,19 +145,53 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
     )
     chi2, p, dof = est.consistent(list(taus[0]), list(taus[1]))
     one = "consistent with one value" if p > 0.05 else "not consistent with one value"
+    # Local slopes of F_av per unit of ln L between neighbouring sizes: a fall that flattens
+    # (slopes shrinking towards 0) hints at convergence, one that steepens does not.
+    dlog = np.diff(np.log(ls))
+    local = np.diff(fav[0]) / dlog if len(ls) > 1 else np.zeros(0)
+    local_err = np.hypot(fav[1][1:], fav[1][:-1]) / dlog if len(ls) > 1 else np.zeros(0)
+    steepens = len(local) > 2 and bool(np.all(np.diff(local) < 0))
+    falls = len(ls) > 1 and bool(np.all(np.diff(taus[0]) < 0))
     report.text(
         "## Answer\n\n"
         f"- F_av falls with L: {fav[0][0]:.4f} ± {fav[1][0]:.4f} at L = {int(ls[0])} to "
         f"{fav[0][-1]:.4f} ± {fav[1][-1]:.4f} at L = {int(ls[-1])}, a slope of {slope:+.4f} per unit of "
-        "ln L (weighted linear fit); H != L at the same L moves it as the table shows.\n"
+        "ln L (weighted linear fit). Between neighbouring sizes the slope per unit of ln L is "
+        + ", ".join(f"{v:+.3f} ± {e:.3f}" for v, e in zip(local, local_err, strict=True))
+        + (": the fall steepens as L grows." if steepens else ".")
+        + "\n"
         f"- tau over L (H = L, each its own x_min) is {one} (chi2 = {chi2:.1f} for {dof} degrees of "
-        f"freedom, p = {p:.2g}); its x_min sensitivity (the x_min/2, 2x_min column) is larger than "
-        "these errors.\n"
-        f"- Cutoff: <s^3>/<s^2> grows as L^D with D = {d:.2f} ± {d_err:.2f} (bootstrap over runs); "
+        f"freedom, p = {p:.2g}): {', '.join(f'{t:.3f}' for t in taus[0])}"
+        + (", falling at every step" if falls else "")
+        + "; its x_min sensitivity (the x_min/2, 2x_min column) is larger than these errors.\n"
+        + _height_note(groups)
+        + f"- Cutoff: <s^3>/<s^2> grows as L^D with D = {d:.2f} ± {d_err:.2f} (bootstrap over runs); "
         "the figure shows the collapse it gives.\n"
-        "- Not settled: whether F_av and tau converge as L grows, and the asymptotic tau; that needs "
-        "the full version's sizes (L up to 1000), which were not run."
+        + (
+            f"- Not settled: the large-L limits. Up to L = {int(ls[-1])} neither F_av nor tau levels off"
+            + (" (F_av's fall steepens, tau falls at every size)" if steepens and falls else "")
+            + ", so the asymptotic F_av and tau lie beyond these sizes, if they exist; values quoted "
+            "at one L are that L's, not the model's."
+            if ls[-1] >= 1000
+            else "- Not settled: whether F_av and tau converge as L grows, and the asymptotic tau; that "
+            "needs the full version's sizes (L up to 1000), which were not run."
+        )
     )
+
+
+def _height_note(groups: list[Any]) -> str:
+    """One answer line on the piles with H != L, each against the square pile of its L."""
+    by_shape = {(g.results[0].scene.width, g.results[0].scene.height): g for g in groups}
+    clauses = []
+    for w in sorted({w for w, h in by_shape if w != h and (w, w) in by_shape}):
+        shapes = sorted(h for ww, h in by_shape if ww == w)
+        favs = [(h, est.force_average(by_shape[(w, h)].results)) for h in shapes]
+        clauses.append(
+            f"at L = {w}, " + ", ".join(f"H = {h}: {f.value:.4f} ± {f.error:.4f}" for h, f in favs)
+        )
+    if not clauses:
+        return ""
+    return f"- The height matters at a fixed L: F_av {'; '.join(clauses)} (tau: the table).\n"
 
 
 def _errorbars(
