@@ -23,6 +23,7 @@ from granular_crack.crack import CrackRule, ThresholdCrackRule
 from granular_crack.engine.checkpoint import Checkpointed
 from granular_crack.loading import ExtremalLoading, LoadingProtocol
 from granular_crack.registry import Registry
+from tests.test_python_events import NumpyExtremal, RandomWeakening
 
 FACTOR = 0.9  # strong enough that the weakening changes a small pile's run
 
@@ -105,22 +106,9 @@ class PushFirstColumnHook(LoadingProtocol):
         return (1.01,)
 
 
-SPREAD, OVERSHOOT = 0.5, 0.05  # the random rules' spread and overshoot
-
-
-@attrs.frozen
-class RandomWeakening(ThresholdCrackRule):
-    """Plain Python: the paper's rule, then each intact child's threshold times ``1 - spread u``."""
-
-    name = "t-random-weakening"
-
-    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
-        super().crack(state, grains, stream)
-        g = state.graph
-        for grain in grains.tolist():
-            kids = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
-            kids = kids[~state.cracked[kids]]
-            state.thresholds[kids] *= 1.0 - SPREAD * stream.uniform(len(kids))
+# The random rules' spread (that of test_python_events.RandomWeakening, the crack hook's plain
+# twin) and overshoot.
+SPREAD, OVERSHOOT = 0.2, 0.05
 
 
 @numba.njit(cache=True)
@@ -136,7 +124,7 @@ def random_weaken(grains, params, pile, log):  # type: ignore[no-untyped-def]
 
 @attrs.frozen
 class RandomWeakeningHook(ThresholdCrackRule):
-    """:class:`RandomWeakening` as a compiled hook drawing from :func:`hooks.uniform`."""
+    """``test_python_events.RandomWeakening`` as a compiled hook drawing from :func:`hooks.uniform`."""
 
     name = "t-random-weakening-hook"
     crack_hook = random_weaken
@@ -152,11 +140,9 @@ class RandomOvershoot(LoadingProtocol):
     name = "t-random-overshoot"
 
     def load(self, state) -> int:  # type: ignore[no-untyped-def]
-        ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
-        trigger = int(np.argmax(ratio))
-        if not ratio[trigger] > 0.0:
-            return -1
-        state.scale = float(1.0 / ratio[trigger]) * (1.0 + OVERSHOOT * float(state.stream.uniform()))
+        trigger = NumpyExtremal().load(state)
+        if trigger >= 0:
+            state.scale *= 1.0 + OVERSHOOT * float(state.stream.uniform())
         return trigger
 
 
@@ -321,10 +307,16 @@ def test_hooks_together_and_with_a_python_component(registry: Registry) -> None:
     _same(reference, mixed)
 
 
-def test_a_checkpointed_hook_run_resumes_bit_for_bit(registry: Registry, tmp_path) -> None:  # type: ignore[no-untyped-def]
-    scene = _scene(
-        width=14, height=12, seed=5, max_avalanches=80, crack="t-weakening-hook", loading="t-push-hook"
-    )
+@pytest.mark.parametrize(
+    "hooked",
+    [
+        {"crack": "t-weakening-hook", "loading": "t-push-hook"},
+        {"crack": "t-random-weakening-hook", "loading": "t-random-overshoot-hook"},  # both draw
+    ],
+    ids=["hooks", "hooks-drawing-uniforms"],
+)
+def test_a_checkpointed_hook_run_resumes_bit_for_bit(registry: Registry, tmp_path, hooked: dict) -> None:  # type: ignore[no-untyped-def]
+    scene = _scene(width=14, height=12, seed=5, max_avalanches=80, **hooked)
     whole = gc.simulate(scene, registry=registry)
     run = Checkpointed(scene, registry=registry)
     run.advance(23)
@@ -373,7 +365,7 @@ def _tiny_state():  # type: ignore[no-untyped-def]
     return initial_state(scene, build(scene, Registry(load_entry_points=False)))
 
 
-RANDOM = {"crack": ("t-random-weakening", "t-random-weakening-hook")}
+RANDOM = {"crack": ("random-weakening", "t-random-weakening-hook")}
 RANDOM_LOAD = {"loading": ("t-random-overshoot", "t-random-overshoot-hook")}
 
 
@@ -401,7 +393,7 @@ def test_hooks_drawing_uniforms_give_their_plain_python_twins_reference_run(
 def test_a_hook_and_a_python_component_share_the_uniforms(registry: Registry) -> None:
     """A hooked crack rule and a plain-Python protocol draw alternately from one generator."""
     reference = gc.simulate(
-        _scene(crack="t-random-weakening", loading="t-random-overshoot"), backend="reference",
+        _scene(crack="random-weakening", loading="t-random-overshoot"), backend="reference",
         registry=registry,
     )  # fmt: skip
     mixed = gc.simulate(
@@ -409,23 +401,6 @@ def test_a_hook_and_a_python_component_share_the_uniforms(registry: Registry) ->
     )
     assert mixed.update.endswith("python load()")
     _same(reference, mixed)
-
-
-def test_a_checkpointed_run_with_drawing_hooks_resumes_bit_for_bit(registry: Registry, tmp_path) -> None:  # type: ignore[no-untyped-def]
-    scene = _scene(
-        width=14, height=12, seed=5, max_avalanches=80, crack="t-random-weakening-hook",
-        loading="t-random-overshoot-hook",
-    )  # fmt: skip
-    whole = gc.simulate(scene, registry=registry)
-    run = Checkpointed(scene, registry=registry)
-    run.advance(23)
-    path = run.save(tmp_path / "c.h5")
-    back = Checkpointed.restore(path, scene, registry=registry)
-    while not back.done:
-        back.advance(17)
-    resumed = back.result()
-    for name in ("crack_time", "sizes", "sweeps", "trigger", "force", "force_after"):
-        np.testing.assert_array_equal(getattr(resumed, name), getattr(whole, name), err_msg=name)
 
 
 def test_a_user_hook_needs_no_new_kernel(registry: Registry) -> None:
