@@ -607,8 +607,16 @@ class _Changes:
                 idx = _NONE
             # Duplicates are harmless: the kernel's marks are idempotent. Always a writable
             # C-contiguous int64 array, the type the kernel's entry point was resolved for
-            # (Recorded.noted takes what it is given).
-            out.append(np.require(idx, np.int64, ["C", "W"]))
+            # (Recorded.noted takes what it is given); np.require only where it is not one
+            # already, for it costs more than the rest of an event's bookkeeping.
+            if not (
+                type(idx) is np.ndarray
+                and idx.dtype == np.int64
+                and idx.flags.c_contiguous
+                and idx.flags.writeable
+            ):
+                idx = np.require(idx, np.int64, ["C", "W"])
+            out.append(idx)
         self.arrays = incremental.Changes(out[0], out[1], out[2], out[3])
         if out[3].size:
             state_i[incremental.I_CH_CRACKED] = 1
