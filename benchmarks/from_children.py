@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/from_children.py [--size 1000] [--repeats 3]
 
 The input is the rotated square lattice of ``size x size`` as child lists
-with its parent order (the Python lists are built before the clock starts).
-Both builders must give the same arrays. The plain builder is the loop the
+with its parent order (the Python lists are built before the clock starts),
+and the same as 2-D arrays padded with -1 (``from_children``'s array form,
+which reads no Python ints). Every builder must give the same arrays. The plain builder is the loop the
 tests keep as the oracle (``tests/test_lattice.py:plain_from_children``).
 """
 
@@ -20,7 +21,7 @@ import numpy as np
 from granular_crack.lattice import LatticeGraph, RotatedSquareLattice
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from test_lattice import ARRAYS, plain_from_children
+from test_lattice import ARRAYS, padded, plain_from_children
 
 
 def main() -> None:
@@ -31,6 +32,7 @@ def main() -> None:
     g = RotatedSquareLattice(width=args.size, height=args.size).graph()
     children = [g.child_idx[g.child_ptr[n] : g.child_ptr[n + 1]].tolist() for n in range(g.n_grains)]
     order = [g.parent_idx[g.parent_ptr[n] : g.parent_ptr[n + 1]].tolist() for n in range(g.n_grains)]
+    children_2d, order_2d = padded(children), padded(order)
     LatticeGraph.from_children([[1], []], [0, 0], 1)  # compile or load the level kernel
     print(f"{args.size} x {args.size}: {g.n_grains} grains, {g.n_edges} edges\n")
     print("| builder | parent_order | wall s |\n|---|---|---|")
@@ -42,11 +44,19 @@ def main() -> None:
             start = time.perf_counter()
             old = plain_from_children(children, g.column, g.n_columns, shape=g.shape, parent_order=po)
             t_old = time.perf_counter() - start
+            start = time.perf_counter()
+            po_2d = None if po is None else order_2d
+            arrays = LatticeGraph.from_children(
+                children_2d, g.column, g.n_columns, shape=g.shape, parent_order=po_2d
+            )
+            t_arrays = time.perf_counter() - start
             for name in ARRAYS:
                 assert np.array_equal(getattr(new, name), getattr(old, name)), name
+                assert np.array_equal(getattr(arrays, name), getattr(old, name)), name
             given = "given" if po is not None else "none"
-            print(f"| from_children | {given} | {t_new:.3f} |\n| plain (before) | {given} | {t_old:.3f} |",
-                  flush=True)  # fmt: skip
+            print(f"| from_children, lists | {given} | {t_new:.3f} |\n"
+                  f"| from_children, 2-D arrays | {given} | {t_arrays:.3f} |\n"
+                  f"| plain (before) | {given} | {t_old:.3f} |", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -247,6 +247,39 @@ def test_from_children_equals_the_plain_builder_on_random_dags(dag) -> None:  # 
         np.testing.assert_array_equal(getattr(g, name), getattr(expected, name), err_msg=name)
 
 
+def padded(lists: list[list[int]]) -> np.ndarray:
+    """The lists as one 2-D int array, each row padded with -1 (from_children's array form)."""
+    out = np.full((len(lists), max(map(len, lists), default=0)), -1, dtype=np.int64)
+    for g, row in enumerate(lists):
+        out[g, : len(row)] = row
+    return out
+
+
+@settings(max_examples=100, deadline=None)
+@given(dag=any_dag())
+def test_from_children_reads_padded_arrays_as_the_lists(dag) -> None:  # type: ignore[no-untyped-def]
+    children, column, n_columns, order = dag
+    g = LatticeGraph.from_children(
+        padded(children), column, n_columns, parent_order=None if order is None else padded(order)
+    )
+    expected = plain_from_children(children, column, n_columns, parent_order=order)
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(g, name), getattr(expected, name), err_msg=name)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [np.array([2, 2, -1]), np.array([[2.0], [2.0], [-1.0]])],
+    ids=["1-d", "floats"],
+)
+def test_from_children_names_an_array_of_the_wrong_form(bad: np.ndarray) -> None:
+    with pytest.raises(ValueError, match=r"children as an array must be 2-D integers .*N=3.*got shape"):
+        LatticeGraph.from_children(bad, [0, 1, 0], 2)
+    kids = np.array([[2], [2], [-1]])
+    with pytest.raises(ValueError, match=r"parent_order as an array must be 2-D integers .*N=3"):
+        LatticeGraph.from_children(kids, [0, 1, 0], 2, parent_order=bad)
+
+
 @settings(max_examples=60, deadline=None)
 @given(dag=layered_children(max_levels=6, max_width=6))
 def test_from_children_equals_the_plain_builder_on_layered_dags(dag) -> None:  # type: ignore[no-untyped-def]

@@ -34,8 +34,27 @@ def _frozen_array(value: object) -> IntArray:
     return array
 
 
+def _ragged(lists: list[list[int]] | IntArray, n: int, what: str) -> tuple[IntArray, IntArray]:
+    """``(lengths (n,), entries)`` of ``n`` lists of ints, flattened in order.
+
+    ``lists`` is a list of lists, or a 2-D integer array of ``n`` rows whose
+    entries ``-1`` are padding (read without a Python loop).
+    """
+    if isinstance(lists, np.ndarray):
+        if lists.ndim != 2 or lists.shape[0] != n or not np.issubdtype(lists.dtype, np.integer):
+            raise ValueError(
+                f"{what} as an array must be 2-D integers with one row per grain (N={n}), -1 for "
+                f"padding; got shape {lists.shape} and dtype {lists.dtype}"
+            )
+        keep = lists != -1
+        return keep.sum(axis=1, dtype=np.int64), lists[keep].astype(np.int64)
+    lengths = np.fromiter(map(len, lists), dtype=np.int64, count=n)
+    flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(lengths.sum()))
+    return lengths, flat
+
+
 def _parent_order(
-    parent_order: list[list[int]], parent_ptr: IntArray, parent: IntArray, child: IntArray
+    parent_order: list[list[int]] | IntArray, parent_ptr: IntArray, parent: IntArray, child: IntArray
 ) -> IntArray:
     """Reorder edges sorted by ``(child, parent)`` into each child's ``parent_order``.
 
@@ -49,12 +68,9 @@ def _parent_order(
     n = parent_ptr.shape[0] - 1
     if len(parent_order) != n:
         raise ValueError(f"parent_order has {len(parent_order)} lists: it needs one per grain, N={n}")
-    lengths = np.fromiter(map(len, parent_order), dtype=np.int64, count=n)
+    lengths, listed = _ragged(parent_order, n, "parent_order")
     order_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(lengths, out=order_ptr[1:])
-    listed = np.fromiter(
-        itertools.chain.from_iterable(parent_order), dtype=np.int64, count=int(order_ptr[-1])
-    )
     perm = np.empty(parent.shape[0], dtype=np.int64)
     e = graph_kernels.parent_ranks(
         parent_ptr, parent, order_ptr, listed, np.full(n, -1, dtype=np.int64), perm
@@ -208,11 +224,11 @@ class LatticeGraph:
     @classmethod
     def from_children(
         cls,
-        children: list[list[int]],
+        children: list[list[int]] | IntArray,
         column: list[int] | IntArray,
         n_columns: int,
         shape: tuple[int, ...] | None = None,
-        parent_order: list[list[int]] | None = None,
+        parent_order: list[list[int]] | IntArray | None = None,
     ) -> LatticeGraph:
         """Build the arrays from a list of child lists (vectorised).
 
@@ -221,17 +237,22 @@ class LatticeGraph:
 
         Parameters
         ----------
-        children : list of list of int
-            ``children[g]`` lists the children of grain ``g``, all ``> g``.
+        children : list of list of int, or ndarray of int, shape (N, k)
+            ``children[g]`` lists the children of grain ``g``, all ``> g``. As
+            a 2-D array (at most ``k`` children per grain, ``-1`` for none),
+            it is read without a Python loop: the fast form for large
+            lattices (a 1000 x 1000 lattice's lists of Python ints take
+            about 0.4 s just to read).
         column : list of int or ndarray of int64
             Piston segment of each grain, in ``0 .. n_columns-1``.
         n_columns : int
             Number of piston segments.
         shape : tuple of int or None, optional
             Output grid shape (default ``(N,)``).
-        parent_order : list of list of int or None, optional
+        parent_order : list of list of int, ndarray of int, shape (N, k), or None, optional
             Optional ``parent_order[g]``, the parents of ``g`` in
-            the order the crack rule must visit them (default: ascending).
+            the order the crack rule must visit them (default: ascending);
+            as a 2-D array, ``-1`` is padding, as for ``children``.
             It must list every parent of ``g``; others are ignored, and
             of a parent listed twice the last place counts.
 
@@ -241,11 +262,9 @@ class LatticeGraph:
             The lattice.
         """
         n = len(children)
-        lengths = np.fromiter(map(len, children), dtype=np.int64, count=n)
+        lengths, child_idx = _ragged(children, n, "children")
         child_ptr = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(lengths, out=child_ptr[1:])
-        n_edges = int(child_ptr[-1])
-        child_idx = np.fromiter(itertools.chain.from_iterable(children), dtype=np.int64, count=n_edges)
         owner = np.repeat(np.arange(n, dtype=np.int64), lengths)  # the parent of each edge
         bad = np.flatnonzero((child_idx <= owner) | (child_idx >= n))
         if bad.size:
