@@ -535,8 +535,9 @@ def _entry_point(dispatcher: Any, args: tuple[Any, ...]) -> Any:
     """The compiled function ``dispatcher`` runs for ``args``, callable without numba's dispatch.
 
     A plain-Python component calls the kernel once per event, with the same
-    argument types every time: the dispatcher's type resolution of its 76
-    arguments (now one bundle of them) cost about half of each call (10-35 us against 10 us through the
+    argument types every time: the dispatcher's type resolution of the
+    kernel's arguments (76 positional ones when it was measured; one bundle of
+    them now) cost about half of each call (10-35 us against 10 us through the
     entry point, on this project's machine). Falls back to the dispatcher
     itself where numba has no overload for exactly these types.
     """

@@ -37,11 +37,12 @@ def _frozen_array(value: object) -> IntArray:
 def _ragged(lists: list[list[int]] | IntArray, n: int, what: str) -> tuple[IntArray, IntArray]:
     """``(lengths (n,), entries)`` of ``n`` lists of ints, flattened in order.
 
-    ``lists`` is a list of lists, or a 2-D integer array of ``n`` rows whose
-    entries ``-1`` are padding (read without a Python loop).
+    ``lists`` is a list of lists, or a 2-D integer array (one row per list; its
+    callers have checked there are ``n``) whose entries ``-1`` are padding,
+    read without a Python loop.
     """
     if isinstance(lists, np.ndarray):
-        if lists.ndim != 2 or lists.shape[0] != n or not np.issubdtype(lists.dtype, np.integer):
+        if lists.ndim != 2 or not np.issubdtype(lists.dtype, np.integer):
             raise ValueError(
                 f"{what} as an array must be 2-D integers with one row per grain (N={n}), -1 for "
                 f"padding; got shape {lists.shape} and dtype {lists.dtype}"
@@ -59,11 +60,10 @@ def _parent_order(
     """Reorder edges sorted by ``(child, parent)`` into each child's ``parent_order``.
 
     ``parent``, ``child``: ``(E,)`` each edge's ends, sorted by child and then
-    parent; ``parent_ptr (N+1,)``: where each child's edges start. Returns the permutation of
-    those edges that lists each child's
-    parents in the order of its ``parent_order`` list (where a parent is
-    listed twice, its last place counts; edges to the same parent keep
-    their order).
+    parent; ``parent_ptr (N+1,)``: where each child's edges start. Returns the
+    permutation of those edges that lists each child's parents in the order of
+    its ``parent_order`` list (where a parent is listed twice, its last place
+    counts; edges to the same parent keep their order).
     """
     n = parent_ptr.shape[0] - 1
     if len(parent_order) != n:
