@@ -665,6 +665,29 @@ def run_crack_hook(rule: Any, state: Any, grains: NDArray[np.int64], stream: Any
     _note(state, log)
 
 
+def bad_load(what: str, scale: float, trigger: int, n: int) -> ValueError:
+    """The error for a load hook that returned a bad ``(scale, trigger)``, on either backend.
+
+    Parameters
+    ----------
+    what : str
+        Names the protocol ("loading protocol 'x'").
+    scale, trigger : float, int
+        What the hook returned.
+    n : int
+        The number of grains.
+
+    Returns
+    -------
+    ValueError
+        To raise.
+    """
+    return ValueError(
+        f"{what}: load_hook returned scale {scale!r} and trigger {trigger}; it must return a positive "
+        f"finite scale and an intact grain in 0 .. {n - 1}, or trigger -1"
+    )
+
+
 def run_load_hook(protocol: Any, state: Any) -> int:
     """Run the protocol's ``load_hook`` from Python (the reference backend's ``load()``).
 
@@ -693,10 +716,7 @@ def run_load_hook(protocol: Any, state: Any) -> int:
     trigger = int(trigger)
     if trigger >= 0:
         if trigger >= g.n_grains or state.cracked[trigger] or not (scale > 0.0 and np.isfinite(scale)):
-            raise ValueError(
-                f"{what}: load_hook returned scale {float(scale)!r} and trigger {trigger}; it must return "
-                f"a positive finite scale and an intact grain in 0 .. {g.n_grains - 1}, or trigger -1"
-            )
+            raise bad_load(what, float(scale), trigger, g.n_grains)
         state.scale = float(scale)
     return trigger
 

@@ -508,10 +508,8 @@ def run(
         if code in (incremental.CHECK_STRESS, incremental.CHECK_BLOCK):
             _check_failed(code, state_i, state_f)
         if code == incremental.BAD_LOAD:
-            raise ValueError(
-                f"loading protocol {loading.name!r}: load_hook returned scale {float(state_f[1])!r} and "
-                f"trigger {int(state_i[incremental.I_BAD])}; it must return a positive finite scale and an "
-                f"intact grain in 0 .. {n - 1}, or trigger -1"
+            raise hooks.bad_load(
+                f"loading protocol {loading.name!r}", float(state_f[1]), int(state_i[incremental.I_BAD]), n
             )
         break
     state.scale = float(state_f[0]) if state_f[0] > 0.0 else state.scale
