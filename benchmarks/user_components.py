@@ -15,7 +15,12 @@ alpha = 0.9, beta = 0.25, seed 1) runs with
   neighbours' thresholds unchanged: the built-in run (checked), with the
   per-grain threshold paths of the kernel instead of the uniform one;
 - ``numpy-loading``: the extremal loading written again in plain NumPy, a
-  ``LoadingProtocol`` subclass.
+  ``LoadingProtocol`` subclass;
+- ``extremal-subclass``: an ``ExtremalLoading`` subclass whose plain-Python
+  ``load()`` calls ``super().load()``, which finds the grain with
+  ``state.most_loaded()`` (the kernel's max structure, not NumPy over every
+  grain): the plain-Python loading path with as little Python of its own as
+  a protocol can have; it must give the built-in run (checked and printed).
 
 It first prints what the hook costs to compile (:func:`hook_compile_cost`).
 
@@ -55,6 +60,7 @@ from granular_crack import hooks
 from granular_crack._kernels.compilation import kernel_time
 from granular_crack.components import build
 from granular_crack.engine import initial_state
+from granular_crack.loading import ExtremalLoading
 from granular_crack.registry import Registry
 
 # The components are the tests' own (one copy of each), imported under the names pytest gives
@@ -103,6 +109,20 @@ class NumpyExtremalLoading(NumpyExtremal):
             IN_COMPONENT[0] += time.perf_counter() - start
 
 
+@attrs.frozen
+class ExtremalSubclass(ExtremalLoading):
+    """The extremal loading through a plain-Python ``load()`` that calls ``super().load()``, timed."""
+
+    name = "extremal-subclass"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        start = time.perf_counter()
+        try:
+            return super().load(state)
+        finally:
+            IN_COMPONENT[0] += time.perf_counter() - start
+
+
 class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
@@ -110,7 +130,7 @@ class Plugin:
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
-        return [NumpyExtremalLoading]
+        return [NumpyExtremalLoading, ExtremalSubclass]
 
 
 VARIANTS: dict[str, dict[str, Any]] = {
@@ -120,6 +140,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # Writes every neighbour's threshold unchanged: the built-in run, with per-grain thresholds.
     "weakening-hook-1.0": {"crack": "weakening-hook", "crack_params": {"factor": 1.0}},
     "numpy-loading": {"loading": "numpy-extremal"},
+    "extremal-subclass": {"loading": "extremal-subclass"},
 }
 
 
@@ -204,6 +225,7 @@ def main() -> None:
                   f"{in_python[variant][k]:12.3f} {engine}")  # fmt: skip
         for a, b in (
             ("builtin", "numpy-loading"),
+            ("builtin", "extremal-subclass"),
             ("weakening", "weakening-hook"),
             ("builtin", "weakening-hook-1.0"),
         ):

@@ -21,7 +21,7 @@ import granular_crack as gc
 from granular_crack.crack import ThresholdCrackRule
 from granular_crack.engine import BackendFallbackError, BackendFallbackWarning
 from granular_crack.engine.checkpoint import Checkpointed
-from granular_crack.engine.state import Recorded
+from granular_crack.engine.state import PileState, Recorded
 from granular_crack.loading import ExtremalLoading, LoadingProtocol
 from granular_crack.registry import Registry
 from granular_crack.testing import scenes
@@ -136,6 +136,40 @@ class Overshoot(LoadingProtocol):
         return trigger
 
 
+#: (fast, NumPy) answers of most_loaded() that differed, in CheckedExtremal's load() calls.
+MOST_LOADED_MISMATCHES: list[tuple[tuple[float, int], tuple[float, int]]] = []
+
+
+@attrs.frozen
+class CheckedExtremal(ExtremalLoading):
+    """The extremal loading through super().load(), checking state.most_loaded() against NumPy first."""
+
+    name = "checked-extremal"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        fast, numpy = state.most_loaded(), PileState.most_loaded(state)
+        if fast != numpy:
+            MOST_LOADED_MISMATCHES.append((fast, numpy))
+        return super().load(state)
+
+
+@attrs.frozen
+class Strengthening(ExtremalLoading):
+    """Before each step, the most loaded grain's threshold goes up by half; then the extremal loading.
+
+    Its most_loaded() after the write must not come from the kernel's max structure, which no
+    longer matches the thresholds.
+    """
+
+    name = "strengthening"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        _, grain = state.most_loaded()
+        if grain >= 0:
+            state.thresholds[grain] *= 1.5
+        return super().load(state)
+
+
 class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
@@ -143,7 +177,7 @@ class Plugin:
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
-        return [NumpyExtremal, Overshoot]
+        return [NumpyExtremal, Overshoot, CheckedExtremal, Strengthening]
 
 
 @pytest.fixture(scope="module")
@@ -182,6 +216,9 @@ COMPONENTS = [
     {"loading": "numpy-extremal"},
     {"loading": "overshoot"},
     {"loading": "uniform-additive"},
+    {"loading": "checked-extremal"},
+    {"loading": "strengthening"},
+    {"crack": "random-weakening", "loading": "checked-extremal"},
     {"crack": "random-weakening", "loading": "overshoot"},
     {"crack": "random-weakening", "crack_params": {"schedule": "sequential"}},
     {"crack": "contagious", "crack_params": {"schedule": "random"}},
@@ -207,7 +244,11 @@ def test_the_python_rules_are_not_the_papers(registry: Registry) -> None:
     """The equality above could not hold by accident: each rule changes the run."""
     scene = gc.Scene(width=12, height=10, alpha=0.7, beta=0.5, seed=1, max_avalanches=60)
     paper = gc.simulate(scene, registry=registry)
-    same_as_paper = ({"loading": "numpy-extremal"}, {"crack": "stress-writer"})
+    same_as_paper = (
+        {"loading": "numpy-extremal"},
+        {"loading": "checked-extremal"},
+        {"crack": "stress-writer"},
+    )
     for parts in COMPONENTS:
         if parts in same_as_paper or "crack_params" in parts:
             continue
@@ -215,6 +256,61 @@ def test_the_python_rules_are_not_the_papers(registry: Registry) -> None:
         assert not np.array_equal(other.crack_time, paper.crack_time), parts
     for parts in same_as_paper:  # the paper's model written again; a stress write is recomputed away
         _same(paper, gc.simulate(attrs.evolve(scene, **parts), registry=registry))
+
+
+@pytest.mark.parametrize("lattice", LATTICES, ids=lambda d: d.get("lattice", "rotated-square"))
+@pytest.mark.parametrize("crack", ["threshold", "random-weakening"])
+def test_most_loaded_reads_the_kernels_max_structure_with_numpys_answer(
+    registry: Registry, monkeypatch, lattice: dict, crack: str
+) -> None:  # type: ignore[no-untyped-def]
+    # Inside a plain-Python load() on the compiled engine, state.most_loaded() comes from the
+    # kernel's max structure (hooks.most_loaded, counted here), with NumPy's answer every time;
+    # the reference backend's state never reads it. Per-grain thresholds with random-weakening.
+    from granular_crack import hooks
+
+    calls = []
+    compiled_most_loaded = hooks.most_loaded
+    monkeypatch.setattr(hooks, "most_loaded", lambda pile: calls.append(1) or compiled_most_loaded(pile))
+    MOST_LOADED_MISMATCHES.clear()
+    scene = gc.Scene(
+        width=16, height=12, alpha=0.7, beta=0.5, seed=3, max_avalanches=25, loading="checked-extremal",
+        crack=crack, **lattice,
+    )  # fmt: skip
+    reference, compiled = _runs(scene, registry)
+    _same(reference, compiled)
+    # Twice per loading step (the check, then super().load()), and no step after the last avalanche.
+    assert compiled.stop_reason == "max_avalanches"
+    assert len(calls) == 2 * compiled.n_avalanches
+    assert MOST_LOADED_MISMATCHES == []
+    calls.clear()
+    gc.simulate(scene, registry=registry, backend="reference")
+    assert calls == [] and MOST_LOADED_MISMATCHES == []
+
+
+def test_most_loaded_after_a_write_is_numpys() -> None:
+    # A protocol that writes a threshold, the stress or a cracked flag before asking gets the
+    # answer for what it wrote, not the kernel's stale max structure (NumPy's, then).
+    scene = gc.Scene(width=8, height=6, alpha=0.7, beta=0.5, seed=1, max_avalanches=5)
+    seen = []
+
+    @attrs.frozen
+    class Writes(ExtremalLoading):
+        name = "writes"
+
+        def load(self, state) -> int:  # type: ignore[no-untyped-def]
+            before = state.most_loaded()
+            _, grain = before
+            for name, value in (("thresholds", 4.0), ("stress", 0.0), ("cracked", True)):
+                getattr(state, name)[grain] = value
+                seen.append((name, before, state.most_loaded(), PileState.most_loaded(state)))
+                state.stress[grain] = state.stress[grain]  # all three written from here on
+            return super().load(state)
+
+    result = gc.simulate(attrs.evolve(scene, loading=Writes()))
+    assert result.backend == "numba" and len(seen) >= 3
+    for name, _, after, numpy in seen:
+        assert after == numpy, name
+    assert seen[0][2] != seen[0][1]  # the write moved the answer: a stale read would be caught
 
 
 @pytest.mark.parametrize(

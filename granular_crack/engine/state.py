@@ -8,6 +8,8 @@ and every backend computes the same reduced field bit for bit.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
 import attrs
@@ -112,6 +114,29 @@ class PileState:
             ``crack_time``, not a copy).
         """
         return self.crack_time.reshape(self.graph.shape) if self.crack_time.size else self.crack_time
+
+    def most_loaded(self) -> tuple[float, int]:
+        """The largest ``stress / threshold`` of an intact grain, and that grain (the lowest on a tie).
+
+        What the extremal loading brings to threshold, for a loading protocol's
+        ``load()``. Here NumPy over every grain (the reference backend's state);
+        the compiled engine's state (:class:`RecordedState`) reads its max
+        structure instead, with the same answer bit for bit.
+
+        Returns
+        -------
+        peak : float
+            That ratio (reduced stress per unit of threshold): ``1 / peak`` is the
+            scale that brings the grain to threshold.
+        grain : int
+            The grain; ``(0.0, -1)`` where no intact grain carries load.
+        """
+        ratio = np.where(self.cracked, 0.0, self.stress / self.thresholds)
+        if ratio.size == 0:
+            return 0.0, -1
+        grain = int(np.argmax(ratio))
+        peak = float(ratio[grain])
+        return (peak, grain) if peak > 0.0 else (0.0, -1)
 
     def crack_threshold(self, grains: NDArray[np.int64], alpha: float, stream: VariateStream) -> None:
         """Apply the paper's crack consequences to ``grains`` (see :func:`crack_threshold`).
@@ -230,6 +255,16 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         self._log.clear()
         self._whole[0] = False
         return idx, whole
+
+    def written(self) -> bool:
+        """Whether an entry was noted written since the last :meth:`take_log`.
+
+        Returns
+        -------
+        bool
+            True where some entry, or every entry, may have been written.
+        """
+        return bool(self._log) or bool(self._whole and self._whole[0])
 
     def noted(self, idx: NDArray[np.int64]) -> None:
         """Note writes to the entries ``idx`` (made by compiled code, which the array cannot see).
@@ -365,6 +400,7 @@ def _plain(x: Any) -> Any:
 
 #: The arrays of a :class:`RecordedState` whose writes the engine follows.
 RECORDED = ("f", "share", "thresholds", "cracked", "stress")
+_RATIO = ("stress", "thresholds", "cracked")  # what the max structure is a function of
 
 
 class RecordedState(PileState):
@@ -395,6 +431,48 @@ class RecordedState(PileState):
             scale=state.scale,
             stream=stream,
         )
+
+    #: The kernel's arrays with its max structure, current while a ``load()`` runs (the engine
+    #: sets it around the call, :meth:`reading_max_structure`); None otherwise.
+    _pile: Any = None
+
+    @contextlib.contextmanager
+    def reading_max_structure(self, pile: Any) -> Iterator[None]:
+        """Let :meth:`most_loaded` read the kernel's max structure inside the ``with`` block.
+
+        Parameters
+        ----------
+        pile : granular_crack.hooks.Pile
+            The kernel's arrays; its ``block_max`` and ``super_max`` must be current
+            for this state's ``stress``, ``thresholds`` and ``cracked`` (the
+            engine's, as before a loading step), and its ``stress`` this state's.
+        """
+        self._pile = pile
+        try:
+            yield
+        finally:
+            self._pile = None
+
+    def most_loaded(self) -> tuple[float, int]:
+        """:meth:`PileState.most_loaded`, from the kernel's max structure where it is current.
+
+        That is inside a ``load()`` (:meth:`reading_max_structure`) until the
+        protocol writes ``stress``, ``thresholds`` or ``cracked``: then, as in a
+        ``crack()``, the answer comes from NumPy over every grain. Both give the
+        same numbers; the max structure reads about ``N / 2000`` entries.
+
+        Returns
+        -------
+        tuple of (float, int)
+            ``(peak, grain)``; ``(0.0, -1)`` where no intact grain carries load.
+        """
+        pile = self._pile
+        if pile is None or any(_rec(getattr(self, name)).written() for name in _RATIO):
+            return super().most_loaded()
+        from granular_crack.hooks import most_loaded
+
+        peak, grain = most_loaded(pile)
+        return (float(peak), int(grain)) if grain >= 0 and peak > 0.0 else (0.0, -1)
 
     def __setattr__(self, name: str, value: Any) -> None:
         if name in RECORDED and hasattr(self, name):

@@ -38,10 +38,8 @@ class ExtremalLoading(LoadingProtocol):
         int
             That grain; ``-1`` when no intact grain carries load.
         """
-        ratio = np.where(state.cracked, 0.0, state.stress / state.thresholds)
-        trigger = int(np.argmax(ratio))
-        peak = ratio[trigger]
-        if not peak > 0.0:
+        peak, trigger = state.most_loaded()
+        if trigger < 0:
             return -1
         scale = 1.0 / peak
         if not np.isfinite(scale):
