@@ -181,8 +181,10 @@ def test_a_first_square_run_compiles_none_of_the_other_paths(tmp_path: Path) -> 
     square, _, compiled = _which_run(env)
     assert square == ["run_square"]
     assert "run_square" in compiled and "recompute_rows_square" in compiled
+    # (apply_changes and add_threshold_candidates are the square path's too: they apply what a
+    # hook noted, and the built-in rule is a hook.)
     other_paths = {
-        *("run", "recompute", "recompute_rows", "recompute_rows_band", "apply_changes", "check_field"),
-        *("full_update", "_update", "clear_marks", "add_threshold_candidates"),
+        *("run", "recompute", "recompute_rows", "recompute_rows_band", "check_field"),
+        *("full_update", "_update", "_update_band", "_update_graph", "clear_marks", "count_cracked"),
     }
     assert other_paths.isdisjoint(compiled), sorted(other_paths & set(compiled))

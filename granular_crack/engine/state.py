@@ -446,6 +446,11 @@ class RecordedState(PileState):
             The kernel's arrays; its ``block_max`` and ``super_max`` must be current
             for this state's ``stress``, ``thresholds`` and ``cracked`` (the
             engine's, as before a loading step), and its ``stress`` this state's.
+
+        Yields
+        ------
+        None
+            Inside the block, :meth:`most_loaded` may read ``pile``; after it, never.
         """
         self._pile = pile
         try:
