@@ -11,11 +11,13 @@ write any of the state's arrays, and a checkpointed run must resume exactly.
 from __future__ import annotations
 
 import warnings
+from types import SimpleNamespace
 
 import attrs
 import numpy as np
 import pytest
 from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import granular_crack as gc
 from granular_crack.crack import ThresholdCrackRule
@@ -285,6 +287,45 @@ def test_most_loaded_reads_the_kernels_max_structure_with_numpys_answer(
     calls.clear()
     gc.simulate(scene, registry=registry, backend="reference")
     assert calls == [] and MOST_LOADED_MISMATCHES == []
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(1, 5000),
+    seed=st.integers(0, 2**32 - 1),
+    levels=st.integers(1, 6),
+    thresholds=st.sampled_from(["one", "power of two", "per grain"]),
+    cracked_fraction=st.sampled_from([0.0, 0.3, 0.9, 1.0]),
+)
+def test_the_max_structures_most_loaded_is_numpys_with_ties(
+    n: int, seed: int, levels: int, thresholds: str, cracked_fraction: float
+) -> None:
+    # What RecordedState.most_loaded reads (hooks.most_loaded over incremental.blocks, with the
+    # uniform power-of-two shortcut where it applies) against PileState.most_loaded's argmax:
+    # few distinct stress levels make ties, within blocks and across superblocks (2048 grains).
+    from granular_crack import hooks
+    from granular_crack._kernels import incremental
+
+    rng = np.random.default_rng(seed)
+    stress = rng.integers(0, levels + 1, n) / levels
+    thr = {
+        "one": np.ones(n),
+        "power of two": np.full(n, 0.25),
+        "per grain": rng.choice([0.5, 0.75, 1.0], n),
+    }[thresholds]
+    cracked = rng.random(n) < cracked_fraction
+    inv = incremental.uniform_inverse(thr)
+    assert inv > 0.0 or thresholds == "per grain"  # the shortcut's path is the one tested
+    blocks = incremental.blocks(stress, thr, cracked, inv)
+    none = np.zeros(0, dtype=np.int64)
+    pile = hooks.Pile(
+        none, none, none, none, none, none, np.zeros(1), np.zeros(0), thr, cracked, stress,
+        np.zeros(0), blocks.bmax, blocks.smax, np.zeros(2, dtype=np.int64),
+    )  # fmt: skip
+    peak, grain = hooks.most_loaded(pile)
+    fast = (float(peak), int(grain)) if grain >= 0 and peak > 0.0 else (0.0, -1)
+    numpy = PileState.most_loaded(SimpleNamespace(stress=stress, thresholds=thr, cracked=cracked))  # type: ignore[arg-type]
+    assert fast == numpy
 
 
 def test_most_loaded_after_a_write_is_numpys() -> None:
