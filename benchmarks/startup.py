@@ -26,11 +26,15 @@ PATH`` (a checkout of another commit, e.g. made by ``git worktree add --detach
 /tmp/before COMMIT``) that one is measured too, interleaved with this one in
 the same process, and put side by side. Each is put first on ``PYTHONPATH``
 with its own plugin packages, and run from an empty folder, so the
-installed copy does not interfere. The run's stderr is kept: whether it said
-it was compiling, which compiled kernels it loaded or compiled (the
-dispatchers with a signature at exit), and which modules of scipy and of
-the other heavy libraries a run has no use for it imported beyond those
-``import numba`` imports itself.
+installed copy does not interfere, and without ``PYTHONDONTWRITEBYTECODE``, so
+that its bytecode is written once and reused, as a user's interpreter does
+(the first run fills the caches). A cold run's stderr is kept, and that of
+one more warm run, not timed: whether it said it was compiling, which
+compiled kernels it loaded or compiled (the dispatchers with a signature at
+exit), and which modules of scipy and of the other heavy libraries a run has
+no use for it imported beyond those ``import numba`` imports itself. (That
+report walks every object of the interpreter at exit, so the timed warm runs
+go without it.)
 
 Targets (the start-up issue): warm run at most 2.5 x bare, cold run at most
 8 s. Other processes load the machine: look at the spread, repeat if it
@@ -79,6 +83,13 @@ atexit.register(report)
 from granular_crack.cli import main
 main(sys.argv[1:], prog_name="granular-crack")
 """
+# The CLI as a user runs it: what the warm runs time. (The report above walks every object
+# of the interpreter at exit, which a user's run does not; a warm run reports once, untimed.)
+CLI_PLAIN = """
+import sys
+from granular_crack.cli import main
+main(sys.argv[1:], prog_name="granular-crack")
+"""
 # One cached one-line kernel (a module written next to the caches), called once.
 KERNEL_MODULE = "import numba\n\n\n@numba.njit(cache=True)\ndef one(x):\n    return x + 1\n"
 KERNEL = (
@@ -91,6 +102,10 @@ def timed(
 ) -> tuple[float, float, str]:
     """Wall and CPU seconds (user + system) of one fresh interpreter running ``code``; its stderr."""
     env = dict(os.environ)
+    # A user's interpreter writes the package's bytecode once and reuses it; with
+    # PYTHONDONTWRITEBYTECODE (set in some development shells) every run would compile the
+    # package's modules from source again (0.2 s of a warm run on the development machine).
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     if tree is not None:
         # The tree's package and its own plugin packages (the installed entry points name them).
         plugins = sorted(str(p) for p in (tree / "plugins").glob("*") if p.is_dir())
@@ -140,9 +155,11 @@ def measure(trees: dict[str, Path], repeat: int, cold_repeat: int) -> dict[str, 
                 one(label, "bare", "import numpy, numba", [], caches[label])
                 one(label, "numba kernel", KERNEL, [], caches[label])
                 one(label, "import", "import granular_crack", [], caches[label])
-                one(label, "warm run", CLI, RUN, caches[label])
+                one(label, "warm run", CLI_PLAIN, RUN, caches[label])
             if i < cold_repeat:
                 one(label, "cold run", CLI, RUN, tempfile.mkdtemp(prefix="cold-", dir=work))
+    for label in trees:  # what a warm run loads and imports, reported by a run not timed
+        notes[label]["warm run stderr"] = timed(CLI, RUN, trees[label], caches[label], work)[2].strip()
     out: dict[str, dict[str, Any]] = {}
     for label in trees:
         med = {k: statistics.median(v) for k, v in wall[label].items() if v}
