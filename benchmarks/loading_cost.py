@@ -66,16 +66,21 @@ class Record(NumpyExtremal):
         return trigger
 
 
+def _replay(state) -> int:  # type: ignore[no-untyped-def]
+    """The next recorded loading step: its scale into ``state``, its trigger returned."""
+    trigger, scale = RECORDED[NEXT[0]]
+    NEXT[0] += 1
+    state.scale = scale
+    return trigger
+
+
 @attrs.frozen
 class Replay(LoadingProtocol):
     name = "replay"
 
     @_timed
     def load(self, state) -> int:  # type: ignore[no-untyped-def]
-        trigger, scale = RECORDED[NEXT[0]]
-        NEXT[0] += 1
-        state.scale = scale
-        return trigger
+        return _replay(state)
 
 
 @attrs.frozen
@@ -86,10 +91,7 @@ class ReplayStream(LoadingProtocol):
     def load(self, state) -> int:  # type: ignore[no-untyped-def]
         ratio = np.where(JUNK[0] > 2.0, 0.0, JUNK[1] / JUNK[2])
         int(np.argmax(ratio))
-        trigger, scale = RECORDED[NEXT[0]]
-        NEXT[0] += 1
-        state.scale = scale
-        return trigger
+        return _replay(state)
 
 
 @attrs.frozen

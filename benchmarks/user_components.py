@@ -95,32 +95,34 @@ class WeakeningHookRule(WeakeningHook):
     factor: float = 0.98
 
 
+def _timed(load):  # type: ignore[no-untyped-def]
+    """A ``load()`` that runs ``load`` and adds its time to :data:`IN_COMPONENT`."""
+
+    def timed(self, state) -> int:  # type: ignore[no-untyped-def]
+        start = time.perf_counter()
+        try:
+            return load(self, state)
+        finally:
+            IN_COMPONENT[0] += time.perf_counter() - start
+
+    return timed
+
+
 @attrs.frozen
 class NumpyExtremalLoading(NumpyExtremal):
     """tests/test_python_events.py's extremal loading written again in NumPy, its ``load()`` timed."""
 
     name = "numpy-extremal"
-
-    def load(self, state) -> int:  # type: ignore[no-untyped-def]
-        start = time.perf_counter()
-        try:
-            return super().load(state)
-        finally:
-            IN_COMPONENT[0] += time.perf_counter() - start
+    load = _timed(NumpyExtremal.load)
 
 
 @attrs.frozen
 class ExtremalSubclass(ExtremalLoading):
-    """The extremal loading through a plain-Python ``load()`` that calls ``super().load()``, timed."""
+    """The extremal loading through a plain-Python ``load()`` that calls the parent's, timed."""
 
     name = "extremal-subclass"
-
-    def load(self, state) -> int:  # type: ignore[no-untyped-def]
-        start = time.perf_counter()
-        try:
-            return super().load(state)
-        finally:
-            IN_COMPONENT[0] += time.perf_counter() - start
+    # A load() of its own (so compiled_load is False), the parent's inside: super().load().
+    load = _timed(ExtremalLoading.load)
 
 
 class Plugin:
