@@ -10,10 +10,11 @@ process, each round runs once each:
 - ``replay-stream``: the same, after streaming three unrelated arrays of N
   floats per avalanche as the NumPy loading does (``np.where``, a division,
   ``argmax``): the protocol's O(N) work without its reading the pile;
-- ``numpy``: the extremal loading written in NumPy
-  (``tests/test_python_events.py``'s ``NumpyExtremal``);
-- ``most-loaded``: an ``ExtremalLoading`` subclass whose ``load()`` calls
-  ``super().load()``, which asks ``state.most_loaded()``.
+- ``numpy-extremal``: the extremal loading written in NumPy
+  (``tests/test_python_events.py``'s ``NumpyExtremal``, timed as
+  ``user_components.py`` times it);
+- ``extremal-subclass``: ``user_components.py``'s ``ExtremalLoading``
+  subclass, whose ``load()`` is the parent's, which asks ``state.most_loaded()``.
 
 Every variant must give the built-in run (checked). Printed: wall seconds
 of each run and the seconds spent inside ``load()``.
@@ -32,28 +33,20 @@ import attrs
 import numpy as np
 
 import granular_crack as gc
-from granular_crack.loading import ExtremalLoading, LoadingProtocol
+from granular_crack.loading import LoadingProtocol
 from granular_crack.registry import Registry
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+# The timed NumPy loading and ExtremalLoading subclass of user_components.py (this folder), and
+# its timing: seconds inside load(), summed over a run.
+from user_components import IN_COMPONENT, ExtremalSubclass, NumpyExtremalLoading, timed_load
+
 from tests.test_python_events import NumpyExtremal
 
 RECORDED: list[tuple[int, float]] = []  # (trigger, scale) of each loading step, from "record"
 NEXT = [0]  # the next step to replay
-IN_LOAD = [0.0]  # seconds inside load(), summed over a run
 N = 300 * 300
 JUNK = np.random.default_rng(0).random((3, N))
-
-
-def _timed(load):  # type: ignore[no-untyped-def]
-    def timed(self, state):  # type: ignore[no-untyped-def]
-        start = time.perf_counter()
-        try:
-            return load(self, state)
-        finally:
-            IN_LOAD[0] += time.perf_counter() - start
-
-    return timed
 
 
 @attrs.frozen
@@ -78,7 +71,7 @@ def _replay(state) -> int:  # type: ignore[no-untyped-def]
 class Replay(LoadingProtocol):
     name = "replay"
 
-    @_timed
+    @timed_load
     def load(self, state) -> int:  # type: ignore[no-untyped-def]
         return _replay(state)
 
@@ -87,31 +80,17 @@ class Replay(LoadingProtocol):
 class ReplayStream(LoadingProtocol):
     name = "replay-stream"
 
-    @_timed
+    @timed_load
     def load(self, state) -> int:  # type: ignore[no-untyped-def]
         ratio = np.where(JUNK[0] > 2.0, 0.0, JUNK[1] / JUNK[2])
         int(np.argmax(ratio))
         return _replay(state)
 
 
-@attrs.frozen
-class Numpy(NumpyExtremal):
-    name = "numpy"
-    load = _timed(NumpyExtremal.load)
-
-
-@attrs.frozen
-class MostLoaded(ExtremalLoading):
-    name = "most-loaded"
-
-    # ExtremalLoading.load, not super(): attrs' slotted class cannot mend a wrapped method's super().
-    load = _timed(ExtremalLoading.load)
-
-
 class Plugin:
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
-        return [Record, Replay, ReplayStream, Numpy, MostLoaded]
+        return [Record, Replay, ReplayStream, NumpyExtremalLoading, ExtremalSubclass]
 
 
 def main() -> None:
@@ -123,11 +102,11 @@ def main() -> None:
     scene = gc.Scene(width=300, height=300, alpha=0.9, beta=0.25, seed=1, max_avalanches=3000)
     builtin = gc.simulate(scene, registry=registry)
     gc.simulate(attrs.evolve(scene, loading="record"), registry=registry)
-    variants = ("builtin", "replay", "replay-stream", "numpy", "most-loaded")
-    print(f"{'round':>5} {'variant':14} {'wall s':>8} {'in load() s':>12}")
+    variants = ("builtin", "replay", "replay-stream", "numpy-extremal", "extremal-subclass")
+    print(f"{'round':>5} {'variant':17} {'wall s':>8} {'in load() s':>12}")
     for r in range(args.repeat):
         for variant in variants:
-            NEXT[0], IN_LOAD[0] = 0, 0.0
+            NEXT[0], IN_COMPONENT[0] = 0, 0.0
             run = scene if variant == "builtin" else attrs.evolve(scene, loading=variant)
             start = time.perf_counter()
             result = gc.simulate(run, registry=registry)
@@ -136,7 +115,7 @@ def main() -> None:
                 result.sizes, builtin.sizes
             )
             assert same, f"{variant} does not give the built-in run"
-            print(f"{r:5d} {variant:14} {wall:8.3f} {IN_LOAD[0]:12.3f}", flush=True)
+            print(f"{r:5d} {variant:17} {wall:8.3f} {IN_COMPONENT[0]:12.3f}", flush=True)
 
 
 if __name__ == "__main__":

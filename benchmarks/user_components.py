@@ -95,7 +95,7 @@ class WeakeningHookRule(WeakeningHook):
     factor: float = 0.98
 
 
-def _timed(load):  # type: ignore[no-untyped-def]
+def timed_load(load):  # type: ignore[no-untyped-def]
     """A ``load()`` that runs ``load`` and adds its time to :data:`IN_COMPONENT`."""
 
     def timed(self, state) -> int:  # type: ignore[no-untyped-def]
@@ -113,7 +113,7 @@ class NumpyExtremalLoading(NumpyExtremal):
     """tests/test_python_events.py's extremal loading written again in NumPy, its ``load()`` timed."""
 
     name = "numpy-extremal"
-    load = _timed(NumpyExtremal.load)
+    load = timed_load(NumpyExtremal.load)
 
 
 @attrs.frozen
@@ -122,7 +122,7 @@ class ExtremalSubclass(ExtremalLoading):
 
     name = "extremal-subclass"
     # A load() of its own (so compiled_load is False), the parent's inside: super().load().
-    load = _timed(ExtremalLoading.load)
+    load = timed_load(ExtremalLoading.load)
 
 
 class Plugin:

@@ -492,9 +492,10 @@ def run(
         if code == incremental.NEED_LOAD:
             assert view is not None
             view.scale = last_scale
-            # The max structure is current now (the kernel rescans it before a loading step),
-            # so view.most_loaded() reads it, where the view's stress is the kernel's (float64).
-            with view.reading_max_structure(inputs.hooks.pile if stress is state.stress else None):
+            # The max structure is current now (the kernel rescans it before a loading step), so
+            # view.most_loaded() reads it; the pile's stress is the view's (plain-Python
+            # components run in float64 only, checked above).
+            with view.reading_max_structure(inputs.hooks.pile):
                 trigger = checked_trigger(loading, loading.load(view), state.cracked)
             last_scale = float(view.scale)
             state_f[0] = last_scale

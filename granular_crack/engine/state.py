@@ -476,8 +476,8 @@ class RecordedState(PileState):
             return super().most_loaded()
         from granular_crack.hooks import most_loaded
 
-        peak, grain = most_loaded(pile)
-        return (float(peak), int(grain)) if grain >= 0 and peak > 0.0 else (0.0, -1)
+        peak, grain = most_loaded(pile)  # (0.0, -1) where no intact grain carries load
+        return (float(peak), int(grain)) if grain >= 0 else (0.0, -1)
 
     def __setattr__(self, name: str, value: Any) -> None:
         if name in RECORDED and hasattr(self, name):

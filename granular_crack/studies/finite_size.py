@@ -125,7 +125,11 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
         key=lambda t: t[0],
     )  # fmt: skip
     ls = np.array([w for w, _, _ in square], dtype=float)
-    favs = [est.force_average(g.results) for _, g, _ in square]
+    # F_av of every pile once: the square ones' series below, the others' in the height line.
+    fav_of = {
+        (g.results[0].scene.width, g.results[0].scene.height): est.force_average(g.results) for g in groups
+    }
+    favs = [fav_of[(w, w)] for w, _, _ in square]
     fav = np.array([f.value for f in favs]), np.array([f.error for f in favs])
     taus = np.array([f.tau for _, _, f in square]), np.array([f.error for _, _, f in square])
     slope = np.polyfit(np.log(ls), fav[0], 1, w=1 / np.maximum(fav[1], 1e-12))[0] if len(ls) > 2 else np.nan
@@ -164,7 +168,7 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
         f"freedom, p = {p:.2g}): {', '.join(f'{t:.3f}' for t in taus[0])}"
         + (", falling at every step" if falls else "")
         + "; its x_min sensitivity (the x_min/2, 2x_min column) is larger than these errors.\n"
-        + _height_note(groups)
+        + _height_note(fav_of)
         + f"- Cutoff: <s^3>/<s^2> grows as L^D with D = {d:.2f} ± {d_err:.2f} (bootstrap over runs); "
         "the figure shows the collapse it gives.\n"
         + (
@@ -179,13 +183,14 @@ def analyse(data: dict[str, list[Group]], report: Report) -> None:
     )
 
 
-def _height_note(groups: list[Any]) -> str:
-    """One answer line on the piles with H != L, each against the square pile of its L."""
-    by_shape = {(g.results[0].scene.width, g.results[0].scene.height): g for g in groups}
+def _height_note(fav_of: dict[tuple[int, int], Any]) -> str:
+    """One answer line on the piles with H != L, each beside the square pile of its L.
+
+    ``fav_of`` maps ``(L, H)`` to that pile's F_av (``est.force_average``).
+    """
     clauses = []
-    for w in sorted({w for w, h in by_shape if w != h and (w, w) in by_shape}):
-        shapes = sorted(h for ww, h in by_shape if ww == w)
-        favs = [(h, est.force_average(by_shape[(w, h)].results)) for h in shapes]
+    for w in sorted({w for w, h in fav_of if w != h and (w, w) in fav_of}):
+        favs = [(h, fav_of[(ww, h)]) for ww, h in sorted(fav_of) if ww == w]
         clauses.append(
             f"at L = {w}, " + ", ".join(f"H = {h}: {f.value:.4f} ± {f.error:.4f}" for h, f in favs)
         )
