@@ -434,6 +434,10 @@ def _recorded(n: int = 6) -> Recorded:
         (lambda a: a.__setitem__(-1, 1.0), [5]),
         (lambda a: a.__setitem__(slice(1, 3), 1.0), [1, 2]),
         (lambda a: a.__setitem__(np.array([4, 0]), 1.0), [0, 4]),
+        (lambda a: a.__setitem__(np.array([-1, 0]), 1.0), [0, 5]),  # wrapped as NumPy does
+        (lambda a: a.__setitem__(np.array([[3], [-2]], dtype=np.int32), 1.0), [3, 4]),
+        (lambda a: a.__setitem__(np.array([2], dtype=np.uint8), 1.0), [2]),
+        (lambda a: a.__setitem__([1, -1], 1.0), [1, 5]),
         (lambda a: a.__setitem__(np.arange(6) > 3, 1.0), [4, 5]),
         (lambda a: np.multiply.at(a, np.array([3]), 2.0), [3]),
         (lambda a: a.put([1], [2.0]), [1]),
@@ -462,6 +466,65 @@ def test_recorded_arrays_note_whole_writes(write) -> None:  # type: ignore[no-un
     a = _recorded()
     write(a)
     assert a.take_log()[1]
+
+
+def test_a_reused_index_array_does_not_change_the_log() -> None:
+    a = _recorded()
+    idx = np.array([1, 2])
+    a[idx] = 7.0
+    idx[:] = 4  # the rule reuses its array: the log keeps what was written
+    logged, whole = a.take_log()
+    assert not whole and sorted(np.asarray(logged).tolist()) == [1, 2]
+
+
+def test_super_crack_refills_the_variates_it_needs() -> None:
+    """RecordedState.crack_threshold with the stream drained: it refills, as the oracle does."""
+    from granular_crack.components import build
+    from granular_crack.engine import initial_state
+    from granular_crack.engine.state import RecordedState, crack_threshold
+
+    scene = gc.Scene(width=8, height=6, alpha=0.7, beta=0.5, seed=3, max_avalanches=5)
+    grains = np.array([9, 10, 20], dtype=np.int64)
+    runs = []
+    for compiled in (True, False):
+        state, stream = initial_state(scene, build(scene))
+        stream.pos = len(stream.buffer)  # no variate left: the first reroute must refill
+        state.cracked[grains] = True
+        if compiled:
+            view = RecordedState(state, stream)
+            view.crack_threshold(grains, 0.7, stream)
+            cols, _ = view.f.take_log()  # type: ignore[attr-defined]
+            edges, _ = view.share.take_log()  # type: ignore[attr-defined]
+            assert sorted(set(cols.tolist())) == sorted(set(state.graph.column[grains].tolist()))
+            assert edges is not None and edges.size > 0
+        else:
+            crack_threshold(state, grains, 0.7, stream)
+        runs.append((state.f.copy(), state.share.copy(), stream.pos, stream.buffer.copy()))
+    (f1, s1, p1, b1), (f2, s2, p2, b2) = runs
+    assert p1 == p2 > 0 and np.array_equal(b1, b2)
+    assert np.array_equal(f1, f2) and np.array_equal(s1, s2)
+
+
+def test_threshold_crack_logged_changes_nothing_without_the_variates() -> None:
+    from granular_crack._kernels.incremental import threshold_crack_logged, threshold_crack_need
+    from granular_crack.lattice import RotatedSquareLattice
+
+    g = RotatedSquareLattice(width=6, height=4).graph()
+    share = np.full(g.child_idx.shape[0], 0.5)
+    f = np.ones(g.n_columns)
+    cracked = np.zeros(24, dtype=np.bool_)
+    grains = np.array([7, 8], dtype=np.int64)
+    cracked[grains] = True
+    need, _ = threshold_crack_need(grains, g.parent_ptr, g.parent_idx, g.child_ptr)
+    args = (g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column, f, share, cracked)
+    variates = np.full(need - 1, 0.25)
+    pos, n, _, _ = threshold_crack_logged(grains, 0.7, *args, variates, 0)
+    assert (pos, n) == (-1, need)
+    assert np.all(f == 1.0) and np.all(share == 0.5)  # nothing changed
+    pos, n, cols, edges = threshold_crack_logged(grains, 0.7, *args, np.full(need, 0.25), 0)
+    assert 0 <= pos <= need and n > 0
+    assert np.allclose(f[cols], 0.7)
+    assert set(edges[:n].tolist()) >= {e for e in range(len(share)) if share[e] != 0.5}
 
 
 def test_reading_a_recorded_array_notes_nothing() -> None:

@@ -1565,6 +1565,27 @@ def threshold_crack(grains, alpha, child_ptr, child_idx, parent_ptr, parent_idx,
     return pos, n_edges
 
 
+@njit(cache=True, nogil=True)
+def threshold_crack_logged(grains, alpha, child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column,
+                           f, share, cracked, variates, pos):  # fmt: skip
+    """:func:`threshold_crack` in one call, for a plain-Python rule's ``super().crack()``.
+
+    Returns ``(pos, n_edges, cols, edges)``: the new ``pos``, and the columns
+    and the first ``n_edges`` edges written, as :func:`threshold_crack` leaves
+    them. Where fewer variates are left after ``pos`` than it can take
+    (:func:`threshold_crack_need`), it changes nothing and returns
+    ``(-1, need, ...)``: the caller refills the stream and calls again.
+    """
+    need, links = threshold_crack_need(grains, parent_ptr, parent_idx, child_ptr)
+    cols = np.empty(grains.shape[0], dtype=np.int64)
+    edges = np.empty(need + links, dtype=np.int64)
+    if variates.shape[0] - pos < need:
+        return -1, need, cols, edges
+    pos, n_edges = threshold_crack(grains, alpha, child_ptr, child_idx, parent_ptr, parent_idx, parent_edge,
+                                   column, f, share, cracked, variates, pos, cols, edges)  # fmt: skip
+    return pos, n_edges, cols, edges
+
+
 def _copy(kernel: Any, name: str, **constants: Any) -> Any:
     """A copy of the njit ``kernel`` named ``name``, whose globals ``constants`` replace.
 

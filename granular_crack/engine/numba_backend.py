@@ -434,8 +434,8 @@ def run(
     state_i, state_f = incremental.counters(start, int(state.cracked.sum()), float(state.scale))
     events = py_crack or py_load
     edge_parent = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.child_ptr))
-    changes = _Changes()
     view = RecordedState(state, stream) if events else None
+    changes = _Changes(view)
     # A plain-Python load() sees the scale the last avalanche left (the state's, on a resumed run).
     last_scale = float(state.scale)
     thr_ref = float(state.thresholds.max()) if n else 1.0
@@ -500,14 +500,14 @@ def run(
             last_scale = float(view.scale)
             state_f[0] = last_scale
             state_i[incremental.I_TRIGGER] = int(trigger)
-            changes.collect(view, state_i)
+            changes.collect(state_i)
             continue
         if code == incremental.NEED_CRACK:
             assert view is not None
             lo, hi = int(state_i[incremental.I_LO]), int(state_i[incremental.I_HI])
             view.scale = float(state_f[0])
             crack.crack(view, work.candidates[lo:hi].copy(), stream)
-            changes.collect(view, state_i)
+            changes.collect(state_i)
             continue
         if code in (incremental.CHECK_STRESS, incremental.CHECK_BLOCK):
             _check_failed(code, state_i, state_f)
@@ -593,16 +593,24 @@ def _hook(
 class _Changes:
     """The entries a plain-Python component wrote, as the kernel's change arrays."""
 
-    def __init__(self) -> None:
+    def __init__(self, view: RecordedState | None) -> None:
         self.arrays = _NO_CHANGES
+        # The view's Recorded arrays, fixed for the run (assigning one copies into it).
+        self.recorded: tuple[Recorded, ...] = (
+            () if view is None else tuple(cast(Recorded, getattr(view, name)) for name in _CHANGE_ARRAYS)
+        )
+        self.stress = None if view is None else cast(Recorded, view.stress)
 
     def clear(self) -> None:
         self.arrays = _NO_CHANGES
 
-    def collect(self, view: RecordedState, state_i: NDArray[np.int64]) -> None:
+    def collect(self, state_i: NDArray[np.int64]) -> None:
+        # Once per event of a plain-Python component: the arrays not written cost one test each.
         out = []
-        for name in ("f", "share", "thresholds", "cracked"):
-            array: Recorded = getattr(view, name)
+        for array in self.recorded:
+            if not array.written():
+                out.append(_NONE)
+                continue
             idx, whole = array.take_log()
             if whole:
                 idx = np.arange(array.shape[0], dtype=np.int64)
@@ -620,12 +628,19 @@ class _Changes:
             ):
                 idx = np.require(idx, np.int64, ["C", "W"])
             out.append(idx)
-        self.arrays = incremental.Changes(out[0], out[1], out[2], out[3])
-        if out[3].size:
-            state_i[incremental.I_CH_CRACKED] = 1
-        written, whole = cast(Recorded, view.stress).take_log()
-        if whole or written is not None:
-            state_i[incremental.I_CH_STRESS] = 1
+        if any(idx is not _NONE for idx in out):
+            self.arrays = incremental.Changes(out[0], out[1], out[2], out[3])
+            if out[3].size:
+                state_i[incremental.I_CH_CRACKED] = 1
+        assert self.stress is not None
+        if self.stress.written():
+            written, whole = self.stress.take_log()
+            if whole or written is not None:
+                state_i[incremental.I_CH_STRESS] = 1
+
+
+#: The arrays whose writes the kernel takes as changes, in incremental.Changes' order.
+_CHANGE_ARRAYS = ("f", "share", "thresholds", "cracked")
 
 
 def _check_failed(code: int, state_i: NDArray[np.int64], state_f: NDArray[np.float64]) -> None:

@@ -9,6 +9,7 @@ and every backend computes the same reduced field bit for bit.
 from __future__ import annotations
 
 import contextlib
+import functools
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
@@ -295,6 +296,19 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         if self._whole[0]:
             return
         n = self.shape[0]
+        if type(key) is np.ndarray:  # first, the common case: an index array (``a[idx] *= w``)
+            kind = key.dtype.kind
+            if kind in "iu":
+                # A copy, since the caller may reuse its array; negative indices wrapped in place.
+                k = key.astype(np.int64).reshape(-1)
+                if kind == "i":
+                    np.remainder(k, max(n, 1), out=k)
+                self._log.append(k)
+            elif kind == "b" and key.shape == (n,):
+                self._log.append(np.flatnonzero(key))
+            else:
+                self._whole[0] = True
+            return
         if isinstance(key, int | np.integer):
             self._log.append(np.array([int(key) % n if n else 0], dtype=np.int64))
         elif isinstance(key, slice):
@@ -317,8 +331,13 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         result = plain[_plain(key)]
         # A scalar or a copy (fancy indexing) is not the engine's memory: a plain array, so that
         # a rule's arithmetic on it (``a[idx] *= w`` reads one) runs at NumPy's speed. A view
-        # keeps recording: a write through it counts as every entry of its root.
-        if not isinstance(result, np.ndarray) or not np.may_share_memory(result, plain):
+        # keeps recording: a write through it counts as every entry of its root. An index
+        # array always gives a copy, known without asking NumPy.
+        if (
+            not isinstance(result, np.ndarray)
+            or (type(key) is np.ndarray and key.dtype.kind in "biu")
+            or not np.may_share_memory(result, plain)
+        ):
             return result
         out = result.view(Recorded)
         out._log, out._whole = self._log, self._whole
@@ -431,6 +450,8 @@ class RecordedState(PileState):
             scale=state.scale,
             stream=stream,
         )
+        # The plain arrays the Recorded ones wrap, which compiled code writes (the writes noted).
+        self._engine_arrays = (state.f, state.share, state.cracked)
 
     #: The kernel's arrays with its max structure, current while a ``load()`` runs (the engine
     #: sets it around the call, :meth:`reading_max_structure`); None otherwise.
@@ -499,21 +520,30 @@ class RecordedState(PileState):
         stream : VariateStream
             The run's variates, for a rerouting split among several children.
         """
-        from granular_crack._kernels.incremental import threshold_crack, threshold_crack_need
-
+        # Once per sweep of a plain-Python crack rule that calls super().crack(): one compiled
+        # call, on the engine's arrays themselves (the plain ones this state wraps).
         g = self.graph
         grains = np.ascontiguousarray(grains, dtype=np.int64)
-        need, links = threshold_crack_need(grains, g.parent_ptr, g.parent_idx, g.child_ptr)
-        stream.ensure(need)
-        cols = np.empty(grains.shape[0], dtype=np.int64)
-        edges = np.empty(need + links, dtype=np.int64)
-        stream.pos, n_edges = threshold_crack(
-            grains, float(alpha), g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge,
-            g.column, _rec(self.f).plain(), _rec(self.share).plain(), _rec(self.cracked).plain(),
-            stream.buffer, stream.pos, cols, edges,
-        )  # fmt: skip
+        f, share, cracked = self._engine_arrays
+        while True:
+            pos, n_edges, cols, edges = _threshold_crack_logged()(
+                grains, float(alpha), g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge,
+                g.column, f, share, cracked, stream.buffer, stream.pos,
+            )  # fmt: skip
+            if pos >= 0:
+                break
+            stream.ensure(n_edges)  # too few variates left: n_edges is how many it may take
+        stream.pos = pos
         _rec(self.f).noted(cols)
         _rec(self.share).noted(edges[:n_edges])
+
+
+@functools.cache
+def _threshold_crack_logged() -> Any:
+    # Imported on first use: the kernels import the engine (hooks -> kernels -> engine).
+    from granular_crack._kernels.incremental import threshold_crack_logged
+
+    return threshold_crack_logged
 
 
 def _rec(array: NDArray[Any]) -> Recorded:
