@@ -19,7 +19,12 @@ figures are medians over the repeats.
   --avalanches 100 --quiet`` with a numba cache that holds the kernels
   (``NUMBA_CACHE_DIR`` set to a folder filled by one run first);
 - ``cold run``: the same with an empty numba cache (a fresh
-  ``NUMBA_CACHE_DIR`` each time): what a first run costs.
+  ``NUMBA_CACHE_DIR`` each time): what a first run costs;
+- ``warm run, AOT`` and ``cold run, AOT``: the same two with the kernels
+  compiled ahead of time (``granular-crack compile --dir``, run once per
+  checkout and timed, the README's set-up step): a run served by that module
+  compiles nothing and does not set up numba's compiler. The other two get
+  an empty folder of such kernels: every kernel just in time.
 
 The package measured is the checkout this script lies in; with ``--before
 PATH`` (a checkout of another commit, e.g. made by ``git worktree add --detach
@@ -37,7 +42,8 @@ report walks every object of the interpreter at exit, so the timed warm runs
 go without it.)
 
 Targets (the start-up issue): warm run at most 2.5 x bare, cold run at most
-8 s. Other processes load the machine: look at the spread, repeat if it
+8 s. A checkout without the ``compile`` command (``--before``) has no AOT
+rows. Other processes load the machine: look at the spread, repeat if it
 looks off.
 """
 
@@ -98,10 +104,15 @@ KERNEL = (
 
 
 def timed(
-    code: str, args: list[str], tree: Path | None, cache: str | None, cwd: str
+    code: str, args: list[str], tree: Path | None, cache: str | None, cwd: str, aot: str | None = None
 ) -> tuple[float, float, str]:
-    """Wall and CPU seconds (user + system) of one fresh interpreter running ``code``; its stderr."""
+    """Wall and CPU seconds (user + system) of one fresh interpreter running ``code``; its stderr.
+
+    ``aot`` is the folder of kernels compiled ahead of time it may use (``granular-crack
+    compile --dir``); None gives it an empty one: every kernel just in time.
+    """
     env = dict(os.environ)
+    env["GRANULAR_CRACK_AOT_DIR"] = aot if aot is not None else os.path.join(cwd, "no-aot")
     # A user's interpreter writes the package's bytecode once and reuses it; with
     # PYTHONDONTWRITEBYTECODE (set in some development shells) every run would compile the
     # package's modules from source again (0.2 s of a warm run on the development machine).
@@ -127,7 +138,7 @@ def timed(
     return seconds, usage.ru_utime + usage.ru_stime, text
 
 
-KEYS = ("bare", "numba kernel", "import", "warm run", "cold run")
+KEYS = ("bare", "numba kernel", "import", "warm run", "cold run", "warm run, AOT", "cold run, AOT")
 
 
 def measure(trees: dict[str, Path], repeat: int, cold_repeat: int) -> dict[str, dict[str, Any]]:
@@ -138,12 +149,24 @@ def measure(trees: dict[str, Path], repeat: int, cold_repeat: int) -> dict[str, 
     for label, tree in trees.items():  # fill each tree's cache once
         timed(CLI, RUN, tree, caches[label], work)
         timed(KERNEL, [], tree, caches[label], work)
+    # Each tree's kernels compiled ahead of time, once (`granular-crack compile`), where it can.
+    aots: dict[str, str] = {}
+    built: dict[str, float] = {}
+    for label, tree in trees.items():
+        folder = tempfile.mkdtemp(prefix=f"aot-{label}-", dir=work)
+        try:
+            built[label] = timed(CLI_PLAIN, ["compile", "--dir", folder], tree, caches[label], work, folder)[
+                0
+            ]
+            aots[label] = folder
+        except RuntimeError as err:  # a tree without the compile command
+            print(f"{label}: no kernels compiled ahead of time ({str(err).splitlines()[0]})", file=sys.stderr)
     wall: dict[str, dict[str, list[float]]] = {label: {k: [] for k in KEYS} for label in trees}
     cpu: dict[str, dict[str, list[float]]] = {label: {k: [] for k in KEYS} for label in trees}
     notes: dict[str, dict[str, str]] = {label: {} for label in trees}
 
-    def one(label: str, key: str, code: str, args: list[str], cache: str) -> None:
-        seconds, cpu_seconds, err = timed(code, args, trees[label], cache, work)
+    def one(label: str, key: str, code: str, args: list[str], cache: str, aot: str | None = None) -> None:
+        seconds, cpu_seconds, err = timed(code, args, trees[label], cache, work, aot)
         wall[label][key].append(seconds)
         cpu[label][key].append(cpu_seconds)
         if args:
@@ -156,8 +179,19 @@ def measure(trees: dict[str, Path], repeat: int, cold_repeat: int) -> dict[str, 
                 one(label, "numba kernel", KERNEL, [], caches[label])
                 one(label, "import", "import granular_crack", [], caches[label])
                 one(label, "warm run", CLI_PLAIN, RUN, caches[label])
+                if label in aots:
+                    one(label, "warm run, AOT", CLI_PLAIN, RUN, caches[label], aots[label])
             if i < cold_repeat:
                 one(label, "cold run", CLI, RUN, tempfile.mkdtemp(prefix="cold-", dir=work))
+                if label in aots:
+                    one(
+                        label,
+                        "cold run, AOT",
+                        CLI,
+                        RUN,
+                        tempfile.mkdtemp(prefix="cold-", dir=work),
+                        aots[label],
+                    )
     for label in trees:  # what a warm run loads and imports, reported by a run not timed
         notes[label]["warm run stderr"] = timed(CLI, RUN, trees[label], caches[label], work)[2].strip()
     out: dict[str, dict[str, Any]] = {}
@@ -171,6 +205,9 @@ def measure(trees: dict[str, Path], repeat: int, cold_repeat: int) -> dict[str, 
             "cpu_s": cpu[label],
             "warm_over_bare_wall": med["warm run"] / med["bare"],
             "warm_over_bare_cpu": med_cpu["warm run"] / med_cpu["bare"],
+            "warm_aot_over_bare_wall": med.get("warm run, AOT", float("nan")) / med["bare"],
+            "warm_aot_over_bare_cpu": med_cpu.get("warm run, AOT", float("nan")) / med_cpu["bare"],
+            "compile_ahead_s": built.get(label),
             **notes[label],
         }
     return out
@@ -195,6 +232,16 @@ def table(results: dict[str, dict[str, Any]]) -> str:
         for label in labels
     )
     rows.append(f"| warm run / bare | {ratios} |")
+    ratios = " | ".join(
+        f"{results[label]['warm_aot_over_bare_wall']:.2f} | {results[label]['warm_aot_over_bare_cpu']:.2f}"
+        for label in labels
+    )
+    rows.append(f"| warm run, AOT / bare | {ratios} |")
+    built = " | ".join(
+        f"{results[label]['compile_ahead_s']:.1f} s | " if results[label]["compile_ahead_s"] else "- | "
+        for label in labels
+    )
+    rows.append(f"| `granular-crack compile` (once) | {built}")
     return "\n".join(rows)
 
 

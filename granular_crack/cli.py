@@ -398,7 +398,10 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
         raise SystemExit(1)
 
 
+from granular_crack.cli_compile import compile_command  # noqa: E402
 from granular_crack.cli_plugins import plugins_command  # noqa: E402
+
+main.add_command(compile_command)
 
 main.add_command(plugins_command)
 

@@ -100,6 +100,8 @@ def test_ci_installs_and_builds_what_the_readme_says() -> None:
     build = re.search(r"\.venv/bin/sphinx-build [^\n`]*", readme)
     assert build and build.group(0).strip() in ci
     assert extras(readme) <= extras(ci), extras(readme) - extras(ci)
+    ahead = re.search(r"\.venv/bin/granular-crack compile[^\n`&]*", readme)  # the set-up's compile step
+    assert ahead and ahead.group(0).strip() in ci
 
 
 def extras(text: str) -> set[str]:

@@ -35,7 +35,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from granular_crack._kernels import full
+from granular_crack._kernels import aot, full
 from granular_crack._kernels.compilation import tolerate_cache_failures
 from granular_crack._kernels.full import (
     LOST_BELOW,
@@ -164,7 +164,8 @@ def blocks(stress: np.ndarray, thresholds: np.ndarray, cracked: np.ndarray, inv:
         np.zeros(nb, dtype=np.float64), np.zeros(n_supers(stress.shape[0]), dtype=np.float64),
         np.zeros(nb, dtype=np.uint8),
     )  # fmt: skip
-    build_blocks(stress, thresholds, cracked, out.bmax, out.smax, out.bstale, inv)
+    args = (stress, thresholds, cracked, out.bmax, out.smax, out.bstale, inv)
+    aot.pick("build_blocks", build_blocks, args)(*args)
     return out
 
 
@@ -1586,6 +1587,15 @@ def threshold_crack_logged(grains, alpha, child_ptr, child_idx, parent_ptr, pare
     return pos, n_edges, cols, edges
 
 
+def with_globals(py: Any, name: str | None = None, **constants: Any) -> Any:
+    """The Python function ``py`` again, named ``name``, whose globals ``constants`` replace."""
+    name = name or py.__name__
+    func = types.FunctionType(py.__code__, {**py.__globals__, **constants}, name, py.__defaults__)
+    func.__qualname__ = name
+    func.__doc__ = f"``{py.__name__}`` compiled with {constants}."
+    return func
+
+
 def _copy(kernel: Any, name: str, **constants: Any) -> Any:
     """A copy of the njit ``kernel`` named ``name``, whose globals ``constants`` replace.
 
@@ -1594,11 +1604,7 @@ def _copy(kernel: Any, name: str, **constants: Any) -> Any:
     which branches numba compiles. Its own name gives it its own entries in
     numba's on-disk cache (they are named after the function's qualified name).
     """
-    py = kernel.py_func
-    func = types.FunctionType(py.__code__, {**py.__globals__, **constants}, name, py.__defaults__)
-    func.__qualname__ = name
-    func.__doc__ = f"``{py.__name__}`` compiled with {constants}."
-    return njit(cache=True, nogil=True)(func)
+    return njit(cache=True, nogil=True)(with_globals(kernel.py_func, name, **constants))
 
 
 recompute_rows_square = _copy(recompute_rows, "recompute_rows_square", ROWS="square")

@@ -12,10 +12,11 @@ from __future__ import annotations
 from typing import Any, cast
 
 import numpy as np
+from numba.core.dispatcher import Dispatcher
 from numpy.typing import NDArray
 
 from granular_crack import hooks
-from granular_crack._kernels import full, incremental
+from granular_crack._kernels import aot, full, incremental
 from granular_crack.crack.base import CrackRule
 from granular_crack.engine.state import PileState, Recorded, RecordedState
 from granular_crack.engine.stream import VariateStream
@@ -90,7 +91,8 @@ def initial_field(graph: LatticeGraph, f: NDArray[np.float64], share: NDArray[np
     stress : ndarray of float64 or float32, shape (N,)
         Written in place: the reduced stress of every grain, in ``share``'s dtype.
     """
-    full.propagate(graph.parent_ptr, graph.parent_idx, graph.parent_edge, graph.column, f, share, stress)
+    args = (graph.parent_ptr, graph.parent_idx, graph.parent_edge, graph.column, f, share, stress)
+    aot.pick("propagate", full.propagate, args)(*args)
 
 
 def top_grains(graph: LatticeGraph) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -442,11 +444,19 @@ def run(
     # The kernel compiled for this path alone, unless plain-Python events or the check need it all.
     path = "graph" if not width else "band" if band else "square"
     kernel_run = incremental.run if events or check_every else incremental.RUNS[path]
+    # A plain run on square rows with the built-in hooks may run the kernel compiled ahead of time
+    # (_kernels/aot.py), which calls those hooks itself: their addresses are not needed then.
+    ahead = (
+        path == "square" and kernel_run is incremental.RUNS["square"]
+        and hooks.declared_hook(crack, "crack_hook") is hooks.threshold_crack_hook
+        and hooks.declared_hook(loading, "load_hook") is hooks.extremal_load_hook
+        and aot.ENABLED and aot.loaded() is not None
+    )  # fmt: skip
     stream.ensure(1)
     log = hooks.new_log(g.n_columns, g.parent_idx.shape[0], n)
     pile = _pile(g, state, share, stress, stream, work)
-    crack_hook, crack_params = _hook(crack, "crack", py_crack, pile, log)
-    load_hook, load_params = _hook(loading, "load", py_load, pile, log)
+    crack_hook, crack_params = _hook(crack, "crack", py_crack, pile, log, address=not ahead)
+    load_hook, load_params = _hook(loading, "load", py_load, pile, log, address=not ahead)
     # The kernel's inputs, one bundle built once: the arrays are the run's own and the kernel
     # mutates them in place. Only a refill that reallocates the variates, and the changes a
     # plain-Python component wrote, replace parts of it;
@@ -471,6 +481,14 @@ def run(
         changes.arrays,
         incremental.Hooks(crack_hook, crack_params, load_hook, load_params, pile, log),
     )
+    if ahead:
+        compiled = aot.pick("run_square", None, (inputs,))
+        if compiled is not None:
+            kernel_run = compiled
+        else:  # not the types it was compiled for: just in time, with the hooks' addresses
+            crack_hook, _ = _hook(crack, "crack", py_crack, pile, log)
+            load_hook, _ = _hook(loading, "load", py_load, pile, log)
+            inputs = inputs._replace(hooks=inputs.hooks._replace(crack_hook=crack_hook, load_hook=load_hook))
     call = kernel_run  # the dispatcher for the first call, then its compiled entry point
     while True:
         state_i[incremental.I_POS] = stream.pos
@@ -482,7 +500,7 @@ def run(
         if inputs.changes is not changes.arrays:
             inputs = inputs._replace(changes=changes.arrays)
         code = call(inputs)
-        if call is kernel_run:
+        if call is kernel_run and isinstance(kernel_run, Dispatcher):
             call = _entry_point(kernel_run, (inputs,))
         stream.pos = int(state_i[incremental.I_POS])
         changes.clear()
@@ -566,11 +584,13 @@ def _pile(
 
 
 def _hook(
-    component: CrackRule | LoadingProtocol, event: str, python: bool, pile: hooks.Pile, log: hooks.Log
-) -> tuple[int, NDArray[np.float64]]:
+    component: CrackRule | LoadingProtocol, event: str, python: bool, pile: hooks.Pile, log: hooks.Log,
+    address: bool = True,
+) -> tuple[int, NDArray[np.float64]]:  # fmt: skip
     """``(address, params)`` of a component's compiled hook for ``event`` (``"crack"`` or ``"load"``).
 
-    ``(0, no params)`` where its Python method runs instead (the kernel then never calls the hook).
+    ``(0, no params)`` where its Python method runs instead (the kernel then never calls the hook);
+    address 0 without ``address`` (a kernel compiled ahead of time calls the built-in hooks itself).
     """
     if python:
         return 0, _NO_PARAMS
@@ -584,10 +604,11 @@ def _hook(
             f"declare {attribute} (see granular_crack.hooks), or compiled_{event} = False to run "
             f"its Python {event}()"
         )
+    params = hooks.params_of(component, f"{interface} {component.name!r}")
+    if not address:
+        return 0, params
     signature = hooks.crack_signature(pile, log) if event == "crack" else hooks.load_signature(pile, log)
-    return hooks.hook_address(hook, signature, what), hooks.params_of(
-        component, f"{interface} {component.name!r}"
-    )
+    return hooks.hook_address(hook, signature, what), params
 
 
 class _Changes:

@@ -1,0 +1,234 @@
+"""The kernels compiled ahead of time (``granular-crack compile``, ``_kernels/aot.py``).
+
+One module is built for the whole file (about half a minute). Every run it
+serves must be the just-in-time run, bit for bit, and a module that is
+missing, stale or damaged must leave the run to the just-in-time kernels.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import attrs
+import numba
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import granular_crack as gc
+from granular_crack import hooks
+from granular_crack._kernels import aot
+from granular_crack.cli import main
+from granular_crack.crack import ThresholdCrackRule
+
+needs_compiler = pytest.mark.skipif(
+    shutil.which("cc") is None and shutil.which("gcc") is None,
+    reason="numba.pycc needs a C compiler",
+)
+pytestmark = needs_compiler
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("aot")
+    path = aot.build(folder)
+    assert path.parent == folder and path.is_file()
+    return folder
+
+
+@pytest.fixture
+def module(built: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[dict[str, int]]:
+    """The built module in use, its functions counting their calls."""
+    monkeypatch.setenv(aot.ENV, str(built))
+    aot.loaded.cache_clear()
+    loaded = aot.loaded()
+    assert loaded is not None
+    calls = dict.fromkeys(aot.FUNCTIONS, 0)
+    for name, fn in list(loaded.functions.items()):
+
+        def counted(*args: Any, _fn: Any = fn, _name: str = name) -> Any:
+            calls[_name] += 1
+            return _fn(*args)
+
+        monkeypatch.setitem(loaded.functions, name, counted)
+    yield calls
+    aot.loaded.cache_clear()
+
+
+def _jitted(scene: gc.Scene) -> gc.Result:
+    aot.ENABLED = False
+    try:
+        return gc.simulate(scene)
+    finally:
+        aot.ENABLED = True
+
+
+def _same(a: gc.Result, b: gc.Result) -> bool:
+    return all(
+        np.array_equal(getattr(a, k), getattr(b, k)) for k in ("crack_time", "sizes", "sweeps", "force")
+    )
+
+
+BASE = gc.Scene(width=40, height=30, alpha=0.9, beta=0.25, seed=1, max_avalanches=400)
+SCENES = [
+    BASE,
+    attrs.evolve(BASE, width=30, height=20, alpha=0.0, beta=1.0, seed=2, max_avalanches=2000),
+    attrs.evolve(BASE, width=25, height=40, alpha=1.0, beta=0.0, seed=3, max_avalanches=300),
+    attrs.evolve(BASE, alpha=0.5, beta=0.7, seed=4, max_avalanches=10_000, max_cracked_fraction=0.3),
+    attrs.evolve(BASE, beta=0.5, seed=5, crack_params={"schedule": "random"}),
+    attrs.evolve(BASE, beta=0.5, seed=6, crack_params={"schedule": "sequential"}),
+    # The knobs are settings of the same kernel: the module serves them too.
+    attrs.evolve(BASE, seed=7, tolerance=1e-6, recompute_every=40, threshold=2.5, tie_tol=1e-12),
+    attrs.evolve(BASE, seed=8, force_step=0.01, crack_map=False),
+]
+
+
+@pytest.mark.parametrize("scene", SCENES, ids=lambda s: f"{s.width}x{s.height}-a{s.alpha}-seed{s.seed}")
+def test_a_plain_square_run_takes_the_module_and_gives_the_jitted_run(
+    scene: gc.Scene, module: dict[str, int]
+) -> None:
+    ahead = gc.simulate(scene)
+    assert module == {"run_square": 1, "propagate": 1, "build_blocks": 1}  # it did run
+    assert _same(ahead, _jitted(scene))
+    assert module["run_square"] == 1  # the jitted run did not
+
+
+def test_a_run_with_snapshots_and_a_resumed_run_are_the_uninterrupted_one(
+    module: dict[str, int], tmp_path: Path
+) -> None:
+    from granular_crack.engine.checkpoint import Checkpointed
+
+    whole = gc.simulate(BASE)
+    with_snapshots = gc.simulate(attrs.evolve(BASE, snapshot_every=50))  # one kernel call per chunk
+    assert module["run_square"] > 2
+    assert _same(whole, with_snapshots)
+    jitted = _jitted(attrs.evolve(BASE, snapshot_every=50)).snapshots
+    assert with_snapshots.snapshots is not None and jitted is not None
+    assert np.array_equal(with_snapshots.snapshots.avalanche, jitted.avalanche)
+    assert np.array_equal(with_snapshots.snapshots.stress, jitted.stress)
+    run = Checkpointed(BASE)
+    while not run.done:
+        run.advance(97)
+        run.save(tmp_path / "c.ckpt")
+        run = Checkpointed.restore(tmp_path / "c.ckpt", BASE)
+    assert _same(whole, run.result())
+
+
+@attrs.frozen
+class PlainRule(ThresholdCrackRule):
+    """A plain-Python crack(): not what the module compiled."""
+
+    name = "aot-plain-rule"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+
+
+def test_runs_the_module_does_not_serve_compile_just_in_time(module: dict[str, int]) -> None:
+    scene = SCENES[0]
+    float32 = gc.simulate(attrs.evolve(scene, precision="float32"))  # other argument types
+    assert module["run_square"] == 0
+    assert _same(float32, _jitted(attrs.evolve(scene, precision="float32")))
+    python = gc.simulate(attrs.evolve(scene, crack=PlainRule(alpha=scene.alpha)))
+    assert module["run_square"] == 0
+    assert _same(python, gc.simulate(scene))  # super().crack() only: the paper's run
+    assert module["run_square"] == 1
+
+
+@numba.njit(cache=True)
+def _weaken(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    hooks.threshold_crack(grains, params[0], pile, log)
+    for g in grains:
+        for j in range(pile.parent_ptr[g], pile.parent_ptr[g + 1]):
+            p = pile.parent_idx[j]
+            if not pile.cracked[p]:
+                hooks.set_threshold(pile, log, p, pile.thresholds[p] * 0.9)
+
+
+@attrs.frozen
+class HookRule(ThresholdCrackRule):
+    """A compiled crack hook of its own: the module's built-in one must not stand in for it."""
+
+    name = "aot-hook-rule"
+    crack_hook = _weaken
+
+
+def test_a_component_with_its_own_hook_compiles_just_in_time(module: dict[str, int]) -> None:
+    scene = attrs.evolve(BASE, crack=HookRule(alpha=BASE.alpha))
+    own = gc.simulate(scene)
+    assert module["run_square"] == 0
+    assert _same(own, _jitted(scene))
+    assert not _same(own, gc.simulate(BASE))  # the hook weakens: not the paper's run
+
+
+def _copy_of(built: Path, tmp_path: Path) -> Path:
+    folder = tmp_path / "copy"
+    shutil.copytree(built, folder)
+    return folder
+
+
+@pytest.mark.parametrize(
+    "damage", ["stale key", "no signatures", "not json", "truncated module", "a flipped byte"]
+)
+def test_a_stale_or_damaged_module_leaves_the_run_to_the_jitted_kernels(
+    built: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, damage: str
+) -> None:
+    folder = _copy_of(built, tmp_path)
+    (meta,) = folder.glob("granular_crack_kernels_*.json")
+    (so,) = (p for p in folder.glob("granular_crack_kernels_*") if p.suffix != ".json")
+    info = json.loads(meta.read_text())
+    if damage == "stale key":
+        meta.write_text(json.dumps({**info, "key": "0" * 64}))
+    elif damage == "no signatures":
+        meta.write_text(json.dumps({**info, "signatures": {}}))
+    elif damage == "not json":
+        meta.write_text("{not json")
+    elif damage == "truncated module":
+        so.write_bytes(so.read_bytes()[:1000])  # loaded, it would crash the process (SIGBUS)
+    else:
+        data = bytearray(so.read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        so.write_bytes(bytes(data))
+    monkeypatch.setenv(aot.ENV, str(folder))
+    aot.loaded.cache_clear()
+    try:
+        if damage in ("not json", "truncated module", "a flipped byte"):
+            with pytest.warns(RuntimeWarning, match="could not be loaded.*compiling just in time"):
+                assert aot.loaded() is None
+        else:
+            assert aot.loaded() is None
+        assert _same(gc.simulate(SCENES[0]), _jitted(SCENES[0]))
+    finally:
+        aot.loaded.cache_clear()
+
+
+def test_another_key_is_another_module(built: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Sources, numba, NumPy, Python and the CPU are in the key: a changed source is a new key.
+    digest = aot.key()
+    monkeypatch.setattr(aot, "SOURCES", (*aot.SOURCES, "engine/numba_backend.py"))
+    assert aot.key() != digest
+    assert aot.module_name(digest) in {p.stem.split(".")[0] for p in built.iterdir()}
+
+
+def test_the_compile_command_cleans_its_folder(built: Path, tmp_path: Path) -> None:
+    folder = _copy_of(built, tmp_path)
+    res = CliRunner().invoke(main, ["compile", "--clean", "--dir", str(folder)])
+    assert res.exit_code == 0, res.output
+    assert "removed 2 files" in res.output and not list(folder.iterdir())
+
+
+def test_a_failed_build_is_a_clear_error_or_with_optional_a_warning(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def no_compiler(target: Path | None = None) -> Path:
+        raise RuntimeError("compiling the kernels ahead of time failed: CompileError: no cc")
+
+    monkeypatch.setattr(aot, "build", no_compiler)
+    res = CliRunner().invoke(main, ["compile", "--dir", str(tmp_path)])
+    assert res.exit_code == 1 and "no cc" in res.output
+    res = CliRunner().invoke(main, ["compile", "--optional", "--dir", str(tmp_path)])
+    assert res.exit_code == 0 and "just in time" in res.output
