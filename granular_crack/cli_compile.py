@@ -18,12 +18,13 @@ import click
     "user's cache).",
 )
 @click.option("--clean", is_flag=True, help="Remove the modules built there instead.")
+@click.option("--force", is_flag=True, help="Build again even where a current module is there.")
 @click.option(
     "--optional",
     is_flag=True,
     help="Where the build fails (no C compiler), warn and exit 0: runs then compile just in time.",
 )
-def compile_command(target: Path | None, clean: bool, optional: bool) -> None:
+def compile_command(target: Path | None, clean: bool, force: bool, optional: bool) -> None:
     """Compile a plain run's kernels ahead of time, so that no run waits for numba's compiler.
 
     Builds an extension module (numba.pycc, for this machine's CPU; it needs a
@@ -38,6 +39,11 @@ def compile_command(target: Path | None, clean: bool, optional: bool) -> None:
     if clean:
         click.echo(f"removed {aot.clean(base)} files from {base}")
         return
+    if not force:
+        current = aot.load_from(base)
+        if current is not None:
+            click.echo(f"already built for these sources and versions: {current.path}")
+            return
     click.echo(f"compiling the kernels of a plain run ahead of time into {base} (about half a minute) ...")
     start = time.perf_counter()
     try:

@@ -214,8 +214,12 @@ def test_another_key_is_another_module(built: Path, monkeypatch: pytest.MonkeyPa
     assert aot.module_name(digest) in {p.stem.split(".")[0] for p in built.iterdir()}
 
 
-def test_the_compile_command_cleans_its_folder(built: Path, tmp_path: Path) -> None:
+def test_the_compile_command_keeps_a_current_module_and_cleans_its_folder(
+    built: Path, tmp_path: Path
+) -> None:
     folder = _copy_of(built, tmp_path)
+    res = CliRunner().invoke(main, ["compile", "--dir", str(folder)])
+    assert res.exit_code == 0 and "already built" in res.output, res.output
     res = CliRunner().invoke(main, ["compile", "--clean", "--dir", str(folder)])
     assert res.exit_code == 0, res.output
     assert "removed 2 files" in res.output and not list(folder.iterdir())

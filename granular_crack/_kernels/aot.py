@@ -138,10 +138,26 @@ class Module:
 
 @functools.cache
 def loaded() -> Module | None:
-    """The module for this :func:`key`, loaded once per process; None where there is none.
+    """The module for this :func:`key` in :func:`folder`, loaded once per process (or None).
+
+    Returns
+    -------
+    Module or None
+        As :func:`load_from`.
+    """
+    return load_from(folder())
+
+
+def load_from(base: Path) -> Module | None:
+    """The module for this :func:`key` in ``base``, loaded; None where there is none.
 
     A module that is there but cannot be loaded (a damaged file) gives a
     warning and None: the run compiles just in time.
+
+    Parameters
+    ----------
+    base : Path
+        The folder to look in.
 
     Returns
     -------
@@ -150,7 +166,6 @@ def loaded() -> Module | None:
     """
     digest = key()
     name = module_name(digest)
-    base = folder()
     meta = base / f"{name}.json"
     path = base / f"{name}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
     if not (meta.is_file() and path.is_file()):
