@@ -48,7 +48,7 @@ def compile_command(target: Path | None, clean: bool, force: bool, optional: boo
     start = time.perf_counter()
     try:
         path = aot.build(base)
-    except (RuntimeError, OSError) as err:
+    except Exception as err:  # a failed build is reported, never a traceback
         if optional:
             click.echo(f"warning: {err}; runs will compile their kernels just in time", err=True)
             return

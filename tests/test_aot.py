@@ -222,7 +222,7 @@ def test_the_compile_command_keeps_a_current_module_and_cleans_its_folder(
     assert res.exit_code == 0 and "already built" in res.output, res.output
     res = CliRunner().invoke(main, ["compile", "--clean", "--dir", str(folder)])
     assert res.exit_code == 0, res.output
-    assert "removed 2 files" in res.output and not list(folder.iterdir())
+    assert "removed 2 files" in res.output and not list(folder.glob("granular_crack_kernels_*"))
 
 
 def test_a_failed_build_is_a_clear_error_or_with_optional_a_warning(
@@ -236,3 +236,117 @@ def test_a_failed_build_is_a_clear_error_or_with_optional_a_warning(
     assert res.exit_code == 1 and "no cc" in res.output
     res = CliRunner().invoke(main, ["compile", "--optional", "--dir", str(tmp_path)])
     assert res.exit_code == 0 and "just in time" in res.output
+
+
+def test_a_run_on_the_module_reports_progress_while_it_runs(
+    module: dict[str, int], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The module's kernel releases the GIL as the jitted one does (nogil): the progress watcher,
+    # a thread, reads the counters while it runs.
+    import functools
+
+    import granular_crack.engine as engine
+    from granular_crack.engine.progress import Progress, watch
+
+    monkeypatch.setattr(engine, "watch", functools.partial(watch, interval=0.0005))
+    scene = attrs.evolve(BASE, width=120, height=120, max_avalanches=1500)
+    seen: list[Progress] = []
+    result = engine.simulate(scene, progress=seen.append)
+    assert module["run_square"] == 1
+    mid = [p.avalanches for p in seen if not p.done]
+    assert mid == sorted(mid) and any(0 < m < result.n_avalanches for m in mid), mid  # seen mid-run
+
+
+def _imported_from(module: Any) -> set[str]:
+    """The granular_crack modules ``module`` imports names from (its ``from ... import``)."""
+    import ast
+    import inspect
+
+    tree = ast.parse(inspect.getsource(module))
+    return {
+        node.module
+        for node in ast.walk(tree)
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("granular_crack")
+    } | {
+        f"granular_crack.{alias.name}" if node.module == "granular_crack" else f"{node.module}.{alias.name}"
+        for node in ast.walk(tree)
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("granular_crack")
+        for alias in node.names
+    }
+
+
+def test_the_key_covers_every_source_the_module_is_compiled_from() -> None:
+    """Every module whose jitted functions the module's code reaches, and every module those
+    import names from (constants numba compiles in), is in aot.SOURCES: a change to any of them
+    must give another key."""
+    import sys
+    import types as pytypes
+
+    from numba.core.registry import CPUDispatcher
+
+    reached: set[str] = set()
+    stack = list(aot._python_functions().values())
+    seen: set[int] = set()
+    while stack:
+        py = stack.pop()
+        if id(py) in seen:
+            continue
+        seen.add(id(py))
+        reached.add(py.__module__)
+        codes = [py.__code__]
+        names: set[str] = set()
+        while codes:
+            code = codes.pop()
+            names |= set(code.co_names)
+            codes += [c for c in code.co_consts if isinstance(c, pytypes.CodeType)]
+        cells = dict(
+            zip(py.__code__.co_freevars, (c.cell_contents for c in py.__closure__ or ()), strict=True)
+        )
+        for name in names | set(cells):
+            obj = cells[name] if name in cells else py.__globals__.get(name)
+            objs = [getattr(obj, n, None) for n in names] if isinstance(obj, pytypes.ModuleType) else [obj]
+            for o in objs:
+                if isinstance(o, CPUDispatcher):
+                    stack.append(o.py_func)
+                elif isinstance(o, pytypes.FunctionType) and o.__module__.startswith("granular_crack"):
+                    stack.append(o)  # an @intrinsic's or a plain helper's module
+    reached = {m for m in reached if m.startswith("granular_crack")}
+    assert {"granular_crack._kernels.incremental", "granular_crack.hooks"} <= reached
+    needed = set(reached)
+    for name in reached:
+        needed |= {
+            m
+            for m in _imported_from(sys.modules[name])
+            # modules only: a package's __init__ (``from granular_crack import hooks``) has no kernels
+            if m in sys.modules and not hasattr(sys.modules[m], "__path__")
+        }
+    sources = {f"granular_crack.{s[:-3].replace('/', '.')}" for s in aot.SOURCES}
+    assert needed <= sources, sorted(needed - sources)
+
+
+def test_a_failure_to_look_for_the_module_is_a_warning_not_a_failed_run(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def no_home() -> Path:
+        raise RuntimeError("Could not determine home directory.")
+
+    monkeypatch.setattr(aot, "folder", no_home)
+    aot.loaded.cache_clear()
+    try:
+        with pytest.warns(RuntimeWarning, match="looking for the ahead-of-time kernels failed"):
+            result = gc.simulate(BASE)
+        assert _same(result, _jitted(BASE))
+    finally:
+        aot.loaded.cache_clear()
+
+
+def test_band_rows_and_numba_debug_settings_compile_just_in_time(
+    module: dict[str, int], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    pytest.importorskip("granular_crack_geometry")
+    walls = attrs.evolve(BASE, lattice="hard-walls")
+    assert _same(gc.simulate(walls), _jitted(walls))
+    assert module["run_square"] == 0  # band rows: not the module's kernel
+    monkeypatch.setattr(numba.config, "BOUNDSCHECK", 1)
+    gc.simulate(attrs.evolve(BASE, max_avalanches=3))
+    assert module["run_square"] == 0 and module["propagate"] == 1  # only the band run's

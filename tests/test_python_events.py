@@ -441,6 +441,10 @@ def _recorded(n: int = 6) -> Recorded:
         (lambda a: a.__setitem__(np.arange(6) > 3, 1.0), [4, 5]),
         (lambda a: np.multiply.at(a, np.array([3]), 2.0), [3]),
         (lambda a: a.put([1], [2.0]), [1]),
+        (lambda a: a.put(np.array([7], dtype=np.uint32), [2.0], mode="wrap"), [1]),
+        (lambda a: a.put(np.array([-7, 9]), [2.0], mode="clip"), [0, 5]),
+        (lambda a: np.put(a, np.array([8]), 2.0, mode="wrap"), [2]),
+        (lambda a: np.put(a, [-1], 2.0), [5]),
     ],
 )
 def test_recorded_arrays_note_the_entries_written(write, expected) -> None:  # type: ignore[no-untyped-def]

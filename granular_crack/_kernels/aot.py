@@ -29,6 +29,7 @@ the user can write.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib.machinery
@@ -41,6 +42,7 @@ import sys
 import tempfile
 import time
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +52,9 @@ import numpy as np
 PACKAGE = Path(__file__).resolve().parent.parent
 #: The sources compiled into the module: any change to one gives another key.
 SOURCES = (
-    "_kernels/aot.py", "_kernels/full.py", "_kernels/hookcall.py", "_kernels/incremental.py", "hooks.py",
+    "_kernels/aot.py", "_kernels/compilation.py", "_kernels/full.py", "_kernels/hookcall.py",
+    "_kernels/incremental.py", "hooks.py",
+    "engine/state.py",  # the renormalisation constants full.py takes, which numba compiles in
 )  # fmt: skip
 #: The functions of the module, in the order :func:`build` compiles them.
 FUNCTIONS = ("run_square", "propagate", "build_blocks")
@@ -65,13 +69,14 @@ def key() -> str:
     str
         A SHA-256 hex digest.
     """
+    import llvmlite
     from llvmlite import binding
 
     h = hashlib.sha256()
     for name in SOURCES:
         h.update(name.encode() + b"\0" + (PACKAGE / name).read_bytes() + b"\0")
     for part in (
-        numba.__version__, np.__version__, sys.version, platform.machine(),
+        numba.__version__, llvmlite.__version__, np.__version__, sys.version, platform.machine(),
         binding.get_host_cpu_name(), binding.get_host_cpu_features().flatten(),
     ):  # fmt: skip
         h.update(str(part).encode() + b"\0")
@@ -145,7 +150,16 @@ def loaded() -> Module | None:
     Module or None
         As :func:`load_from`.
     """
-    return load_from(folder())
+    try:
+        return load_from(folder())
+    except Exception as error:  # no home folder, an unreadable one, sources not installed ...
+        warnings.warn(
+            f"looking for the ahead-of-time kernels failed ({type(error).__name__}: {error}); "
+            f"compiling just in time instead",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
 
 
 def load_from(base: Path) -> Module | None:
@@ -215,7 +229,10 @@ def pick(name: str, jitted: Any, args: tuple[Any, ...]) -> Any:
     callable
         What to call them with (``jitted`` where the module does not serve them).
     """
-    module = loaded() if ENABLED else None
+    # numba's debugging switches change what its kernels do: the module has none of them.
+    config: Any = numba.config
+    usable = ENABLED and not config.DISABLE_JIT and not config.BOUNDSCHECK
+    module = loaded() if usable else None
     compiled = None if module is None else module.function(name, args)
     return jitted if compiled is None else compiled
 
@@ -300,15 +317,36 @@ def build(target: Path | None = None) -> Path:
     RuntimeError
         The build failed (for example no C compiler: ``numba.pycc`` needs one).
     """
+    base = Path(target) if target is not None else folder()
+    base.mkdir(parents=True, exist_ok=True)
+    with _locked(base):
+        return _build(base)
+
+
+@contextlib.contextmanager
+def _locked(base: Path) -> Iterator[None]:
+    """Hold ``base``'s lock: one build or clean at a time (where the platform has ``fcntl``)."""
+    try:
+        import fcntl
+    except ImportError:  # Windows: no lock; the files are still replaced atomically
+        yield
+        return
+    with open(base / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def _build(base: Path) -> Path:
     from numba.core import types
     from numba.core.typing import signature
 
     with warnings.catch_warnings():  # pycc is "pending deprecation" in numba; its replacement is not out
         warnings.simplefilter("ignore", numba.NumbaPendingDeprecationWarning)
-        from numba.pycc import CC
+        from numba.pycc import CC, compiler
 
-    base = Path(target) if target is not None else folder()
-    base.mkdir(parents=True, exist_ok=True)
     digest = key()
     name = module_name(digest)
     examples = _examples()
@@ -325,6 +363,18 @@ def build(target: Path | None = None) -> Path:
             argtypes = tuple(numba.typeof(a) for a in examples[f])
             signatures[f] = str(argtypes)
             cc.export(f, signature(returns[f], *argtypes))(python[f])
+
+        pycc: Any = compiler
+        plain_flags = pycc.Flags
+
+        class Flags(plain_flags):  # type: ignore[misc,valid-type]
+            """pycc's flags, with the GIL released as @njit(nogil=True) does (progress reports poll)."""
+
+            def __init__(self, *args: Any, **kwargs: Any) -> None:
+                super().__init__(*args, **kwargs)
+                self.release_gil = True
+
+        pycc.Flags = Flags
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", numba.NumbaPendingDeprecationWarning)
@@ -333,6 +383,8 @@ def build(target: Path | None = None) -> Path:
             raise RuntimeError(
                 f"compiling the kernels ahead of time failed: {type(error).__name__}: {error}"
             ) from error
+        finally:
+            pycc.Flags = plain_flags
         (built,) = Path(tmp).glob(f"{name}*")
         path = base / f"{name}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
         os.replace(built, path)
@@ -362,11 +414,14 @@ def clean(target: Path | None = None) -> int:
         Files removed.
     """
     base = Path(target) if target is not None else folder()
+    if not base.is_dir():
+        return 0
     removed = 0
-    for path in base.glob("granular_crack_kernels_*"):
-        path.unlink()
-        removed += 1
-    for path in base.glob(".build-*"):
-        shutil.rmtree(path, ignore_errors=True)
+    with _locked(base):  # not while a build is under way (its .build-* folder is its own)
+        for path in base.glob("granular_crack_kernels_*"):
+            path.unlink(missing_ok=True)
+            removed += 1
+        for path in base.glob(".build-*"):  # left by a build that was killed
+            shutil.rmtree(path, ignore_errors=True)
     loaded.cache_clear()
     return removed

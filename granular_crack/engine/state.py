@@ -299,10 +299,10 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         if type(key) is np.ndarray:  # first, the common case: an index array (``a[idx] *= w``)
             kind = key.dtype.kind
             if kind in "iu":
-                # A copy, since the caller may reuse its array; negative indices wrapped in place.
+                # A copy, since the caller may reuse its array; indices wrapped into [0, n) in
+                # place (negative ones; the kernel reads the log with no bounds check).
                 k = key.astype(np.int64).reshape(-1)
-                if kind == "i":
-                    np.remainder(k, max(n, 1), out=k)
+                np.remainder(k, max(n, 1), out=k)
                 self._log.append(k)
             elif kind == "b" and key.shape == (n,):
                 self._log.append(np.flatnonzero(key))
@@ -366,7 +366,12 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
     def __array_function__(self, func: Any, types: Any, args: Any, kwargs: Any) -> Any:
         result = func(*[_plain(a) for a in args], **{k: _plain(v) for k, v in kwargs.items()})
         if func in _WRITERS and args and isinstance(args[0], Recorded):
-            args[0].note(_plain(args[1]) if func is np.put and len(args) > 1 else None)
+            ind = args[1] if len(args) > 1 else kwargs.get("ind")
+            if func is np.put and ind is not None:
+                mode = args[3] if len(args) > 3 else kwargs.get("mode", "raise")
+                args[0].note(_put_indices(_plain(ind), mode, args[0].shape[0]))
+            else:
+                args[0].note(None)
         target = kwargs.get("out")
         if isinstance(target, Recorded):
             target.note(None)
@@ -396,7 +401,7 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
             How out-of-bounds indices are handled, as in ``ndarray.put``.
         """
         self.view(np.ndarray).put(_plain(indices), _plain(values), mode)
-        self.note(_plain(indices))
+        self.note(_put_indices(_plain(indices), mode, self.shape[0]))
 
     def sort(self, *args: Any, **kwargs: Any) -> None:
         """``ndarray.sort``, logged as a write of every entry.
@@ -411,6 +416,14 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
 
 
 _WRITERS = {np.copyto, np.put, np.place, np.putmask}
+
+
+def _put_indices(indices: Any, mode: Any, n: int) -> NDArray[np.int64]:
+    """The entries ``put(indices, ..., mode)`` wrote on ``n`` entries (it has run: they are valid)."""
+    k = np.asarray(indices).astype(np.int64).reshape(-1)
+    if mode == "clip":  # out-of-range indices went to the first or last entry
+        return np.clip(k, 0, max(n - 1, 0))
+    return k % max(n, 1)  # "wrap", and negative indices under "raise"
 
 
 def _plain(x: Any) -> Any:
