@@ -350,3 +350,18 @@ def test_band_rows_and_numba_debug_settings_compile_just_in_time(
     monkeypatch.setattr(numba.config, "BOUNDSCHECK", 1)
     gc.simulate(attrs.evolve(BASE, max_avalanches=3))
     assert module["run_square"] == 0 and module["propagate"] == 1  # only the band run's
+
+
+def test_a_folder_without_locks_still_cleans(
+    built: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+    import fcntl
+
+    def no_locks(fd: Any, op: int) -> None:
+        raise OSError(errno.ENOLCK, "No locks available")  # NFS mounted with nolock
+
+    folder = _copy_of(built, tmp_path)
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    assert aot.clean(folder) == 2
+    assert not list(folder.glob("granular_crack_kernels_*"))

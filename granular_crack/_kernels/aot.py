@@ -332,11 +332,16 @@ def _locked(base: Path) -> Iterator[None]:
         yield
         return
     with open(base / ".lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            held = True
+        except OSError:  # a file system without locks (NFS mounted nolock): atomic replaces only
+            held = False
         try:
             yield
         finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+            if held:
+                fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 def _build(base: Path) -> Path:
