@@ -206,12 +206,19 @@ def test_a_stale_or_damaged_module_leaves_the_run_to_the_jitted_kernels(
         aot.loaded.cache_clear()
 
 
-def test_another_key_is_another_module(built: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    # Sources, numba, NumPy, Python and the CPU are in the key: a changed source is a new key.
+def test_a_changed_source_is_another_key_and_the_module_is_not_used(
+    built: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    assert aot.load_from(built) is not None
+    package = tmp_path / "granular_crack"
+    for name in aot.SOURCES:  # the sources again, one of them edited by a comment at its end
+        (package / name).parent.mkdir(parents=True, exist_ok=True)
+        text = (aot.PACKAGE / name).read_text()
+        (package / name).write_text(text + "# edited\n" if name.endswith("incremental.py") else text)
     digest = aot.key()
-    monkeypatch.setattr(aot, "SOURCES", (*aot.SOURCES, "engine/numba_backend.py"))
+    monkeypatch.setattr(aot, "PACKAGE", package)
     assert aot.key() != digest
-    assert aot.module_name(digest) in {p.stem.split(".")[0] for p in built.iterdir()}
+    assert aot.load_from(built) is None
 
 
 def test_the_compile_command_keeps_a_current_module_and_cleans_its_folder(

@@ -229,12 +229,22 @@ def pick(name: str, jitted: Any, args: tuple[Any, ...]) -> Any:
     callable
         What to call them with (``jitted`` where the module does not serve them).
     """
-    # numba's debugging switches change what its kernels do: the module has none of them.
-    config: Any = numba.config
-    usable = ENABLED and not config.DISABLE_JIT and not config.BOUNDSCHECK
-    module = loaded() if usable else None
+    module = usable()
     compiled = None if module is None else module.function(name, args)
     return jitted if compiled is None else compiled
+
+
+def usable() -> Module | None:
+    """The module where runs may take it now: loaded, :data:`ENABLED`, no numba debugging switch on.
+
+    Returns
+    -------
+    Module or None
+        :func:`loaded`'s module, or None.
+    """
+    # numba's debugging switches change what its kernels do: the module has none of them.
+    config: Any = numba.config
+    return loaded() if ENABLED and not config.DISABLE_JIT and not config.BOUNDSCHECK else None
 
 
 def _examples() -> dict[str, tuple[Any, ...]]:

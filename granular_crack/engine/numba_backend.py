@@ -447,10 +447,10 @@ def run(
     # A plain run on square rows with the built-in hooks may run the kernel compiled ahead of time
     # (_kernels/aot.py), which calls those hooks itself: their addresses are not needed then.
     ahead = (
-        path == "square" and kernel_run is incremental.RUNS["square"]
+        kernel_run is incremental.RUNS["square"]
         and hooks.declared_hook(crack, "crack_hook") is hooks.threshold_crack_hook
         and hooks.declared_hook(loading, "load_hook") is hooks.extremal_load_hook
-        and aot.ENABLED and aot.loaded() is not None
+        and aot.usable() is not None
     )  # fmt: skip
     stream.ensure(1)
     log = hooks.new_log(g.n_columns, g.parent_idx.shape[0], n)
