@@ -106,6 +106,28 @@ class StressWriter(ThresholdCrackRule):
 
 
 @attrs.frozen
+class Ageing(ThresholdCrackRule):
+    """The paper's rule, then every threshold changes by a random -0.1 to +0.1 % (a whole-array write)."""
+
+    name = "ageing"
+
+    def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        state.thresholds *= 0.999 + 0.002 * stream.uniform(state.thresholds.shape[0])
+
+
+@attrs.frozen
+class Creep(ExtremalLoading):
+    """Every column's force grows by a random 1 % (a write of the whole ``f``), then the extremal step."""
+
+    name = "creep"
+
+    def load(self, state) -> int:  # type: ignore[no-untyped-def]
+        np.multiply(state.f, 1.0 + 0.01 * state.stream.uniform(state.f.shape[0]), out=state.f)
+        return super().load(state)
+
+
+@attrs.frozen
 class NumpyExtremal(LoadingProtocol):
     """The extremal loading again, in NumPy."""
 
@@ -175,11 +197,11 @@ class Strengthening(ExtremalLoading):
 class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
-        return [RandomWeakening, NoReroute, Contagious, LopsidedSplits, StressWriter]
+        return [RandomWeakening, NoReroute, Contagious, LopsidedSplits, StressWriter, Ageing]
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
-        return [NumpyExtremal, Overshoot, CheckedExtremal, Strengthening]
+        return [NumpyExtremal, Overshoot, CheckedExtremal, Strengthening, Creep]
 
 
 @pytest.fixture(scope="module")
@@ -215,11 +237,13 @@ COMPONENTS = [
     {"crack": "contagious"},
     {"crack": "lopsided"},
     {"crack": "stress-writer"},
+    {"crack": "ageing"},
     {"loading": "numpy-extremal"},
     {"loading": "overshoot"},
     {"loading": "uniform-additive"},
     {"loading": "checked-extremal"},
     {"loading": "strengthening"},
+    {"loading": "creep"},
     {"crack": "random-weakening", "loading": "checked-extremal"},
     {"crack": "random-weakening", "loading": "overshoot"},
     {"crack": "random-weakening", "crack_params": {"schedule": "sequential"}},
@@ -698,3 +722,20 @@ def test_noted_indices_of_any_integer_array_reach_the_kernel() -> None:
     reference = gc.simulate(scene, backend="reference")
     np.testing.assert_array_equal(compiled.crack_time, reference.crack_time)
     np.testing.assert_array_equal(compiled.sizes, reference.sizes)
+
+
+def test_take_indices_hands_the_kernel_one_int64_array() -> None:
+    """What the engine passes the kernel after an event: None, the indices, or every index."""
+    a = _recorded()
+    assert a.take_indices() is None  # nothing written
+    a[[4, 1]] = 2.0
+    a[np.array([-1])] = 3.0
+    a.noted(np.array([2], dtype=np.int32))  # compiled code's own, of another dtype
+    idx = a.take_indices()
+    assert type(idx) is np.ndarray and idx.dtype == np.int64
+    assert idx.flags.c_contiguous and idx.flags.writeable
+    assert sorted(idx.tolist()) == [1, 2, 4, 5]
+    assert a.take_indices() is None  # taking them empties the log
+    a += 1.0
+    np.testing.assert_array_equal(a.take_indices(), np.arange(a.shape[0]))
+    assert a.take_indices() is None

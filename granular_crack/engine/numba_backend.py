@@ -626,38 +626,22 @@ class _Changes:
         self.arrays = _NO_CHANGES
 
     def collect(self, state_i: NDArray[np.int64]) -> None:
-        # Once per event of a plain-Python component: the arrays not written cost one test each.
-        out = []
-        for array in self.recorded:
-            if not array.written():
-                out.append(_NONE)
-                continue
-            idx, whole = array.take_log()
-            if whole:
-                idx = np.arange(array.shape[0], dtype=np.int64)
-            elif idx is None:
-                idx = _NONE
-            # Duplicates are harmless: the kernel's marks are idempotent. Always a writable
-            # C-contiguous int64 array, the type the kernel's entry point was resolved for
-            # (Recorded.noted takes what it is given); np.require only where it is not one
-            # already, for it costs more than the rest of an event's bookkeeping.
-            if not (
-                type(idx) is np.ndarray
-                and idx.dtype == np.int64
-                and idx.flags.c_contiguous
-                and idx.flags.writeable
-            ):
-                idx = np.require(idx, np.int64, ["C", "W"])
-            out.append(idx)
-        if any(idx is not _NONE for idx in out):
-            self.arrays = incremental.Changes(out[0], out[1], out[2], out[3])
-            if out[3].size:
+        # Once per event of a plain-Python component, right after its Python, whose caches the
+        # kernel has just emptied: the few statements here are what an event costs. Duplicates
+        # are harmless: the kernel's marks are idempotent.
+        cols, edges, grains, cracked = [array.take_indices() for array in self.recorded]
+        if cols is not None or edges is not None or grains is not None or cracked is not None:
+            self.arrays = incremental.Changes(
+                _NONE if cols is None else cols,
+                _NONE if edges is None else edges,
+                _NONE if grains is None else grains,
+                _NONE if cracked is None else cracked,
+            )
+            if cracked is not None and cracked.size:
                 state_i[incremental.I_CH_CRACKED] = 1
         assert self.stress is not None
-        if self.stress.written():
-            written, whole = self.stress.take_log()
-            if whole or written is not None:
-                state_i[incremental.I_CH_STRESS] = 1
+        if self.stress.take_indices() is not None:
+            state_i[incremental.I_CH_STRESS] = 1
 
 
 #: The arrays whose writes the kernel takes as changes, in incremental.Changes' order.

@@ -257,6 +257,39 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         self._whole[0] = False
         return idx, whole
 
+    def take_indices(self) -> NDArray[np.int64] | None:
+        """The entries written since the last call, as one index array, and clear the log.
+
+        What the engine hands the kernel after a plain-Python component's event.
+
+        Returns
+        -------
+        ndarray of int64, shape (n,), or None
+            The indices written (possibly repeated), every index where every
+            entry may have been, or None where nothing was noted. Always a
+            writable C-contiguous int64 array, the type the kernel's entry
+            point was resolved for.
+        """
+        log, whole = self._log, self._whole
+        assert log is not None and whole is not None
+        if whole[0]:
+            whole[0] = False
+            log.clear()
+            return np.arange(self.shape[0], dtype=np.int64)
+        if not log:
+            return None
+        idx = log[0] if len(log) == 1 else np.concatenate(log)
+        log.clear()
+        # What note() logs already is one (copies, flatnonzero, aranges); noted() takes what
+        # compiled code gives, checked here once rather than at every note.
+        if (
+            type(idx) is not np.ndarray
+            or idx.dtype != np.int64
+            or not (idx.flags.c_contiguous and idx.flags.writeable)
+        ):
+            idx = np.array(idx, dtype=np.int64)  # a plain, writable, C-contiguous copy
+        return idx
+
     def written(self) -> bool:
         """Whether an entry was noted written since the last :meth:`take_log`.
 
@@ -463,8 +496,13 @@ class RecordedState(PileState):
             scale=state.scale,
             stream=stream,
         )
-        # The plain arrays the Recorded ones wrap, which compiled code writes (the writes noted).
-        self._engine_arrays = (state.f, state.share, state.cracked)
+        # What crack_threshold hands the compiled twin, once: the lattice, and the plain arrays the
+        # Recorded ones wrap, which compiled code writes (the writes noted).
+        g = state.graph
+        self._crack_arrays = (
+            g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
+            state.f, state.share, state.cracked,
+        )  # fmt: skip
 
     #: The kernel's arrays with its max structure, current while a ``load()`` runs (the engine
     #: sets it around the call, :meth:`reading_max_structure`); None otherwise.
@@ -535,14 +573,11 @@ class RecordedState(PileState):
         """
         # Once per sweep of a plain-Python crack rule that calls super().crack(): one compiled
         # call, on the engine's arrays themselves (the plain ones this state wraps).
-        g = self.graph
         grains = np.ascontiguousarray(grains, dtype=np.int64)
-        f, share, cracked = self._engine_arrays
         while True:
             pos, n_edges, cols, edges = _threshold_crack_logged()(
-                grains, float(alpha), g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge,
-                g.column, f, share, cracked, stream.buffer, stream.pos,
-            )  # fmt: skip
+                grains, float(alpha), *self._crack_arrays, stream.buffer, stream.pos
+            )
             if pos >= 0:
                 break
             stream.ensure(n_edges)  # too few variates left: n_edges is how many it may take
