@@ -6,7 +6,9 @@ The input is the rotated square lattice of ``size x size`` as child lists
 with its parent order (the Python lists are built before the clock starts),
 and the same as 2-D arrays padded with -1 (``from_children``'s array form,
 which reads no Python ints). Every builder must give the same arrays. The plain builder is the loop the
-tests keep as the oracle (``tests/test_lattice.py:plain_from_children``).
+tests keep as the oracle (``tests/test_lattice.py:plain_from_children``). The row "reading
+the lists alone" times only turning the Python lists into NumPy arrays (lengths and entries,
+``np.fromiter``), which any builder from lists must do: the floor of the lists' form.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from granular_crack.lattice import LatticeGraph, RotatedSquareLattice
+from granular_crack.lattice.base import _ragged
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from test_lattice import ARRAYS, padded, plain_from_children
@@ -50,11 +53,17 @@ def main() -> None:
                 children_2d, g.column, g.n_columns, shape=g.shape, parent_order=po_2d
             )
             t_arrays = time.perf_counter() - start
+            start = time.perf_counter()
+            _ragged(children, g.n_grains, "children")
+            if po is not None:
+                _ragged(po, g.n_grains, "parent_order")
+            t_read = time.perf_counter() - start
             for name in ARRAYS:
                 assert np.array_equal(getattr(new, name), getattr(old, name)), name
                 assert np.array_equal(getattr(arrays, name), getattr(old, name)), name
             given = "given" if po is not None else "none"
-            print(f"| from_children, lists | {given} | {t_new:.3f} |\n"
+            print(f"| reading the lists alone | {given} | {t_read:.3f} |\n"
+                  f"| from_children, lists | {given} | {t_new:.3f} |\n"
                   f"| from_children, 2-D arrays | {given} | {t_arrays:.3f} |\n"
                   f"| plain (before) | {given} | {t_old:.3f} |", flush=True)  # fmt: skip
 

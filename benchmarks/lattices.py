@@ -93,14 +93,20 @@ def main() -> None:
     square = statistics.median(times["rotated-square"])
     print(f"\n{size} x {size}, alpha 0.9, beta 0.25, seed 1, {args.avalanches} avalanches, "
           f"{args.repeats} runs each\n")  # fmt: skip
-    print("| lattice | update | wall s (runs) | median / rotated-square | ns per recomputed grain |")
-    print("|---|---|---|---|---|")
+    # The time splits into the work a lattice's avalanches need (grains recomputed, against the
+    # paper lattice's) and the time per grain (against the paper lattice's): their product.
+    per_grain_square = square / work["rotated-square"]
+    print("| lattice | update | wall s (runs) | median / rotated-square | grains recomputed / "
+          "rotated-square's | ns per recomputed grain | per grain / rotated-square's |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
     for name, (_, update) in variants.items():
         med = statistics.median(times[name])
         mode = {"rotated-square": "square", "hard-walls": "band", "three-children": "band", "dag": "graph"}
         runs = ", ".join(f"{t:.2f}" for t in times[name])
+        per_grain = med / work[name]
         print(f"| {name} | {mode.get(name, update)} | {runs} | {med / square:.2f} | "
-              f"{med / work[name] * 1e9:.2f} |")  # fmt: skip
+              f"{work[name] / work['rotated-square']:.2f} | {per_grain * 1e9:.2f} | "
+              f"{per_grain / per_grain_square:.2f} |")  # fmt: skip
 
 
 if __name__ == "__main__":
