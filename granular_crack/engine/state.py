@@ -200,10 +200,14 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
     _log: list[NDArray[np.int64]] | None
     _whole: list[bool] | None
     _root: NDArray[np.generic] | None
+    # The plain array a recorded array wraps (wrap()), None for one derived from it: indexing
+    # reads and writes through it, without making a plain view at every access.
+    _engine: NDArray[np.generic] | None
 
     def __array_finalize__(self, obj: object) -> None:
         self._log = getattr(obj, "_log", None)
         self._whole = getattr(obj, "_whole", None)
+        self._engine = None
         # A derived array (view or copy) keeps its root, to find out whether it shares memory with it.
         self._root = None
         if isinstance(obj, Recorded) and obj._log is not None:
@@ -225,6 +229,7 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         """
         out = array.view(cls)
         out._log, out._whole, out._root = [], [False], None
+        out._engine = array
         return out
 
     def plain(self) -> NDArray[np.generic]:
@@ -320,47 +325,56 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
             An index as ``a[key]`` takes it: an int, a slice, an integer or
             boolean array or list; None (default) or anything else: every entry.
         """
-        if self._log is None or self._whole is None:
+        log, whole = self._log, self._whole
+        if log is None or whole is None:
             return
         if self._root is not None:  # a derived array: every entry of the root, if it shares memory
             if np.may_share_memory(self.view(np.ndarray), self._root):
-                self._whole[0] = True
+                whole[0] = True
             return
-        if self._whole[0]:
+        if whole[0]:
             return
-        n = self.shape[0]
         if type(key) is np.ndarray:  # first, the common case: an index array (``a[idx] *= w``)
             kind = key.dtype.kind
             if kind in "iu":
-                # A copy, since the caller may reuse its array; indices wrapped into [0, n) in
-                # place (negative ones; the kernel reads the log with no bounds check).
-                k = key.astype(np.int64).reshape(-1)
-                np.remainder(k, max(n, 1), out=k)
-                self._log.append(k)
-            elif kind == "b" and key.shape == (n,):
-                self._log.append(np.flatnonzero(key))
+                # A copy, since the caller may reuse its array; negative indices wrapped into
+                # [0, n) in place (the write went through, so they are >= -n; the kernel reads the
+                # log with no bounds check). A few indices are looked at in Python: on so few
+                # entries NumPy's integer remainder (1-3 us) or .min() (3 us) costs more than
+                # min() of a list (0.6 us), on this project's machine.
+                k = key.astype(np.int64)
+                if k.ndim != 1:
+                    k = k.reshape(-1)
+                if kind == "i" and (k.size > 32 or (k.size and min(k.tolist()) < 0)):
+                    np.remainder(k, max(self.shape[0], 1), out=k)
+                log.append(k)
+                return
+            n = self.shape[0]
+            if kind == "b" and key.shape == (n,):
+                log.append(np.flatnonzero(key))
             else:
-                self._whole[0] = True
+                whole[0] = True
             return
+        n = self.shape[0]
         if isinstance(key, int | np.integer):
-            self._log.append(np.array([int(key) % n if n else 0], dtype=np.int64))
+            log.append(np.array([int(key) % n if n else 0], dtype=np.int64))
         elif isinstance(key, slice):
-            self._log.append(np.arange(*key.indices(n), dtype=np.int64))
+            log.append(np.arange(*key.indices(n), dtype=np.int64))
         elif isinstance(key, np.ndarray | list) and not isinstance(key, Recorded):
             k = np.asarray(key)
             if k.dtype == np.bool_ and k.shape == (n,):
-                self._log.append(np.flatnonzero(k))
+                log.append(np.flatnonzero(k))
             elif k.dtype.kind in "iu":
-                self._log.append((k.reshape(-1).astype(np.int64)) % max(n, 1))
+                log.append((k.reshape(-1).astype(np.int64)) % max(n, 1))
             else:
-                self._whole[0] = True
+                whole[0] = True
         elif isinstance(key, Recorded):
             self.note(key.view(np.ndarray))
         else:
-            self._whole[0] = True
+            whole[0] = True
 
     def __getitem__(self, key: Any) -> Any:
-        plain = self.view(np.ndarray)
+        plain = self._engine if self._engine is not None else self.view(np.ndarray)
         result = plain[_plain(key)]
         # A scalar or a copy (fancy indexing) is not the engine's memory: a plain array, so that
         # a rule's arithmetic on it (``a[idx] *= w`` reads one) runs at NumPy's speed. A view
@@ -378,7 +392,8 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         return out
 
     def __setitem__(self, key: Any, value: Any) -> None:
-        np.ndarray.__setitem__(self.view(np.ndarray), _plain(key), _plain(value))
+        plain = self._engine if self._engine is not None else self.view(np.ndarray)
+        plain[_plain(key)] = _plain(value)
         self.note(key)
 
     def __array_ufunc__(self, ufunc: Any, method: str, *inputs: Any, **kwargs: Any) -> Any:
