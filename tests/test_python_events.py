@@ -465,6 +465,7 @@ def _recorded(n: int = 6) -> Recorded:
         (lambda a: a.__setitem__(np.arange(6) > 3, 1.0), [4, 5]),
         (lambda a: a.__setitem__(np.array([-1, 2]), 1.0), [2, 5]),  # a few: wrapped in Python
         (lambda a: a.__setitem__(np.tile(np.array([-1, 2]), 20), 1.0), [2, 5]),  # many: by NumPy
+        (lambda a: a.note(np.array([7, -7])), [1, 5]),  # noted by hand: never out of range
         (lambda a: np.multiply.at(a, np.array([3]), 2.0), [3]),
         (lambda a: a.put([1], [2.0]), [1]),
         (lambda a: a.put(np.array([7], dtype=np.uint32), [2.0], mode="wrap"), [1]),

@@ -337,16 +337,21 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         if type(key) is np.ndarray:  # first, the common case: an index array (``a[idx] *= w``)
             kind = key.dtype.kind
             if kind in "iu":
-                # A copy, since the caller may reuse its array; negative indices wrapped into
-                # [0, n) in place (the write went through, so they are >= -n; the kernel reads the
-                # log with no bounds check). A few indices are looked at in Python: on so few
-                # entries NumPy's integer remainder (1-3 us) or .min() (3 us) costs more than
-                # min() of a list (0.6 us), on this project's machine.
+                # A copy, since the caller may reuse its array; indices wrapped into [0, n) in
+                # place (the kernel reads the log with no bounds check). A few indices are looked
+                # at in Python first: on so few entries NumPy's integer remainder (1-3 us) or
+                # .min() (3 us) costs more than min() and max() of a list (under 1 us), on this
+                # project's machine, and after a write that went through none is out of range.
                 k = key.astype(np.int64)
                 if k.ndim != 1:
                     k = k.reshape(-1)
-                if kind == "i" and (k.size > 32 or (k.size and min(k.tolist()) < 0)):
-                    np.remainder(k, max(self.shape[0], 1), out=k)
+                n = self.shape[0]
+                if k.size > 32:
+                    np.remainder(k, max(n, 1), out=k)
+                elif k.size:
+                    entries = k.tolist()
+                    if min(entries) < 0 or max(entries) >= n:
+                        np.remainder(k, max(n, 1), out=k)
                 log.append(k)
                 return
             n = self.shape[0]
