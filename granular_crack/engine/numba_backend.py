@@ -640,7 +640,8 @@ class _Changes:
             if cracked is not None and cracked.size:
                 state_i[incremental.I_CH_CRACKED] = 1
         assert self.stress is not None
-        if self.stress.take_indices() is not None:
+        if self.stress.written():  # the field is then recomputed whole: which entries, no matter
+            self.stress.take_log()
             state_i[incremental.I_CH_STRESS] = 1
 
 

@@ -275,16 +275,11 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
             writable C-contiguous int64 array, the type the kernel's entry
             point was resolved for.
         """
-        log, whole = self._log, self._whole
-        assert log is not None and whole is not None
-        if whole[0]:
-            whole[0] = False
-            log.clear()
+        idx, whole = self.take_log()
+        if whole:
             return np.arange(self.shape[0], dtype=np.int64)
-        if not log:
+        if idx is None:
             return None
-        idx = log[0] if len(log) == 1 else np.concatenate(log)
-        log.clear()
         # What note() logs already is one (copies, flatnonzero, aranges); noted() takes what
         # compiled code gives, checked here once rather than at every note.
         if (
@@ -365,16 +360,8 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
             log.append(np.array([int(key) % n if n else 0], dtype=np.int64))
         elif isinstance(key, slice):
             log.append(np.arange(*key.indices(n), dtype=np.int64))
-        elif isinstance(key, np.ndarray | list) and not isinstance(key, Recorded):
-            k = np.asarray(key)
-            if k.dtype == np.bool_ and k.shape == (n,):
-                log.append(np.flatnonzero(k))
-            elif k.dtype.kind in "iu":
-                log.append((k.reshape(-1).astype(np.int64)) % max(n, 1))
-            else:
-                whole[0] = True
-        elif isinstance(key, Recorded):
-            self.note(key.view(np.ndarray))
+        elif isinstance(key, np.ndarray | list):  # a list, or a Recorded or other ndarray subclass
+            self.note(np.asarray(key))  # a plain ndarray: the index-array case above
         else:
             whole[0] = True
 
