@@ -9,7 +9,7 @@ loops of 5000 calls each:
 
 - a read ``cracked[idx]`` and a write ``thresholds[idx] *= 0.98`` with four
   indices, on the plain arrays and on the recorded ones;
-- the body of ``tests/test_hooks.py``'s ``Weakening.crack()`` after its
+- ``tests/test_hooks.py``'s ``weaken_neighbours``, the part of its ``Weakening.crack()`` after its
   ``super().crack()`` (the weakening of the intact neighbours) for a sweep of
   two grains, on a plain :class:`PileState` and on the recorded state (whose
   log is emptied after each call, as the engine does).
@@ -22,7 +22,9 @@ takes about twice as long (docs/plugins.md, section 8).
 from __future__ import annotations
 
 import argparse
+import sys
 import timeit
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -32,18 +34,10 @@ from granular_crack.components import build
 from granular_crack.engine import initial_state
 from granular_crack.engine.state import RecordedState
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from tests.test_hooks import weaken_neighbours  # the rule's own body (one copy)
+
 NUMBER = 5000
-
-
-def weaken_neighbours(state: Any, grains: np.ndarray, factor: float = 0.98) -> None:
-    """tests/test_hooks.py's Weakening.crack() after super().crack()."""
-    g = state.graph
-    for grain in grains.tolist():
-        parents = g.parent_idx[g.parent_ptr[grain] : g.parent_ptr[grain + 1]]
-        children = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
-        near = np.concatenate([parents, children])
-        near = near[~state.cracked[near]]
-        state.thresholds[near] *= factor
 
 
 def best(call: Any, repeat: int) -> float:
@@ -66,7 +60,7 @@ def main() -> None:
         view.thresholds.take_log()  # type: ignore[attr-defined]
 
     def recorded_rule() -> None:
-        weaken_neighbours(view, grains)
+        weaken_neighbours(view, grains, 0.98)
         view.thresholds.take_log()  # type: ignore[attr-defined]
 
     def plain_write() -> None:
@@ -78,7 +72,7 @@ def main() -> None:
         ("thresholds[idx] *= 0.98, 4 indices", best(plain_write, args.repeat),
          best(recorded_write, args.repeat)),
         ("weakening of a 2-grain sweep's neighbours",
-         best(lambda: weaken_neighbours(state, grains), args.repeat), best(recorded_rule, args.repeat)),
+         best(lambda: weaken_neighbours(state, grains, 0.98), args.repeat), best(recorded_rule, args.repeat)),
     ]  # fmt: skip
     print(f"{gc.__file__}, numpy {np.__version__}; best of {args.repeat} x {NUMBER} calls\n")
     print("| operation | plain arrays, us | recorded state, us | recorded / plain |\n|---|---|---|---|")

@@ -28,6 +28,17 @@ from tests.test_python_events import NumpyExtremal, RandomWeakening
 FACTOR = 0.9  # strong enough that the weakening changes a small pile's run
 
 
+def weaken_neighbours(state, grains, factor: float) -> None:  # type: ignore[no-untyped-def]
+    """The intact parents' and children's thresholds of ``grains`` times ``factor``, in plain Python."""
+    g = state.graph
+    for grain in grains.tolist():
+        parents = g.parent_idx[g.parent_ptr[grain] : g.parent_ptr[grain + 1]]
+        children = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
+        near = np.concatenate([parents, children])
+        near = near[~state.cracked[near]]
+        state.thresholds[near] *= factor
+
+
 @attrs.frozen
 class Weakening(ThresholdCrackRule):
     """Plain Python: the paper's rule, then the intact neighbours' thresholds times ``factor``."""
@@ -37,13 +48,7 @@ class Weakening(ThresholdCrackRule):
 
     def crack(self, state, grains, stream) -> None:  # type: ignore[no-untyped-def]
         super().crack(state, grains, stream)
-        g = state.graph
-        for grain in grains.tolist():
-            parents = g.parent_idx[g.parent_ptr[grain] : g.parent_ptr[grain + 1]]
-            children = g.child_idx[g.child_ptr[grain] : g.child_ptr[grain + 1]]
-            near = np.concatenate([parents, children])
-            near = near[~state.cracked[near]]
-            state.thresholds[near] *= self.factor
+        weaken_neighbours(state, grains, self.factor)  # benchmarks/recorded_writes.py times this part
 
 
 @numba.njit(cache=True)
