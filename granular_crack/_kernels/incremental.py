@@ -502,7 +502,7 @@ def _mark(c, dirty, seg_lo, seg_hi, bounds):
 def recompute(
     child_ptr, child_idx, parent_ptr, parent_idx, column,
     f, in_share, stress, thresholds, cracked,
-    scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates, drop,
+    scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates, drop, lim_u,
 ):  # fmt: skip
     """Recompute the dirty grains in grain order; return how many candidates were found.
 
@@ -515,7 +515,10 @@ def recompute(
     (intact grains whose stress rose to threshold) go to ``candidates`` in
     grain order; blocks of changed grains are appended to ``stale``. ``drop > 0`` (the approximate
     ``tolerance`` setting) keeps and propagates only changes larger than
-    ``drop``; 0 is exact.
+    ``drop``; 0 is exact. ``lim_u`` is at most every intact grain's
+    ``thresholds[g] * limit_factor`` (:func:`lowest_limit`): a grain whose
+    stress stays below it is no candidate, known without reading its
+    threshold or flag (two arrays less to stream through the cache).
     """
     m = 0
     n_stale = state_i[I_NSTALE]
@@ -549,7 +552,12 @@ def recompute(
                         bstale[blk] = 1
                         stale[n_stale] = blk
                         n_stale += 1
-                    if new > old and not cracked[u] and scale * new >= thresholds[u] * limit_factor:
+                    if (
+                        new > old
+                        and scale * new >= lim_u
+                        and not cracked[u]
+                        and scale * new >= thresholds[u] * limit_factor
+                    ):
                         candidates[m] = i
                         m += 1
                     for e in range(np.uint64(child_ptr[u]), np.uint64(child_ptr[u + np.uint64(1)])):
@@ -1263,7 +1271,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
                 child_ptr, child_idx, parent_ptr, parent_idx, column,
                 f, in_share, stress, thresholds, cracked,
                 scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates,
-                drop,
+                drop, lim_u,
             )  # fmt: skip
         if log.n[2] > 0:  # weakened grains may now be at threshold without having been recomputed
             m = add_threshold_candidates(m, log.grains[: log.n[2]], scale, limit_factor, stress, thresholds,
@@ -1469,6 +1477,7 @@ def _update(width, band, f, q, stress, thresholds, cracked, scale, limit_factor,
             child_ptr, child_idx, parent_ptr, parent_idx, column,
             f, in_share, stress, thresholds, cracked,
             scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates, 0.0,
+            lim_u,
         )  # fmt: skip
     return recompute_rows(
         width, f, q, stress, thresholds, cracked,
