@@ -1,0 +1,108 @@
+"""The incremental kernels of another commit against this checkout's, alternated in one process.
+
+    .venv/bin/python benchmarks/kernel_ab.py [--rev main] [--update graph] [--size 300]
+        [--avalanches 3000] [--rounds 8]
+
+This machine's speed swings by 30 % and more between runs, so two
+checkouts timed one after the other say little about a change of a few
+per cent. Here ``granular_crack/_kernels/incremental.py`` at ``--rev`` is
+loaded as a second module beside this checkout's, and the engine
+(``numba_backend.run``) is pointed at one or the other in turn: round
+``r`` runs old then new, or new then old, on the same scene (the paper's
+lattice, alpha 0.9, beta 0.25, seed 1, on ``--update``). Only the run is
+timed (CPU time of this process), and every run's crack times must be the
+same. It prints the times and the ratio new / old of each round, and their
+median: below 1 the checkout is faster.
+
+Only the kernel module is swapped: the rest of the engine is this
+checkout's, so ``--rev`` must be a commit whose kernel takes the same
+inputs (one near this one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+import granular_crack._kernels.incremental as this_kernel
+from granular_crack.components import build
+from granular_crack.engine import initial_state, numba_backend
+from granular_crack.engine.trace import Limits
+from granular_crack.scene import Scene
+
+KERNEL = "granular_crack/_kernels/incremental.py"
+
+
+def kernel_at(rev: str, folder: Path) -> ModuleType:
+    """``KERNEL`` as it is at commit ``rev``, imported as module ``incremental_at_rev``."""
+    root = Path(__file__).resolve().parent.parent
+    source = subprocess.run(
+        ["git", "show", f"{rev}:{KERNEL}"], cwd=root, capture_output=True, text=True, check=False
+    )
+    if source.returncode != 0:
+        sys.exit(f"--rev {rev!r}: git show cannot give {KERNEL}: {source.stderr.strip()}")
+    path = folder / "incremental_at_rev.py"  # numba caches its compiled kernels beside it
+    path.write_text(source.stdout)
+    spec = importlib.util.spec_from_file_location("incremental_at_rev", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def once(kernel: ModuleType, scene: Scene, update: str) -> tuple[float, np.ndarray]:
+    numba_backend.incremental = kernel  # type: ignore[attr-defined]
+    components = build(scene)
+    state, stream = initial_state(scene, components)
+    limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
+    start = time.process_time()
+    numba_backend.run(state, stream, components.crack, components.loading, limits, update=update)
+    return time.process_time() - start, state.crack_time.copy()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rev", default="main", help="the commit to compare against (default main)")
+    parser.add_argument("--update", default="graph", choices=["auto", "square", "band", "graph"])
+    parser.add_argument("--size", type=int, default=300)
+    parser.add_argument("--avalanches", type=int, default=3000)
+    parser.add_argument("--rounds", type=int, default=8)
+    args = parser.parse_args()
+    scene = Scene(width=args.size, height=args.size, alpha=0.9, beta=0.25, seed=1,
+                  max_avalanches=args.avalanches)  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        kernels = {"old": kernel_at(args.rev, Path(tmp)), "new": this_kernel}
+        small = Scene(width=20, height=20, alpha=0.9, beta=0.25, seed=1, max_avalanches=20)
+        for kernel in kernels.values():  # compile both before the clock runs
+            once(kernel, small, args.update)
+        times: dict[str, list[float]] = {"old": [], "new": []}
+        first = None
+        for r in range(args.rounds):
+            for name in ("old", "new") if r % 2 == 0 else ("new", "old"):
+                wall, crack_time = once(kernels[name], scene, args.update)
+                times[name].append(wall)
+                if first is None:
+                    first = crack_time
+                assert np.array_equal(crack_time, first), f"round {r}: {name} gave other crack times"
+    numba_backend.incremental = this_kernel  # type: ignore[attr-defined]
+    ratios = [new / old for new, old in zip(times["new"], times["old"], strict=True)]
+    print(f"{args.size} x {args.size}, {args.avalanches} avalanches, update={args.update}, "
+          f"--rev {args.rev} (old) against this checkout (new), CPU s per run")  # fmt: skip
+    for name in ("old", "new"):
+        print(f"  {name}: " + ", ".join(f"{t:.2f}" for t in times[name]))
+    print("  new / old per round: " + ", ".join(f"{x:.3f}" for x in ratios))
+    print(f"  median new / old: {statistics.median(ratios):.3f} (crack times equal in every run)")
+
+
+if __name__ == "__main__":
+    main()
