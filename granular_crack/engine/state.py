@@ -332,22 +332,7 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         if type(key) is np.ndarray:  # first, the common case: an index array (``a[idx] *= w``)
             kind = key.dtype.kind
             if kind in "iu":
-                # A copy, since the caller may reuse its array; indices wrapped into [0, n) in
-                # place (the kernel reads the log with no bounds check). A few indices are looked
-                # at in Python first: on so few entries NumPy's integer remainder (1-3 us) or
-                # .min() (3 us) costs more than min() and max() of a list (under 1 us), on this
-                # project's machine, and after a write that went through none is out of range.
-                k = key.astype(np.int64)
-                if k.ndim != 1:
-                    k = k.reshape(-1)
-                n = self.shape[0]
-                if k.size > 32:
-                    np.remainder(k, max(n, 1), out=k)
-                elif k.size:
-                    entries = k.tolist()
-                    if min(entries) < 0 or max(entries) >= n:
-                        np.remainder(k, max(n, 1), out=k)
-                log.append(k)
+                self._log_indices(key, in_range=False)
                 return
             n = self.shape[0]
             if kind == "b" and key.shape == (n,):
@@ -365,8 +350,35 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         else:
             whole[0] = True
 
+    def _log_indices(self, key: NDArray[np.integer], in_range: bool) -> None:
+        """Log the entries of the integer index array ``key`` (a root array's log, not whole).
+
+        A copy, since the caller may reuse its array, with the indices wrapped into
+        ``[0, n)`` in place: the kernel reads the log with no bounds check.
+        ``in_range``: NumPy has just indexed with ``key`` (a write went
+        through), so every index is in ``[-n, n)`` and only negative ones need
+        wrapping. A few indices are looked at in Python first: on so few entries
+        NumPy's integer remainder (1-3 us) or ``.min()`` (3 us) costs more than
+        ``min()`` and ``max()`` of a list (under 1 us), on this project's machine.
+        """
+        assert self._log is not None
+        k = key.astype(np.int64)
+        if k.ndim != 1:
+            k = k.reshape(-1)
+        n = self.shape[0]
+        if k.size > 32:
+            np.remainder(k, max(n, 1), out=k)
+        elif k.size:
+            entries = k.tolist()
+            if min(entries) < 0 or (not in_range and max(entries) >= n):
+                np.remainder(k, max(n, 1), out=k)
+        self._log.append(k)
+
     def __getitem__(self, key: Any) -> Any:
-        plain = self._engine if self._engine is not None else self.view(np.ndarray)
+        engine = self._engine
+        if engine is not None and type(key) is np.ndarray and key.dtype.kind in "biu":
+            return engine[key]  # a rule's most common read (``cracked[idx]``): a plain copy, see below
+        plain = engine if engine is not None else self.view(np.ndarray)
         result = plain[_plain(key)]
         # A scalar or a copy (fancy indexing) is not the engine's memory: a plain array, so that
         # a rule's arithmetic on it (``a[idx] *= w`` reads one) runs at NumPy's speed. A view
@@ -384,7 +396,15 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         return out
 
     def __setitem__(self, key: Any, value: Any) -> None:
-        plain = self._engine if self._engine is not None else self.view(np.ndarray)
+        engine = self._engine
+        if engine is not None and type(key) is np.ndarray and key.dtype.kind in "iu":
+            # A rule's most common write (``a[idx] *= w``), on a root array, logged without the
+            # rest of note()'s questions: the write itself has checked the indices' range.
+            engine[key] = _plain(value)
+            if self._log is not None and self._whole is not None and not self._whole[0]:
+                self._log_indices(key, in_range=True)
+            return
+        plain = engine if engine is not None else self.view(np.ndarray)
         plain[_plain(key)] = _plain(value)
         self.note(key)
 
