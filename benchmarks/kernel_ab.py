@@ -1,7 +1,7 @@
 """The incremental kernels of another commit against this checkout's, alternated in one process.
 
     .venv/bin/python benchmarks/kernel_ab.py [--rev main] [--update graph] [--size 300]
-        [--avalanches 3000] [--rounds 8]
+        [--avalanches 3000] [--rounds 8] [--variant builtin]
 
 This machine's speed swings by 30 % and more between runs, so two
 checkouts timed one after the other say little about a change of a few
@@ -9,14 +9,18 @@ per cent. Here ``granular_crack/_kernels/incremental.py`` at ``--rev`` is
 loaded as a second module beside this checkout's, and the engine
 (``numba_backend.run``) is pointed at one or the other in turn: round
 ``r`` runs old then new, or new then old, on the same scene (the paper's
-lattice, alpha 0.9, beta 0.25, seed 1, on ``--update``). Only the run is
-timed (CPU time of this process), and every run's crack times must be the
-same. It prints the times and the ratio new / old of each round, and their
-median: below 1 the checkout is faster.
+lattice, alpha 0.9, beta 0.25, seed 1, on ``--update``) with the
+components of ``--variant``, one of ``benchmarks/user_components.py``'s
+(``builtin``: the paper's; ``weakening-hook``: the weakening rule as a
+compiled hook; ...). Only the run is timed (CPU time of this process),
+and every run's crack times must be the same. It prints the times and
+the ratio new / old of each round, and their median: below 1 the
+checkout is faster.
 
-Only the kernel module is swapped: the rest of the engine is this
-checkout's, so ``--rev`` must be a commit whose kernel takes the same
-inputs (one near this one).
+Both sides run just in time, never the module that ``granular-crack
+compile`` builds (it would serve both alike). Only the kernel module is
+swapped: the rest of the engine is this checkout's, so ``--rev`` must be
+a commit whose kernel takes the same inputs (one near this one).
 """
 
 from __future__ import annotations
@@ -31,13 +35,19 @@ import time
 from pathlib import Path
 from types import ModuleType
 
+import attrs
 import numpy as np
 
 import granular_crack._kernels.incremental as this_kernel
+from granular_crack._kernels import aot
 from granular_crack.components import build
 from granular_crack.engine import initial_state, numba_backend
 from granular_crack.engine.trace import Limits
+from granular_crack.registry import Registry
 from granular_crack.scene import Scene
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from user_components import VARIANTS, Plugin  # the variants' components (one copy)
 
 KERNEL = "granular_crack/_kernels/incremental.py"
 
@@ -60,9 +70,9 @@ def kernel_at(rev: str, folder: Path) -> ModuleType:
     return module
 
 
-def once(kernel: ModuleType, scene: Scene, update: str) -> tuple[float, np.ndarray]:
+def once(kernel: ModuleType, scene: Scene, update: str, registry: Registry) -> tuple[float, np.ndarray]:
     numba_backend.incremental = kernel  # type: ignore[attr-defined]
-    components = build(scene)
+    components = build(scene, registry)
     state, stream = initial_state(scene, components)
     limits = Limits(scene.max_avalanches, scene.max_cracked_fraction)
     start = time.process_time()
@@ -77,26 +87,31 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=300)
     parser.add_argument("--avalanches", type=int, default=3000)
     parser.add_argument("--rounds", type=int, default=8)
+    parser.add_argument("--variant", default="builtin", choices=list(VARIANTS))
     args = parser.parse_args()
+    # A plain square run would take the module compiled ahead of time, the same on both sides.
+    aot.ENABLED = False
+    registry = Registry(load_entry_points=False)
+    registry.register(Plugin(), name="user-components")
     scene = Scene(width=args.size, height=args.size, alpha=0.9, beta=0.25, seed=1,
-                  max_avalanches=args.avalanches)  # fmt: skip
+                  max_avalanches=args.avalanches, **VARIANTS[args.variant])  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         kernels = {"old": kernel_at(args.rev, Path(tmp)), "new": this_kernel}
-        small = Scene(width=20, height=20, alpha=0.9, beta=0.25, seed=1, max_avalanches=20)
+        small = attrs.evolve(scene, width=20, height=20, max_avalanches=20)
         for kernel in kernels.values():  # compile both before the clock runs
-            once(kernel, small, args.update)
+            once(kernel, small, args.update, registry)
         times: dict[str, list[float]] = {"old": [], "new": []}
         first = None
         for r in range(args.rounds):
             for name in ("old", "new") if r % 2 == 0 else ("new", "old"):
-                wall, crack_time = once(kernels[name], scene, args.update)
+                wall, crack_time = once(kernels[name], scene, args.update, registry)
                 times[name].append(wall)
                 if first is None:
                     first = crack_time
                 assert np.array_equal(crack_time, first), f"round {r}: {name} gave other crack times"
     numba_backend.incremental = this_kernel  # type: ignore[attr-defined]
     ratios = [new / old for new, old in zip(times["new"], times["old"], strict=True)]
-    print(f"{args.size} x {args.size}, {args.avalanches} avalanches, update={args.update}, "
+    print(f"{args.size} x {args.size}, {args.avalanches} avalanches, {args.variant}, update={args.update}, "
           f"--rev {args.rev} (old) against this checkout (new), CPU s per run")  # fmt: skip
     for name in ("old", "new"):
         print(f"  {name}: " + ", ".join(f"{t:.2f}" for t in times[name]))

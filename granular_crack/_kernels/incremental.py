@@ -815,6 +815,18 @@ def recompute_rows(
                 stress[at + k] = new
                 n_hit += scale * new >= lim_u
             if n_hit:
+                # lim_u is the lowest limit of every grain: once a component lowers some
+                # thresholds it is loose, and most arcs pass it. The arc's candidates are
+                # counted first, in a loop LLVM vectorises (``c > cracked``: at threshold and
+                # intact), and picked out one by one only where there are some.
+                n_true = 0
+                u_first = np.uint64(first)
+                u_at = np.uint64(at)
+                for k in range(np.uint64(last + 1 - first)):
+                    c = scale * tmp[u_first + k] >= thresholds[u_at + k] * limit_factor
+                    n_true += c > cracked[u_at + k]
+                n_hit = n_true
+            if n_hit:
                 # Unchanged intact grains are below threshold, so no test of "changed" is needed
                 # (but for those a one-grain sweep left at threshold: keep_pending skips them).
                 for k in range(first, last + 1):
