@@ -1,6 +1,6 @@
 """The incremental kernels of another commit against this checkout's, alternated in one process.
 
-    .venv/bin/python benchmarks/kernel_ab.py [--rev main] [--update graph] [--size 300]
+    .venv/bin/python benchmarks/kernel_ab.py --rev REV [--update graph] [--size 300]
         [--avalanches 3000] [--rounds 8] [--variant builtin]
 
 This machine's speed swings by 30 % and more between runs, so two
@@ -19,8 +19,11 @@ checkout is faster.
 
 Both sides run just in time, never the module that ``granular-crack
 compile`` builds (it would serve both alike). Only the kernel module is
-swapped: the rest of the engine is this checkout's, so ``--rev`` must be
-a commit whose kernel takes the same inputs (one near this one).
+swapped: the rest of the engine is this checkout's (its change arrays
+and the compiled twin of ``super().crack()`` among them, which the
+plain-Python variants use), so ``--rev`` must be a commit whose kernel
+takes the same inputs (one near this one), and the variants to trust are
+those with compiled components (``builtin``, ``weakening-hook``).
 """
 
 from __future__ import annotations
@@ -82,7 +85,7 @@ def once(kernel: ModuleType, scene: Scene, update: str, registry: Registry) -> t
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rev", default="main", help="the commit to compare against (default main)")
+    parser.add_argument("--rev", required=True, help="the commit whose kernels to compare against")
     parser.add_argument("--update", default="graph", choices=["auto", "square", "band", "graph"])
     parser.add_argument("--size", type=int, default=300)
     parser.add_argument("--avalanches", type=int, default=3000)
@@ -95,21 +98,24 @@ def main() -> None:
     registry.register(Plugin(), name="user-components")
     scene = Scene(width=args.size, height=args.size, alpha=0.9, beta=0.25, seed=1,
                   max_avalanches=args.avalanches, **VARIANTS[args.variant])  # fmt: skip
-    with tempfile.TemporaryDirectory() as tmp:
-        kernels = {"old": kernel_at(args.rev, Path(tmp)), "new": this_kernel}
-        small = attrs.evolve(scene, width=20, height=20, max_avalanches=20)
-        for kernel in kernels.values():  # compile both before the clock runs
-            once(kernel, small, args.update, registry)
-        times: dict[str, list[float]] = {"old": [], "new": []}
-        first = None
-        for r in range(args.rounds):
-            for name in ("old", "new") if r % 2 == 0 else ("new", "old"):
-                wall, crack_time = once(kernels[name], scene, args.update, registry)
-                times[name].append(wall)
-                if first is None:
-                    first = crack_time
-                assert np.array_equal(crack_time, first), f"round {r}: {name} gave other crack times"
-    numba_backend.incremental = this_kernel  # type: ignore[attr-defined]
+    times: dict[str, list[float]] = {"old": [], "new": []}
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            kernels = {"old": kernel_at(args.rev, Path(tmp)), "new": this_kernel}
+            small = attrs.evolve(scene, width=20, height=20, max_avalanches=20)
+            for kernel in kernels.values():  # compile both before the clock runs
+                once(kernel, small, args.update, registry)
+            first = None
+            for r in range(args.rounds):
+                for name in ("old", "new") if r % 2 == 0 else ("new", "old"):
+                    cpu, crack_time = once(kernels[name], scene, args.update, registry)
+                    times[name].append(cpu)
+                    if first is None:
+                        first = crack_time
+                    assert np.array_equal(crack_time, first), f"round {r}: {name} gave other crack times"
+    finally:  # the engine back on this checkout's kernels, whatever happened
+        numba_backend.incremental = this_kernel  # type: ignore[attr-defined]
+        sys.modules.pop("incremental_at_rev", None)
     ratios = [new / old for new, old in zip(times["new"], times["old"], strict=True)]
     print(f"{args.size} x {args.size}, {args.avalanches} avalanches, {args.variant}, update={args.update}, "
           f"--rev {args.rev} (old) against this checkout (new), CPU s per run")  # fmt: skip

@@ -72,6 +72,7 @@ def state_at(rev: str, folder: Path) -> ModuleType:
     spec = importlib.util.spec_from_file_location("state_at_rev", folder / "state_at_rev.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # as an import would (attrs and dataclasses look it up)
     spec.loader.exec_module(module)
     return module
 

@@ -515,8 +515,9 @@ def recompute(
     (intact grains whose stress rose to threshold) go to ``candidates`` in
     grain order; blocks of changed grains are appended to ``stale``. ``drop > 0`` (the approximate
     ``tolerance`` setting) keeps and propagates only changes larger than
-    ``drop``; 0 is exact. ``lim_u`` is at most every intact grain's
-    ``thresholds[g] * limit_factor`` (:func:`lowest_limit`): a grain whose
+    ``drop``; 0 is exact. ``lim_u`` is at most every grain's
+    ``thresholds[g] * limit_factor``, cracked or not (:func:`lowest_limit`,
+    :func:`thresholds_written`): a grain whose
     stress stays below it is no candidate, known without reading its
     threshold or flag (two arrays less to stream through the cache).
     """
