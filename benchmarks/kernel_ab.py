@@ -29,9 +29,7 @@ those with compiled components (``builtin``, ``weakening-hook``).
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -50,27 +48,10 @@ from granular_crack.registry import Registry
 from granular_crack.scene import Scene
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from at_rev import module_at
 from user_components import VARIANTS, Plugin  # the variants' components (one copy)
 
 KERNEL = "granular_crack/_kernels/incremental.py"
-
-
-def kernel_at(rev: str, folder: Path) -> ModuleType:
-    """``KERNEL`` as it is at commit ``rev``, imported as module ``incremental_at_rev``."""
-    root = Path(__file__).resolve().parent.parent
-    source = subprocess.run(
-        ["git", "show", f"{rev}:{KERNEL}"], cwd=root, capture_output=True, text=True, check=False
-    )
-    if source.returncode != 0:
-        sys.exit(f"--rev {rev!r}: git show cannot give {KERNEL}: {source.stderr.strip()}")
-    path = folder / "incremental_at_rev.py"  # numba caches its compiled kernels beside it
-    path.write_text(source.stdout)
-    spec = importlib.util.spec_from_file_location("incremental_at_rev", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def once(kernel: ModuleType, scene: Scene, update: str, registry: Registry) -> tuple[float, np.ndarray]:
@@ -101,7 +82,7 @@ def main() -> None:
     times: dict[str, list[float]] = {"old": [], "new": []}
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            kernels = {"old": kernel_at(args.rev, Path(tmp)), "new": this_kernel}
+            kernels = {"old": module_at(args.rev, KERNEL, Path(tmp)), "new": this_kernel}
             small = attrs.evolve(scene, width=20, height=20, max_avalanches=20)
             for kernel in kernels.values():  # compile both before the clock runs
                 once(kernel, small, args.update, registry)

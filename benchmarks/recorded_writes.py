@@ -31,14 +31,11 @@ same Python takes about twice as long (docs/plugins.md, section 8).
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import statistics
-import subprocess
 import sys
 import tempfile
 import timeit
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -51,7 +48,8 @@ from granular_crack.engine import state as this_state
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from tests.test_hooks import weaken_neighbours  # the rule's own body (one copy)
 
-ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from at_rev import module_at
 
 NUMBER = 5000
 
@@ -59,22 +57,6 @@ NUMBER = 5000
 def best(call: Any, repeat: int) -> float:
     """Best time of one call, in microseconds."""
     return min(timeit.repeat(call, number=NUMBER, repeat=repeat)) / NUMBER * 1e6
-
-
-def state_at(rev: str, folder: Path) -> ModuleType:
-    """``granular_crack/engine/state.py`` at commit ``rev``, imported as module ``state_at_rev``."""
-    path = "granular_crack/engine/state.py"
-    shown = subprocess.run(["git", "show", f"{rev}:{path}"], cwd=ROOT, capture_output=True, text=True,
-                           check=False)  # fmt: skip
-    if shown.returncode != 0:
-        sys.exit(f"--rev {rev!r}: git show cannot give {path}: {shown.stderr.strip()}")
-    (folder / "state_at_rev.py").write_text(shown.stdout)
-    spec = importlib.util.spec_from_file_location("state_at_rev", folder / "state_at_rev.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # as an import would (attrs and dataclasses look it up)
-    spec.loader.exec_module(module)
-    return module
 
 
 def operations(view: Any, idx: np.ndarray, grains: np.ndarray) -> dict[str, Any]:
@@ -121,7 +103,8 @@ def main() -> None:
             print(f"| {name} | {p:.2f} | {r:.2f} | {r / p:.2f} |")
         return
     with tempfile.TemporaryDirectory() as tmp:
-        theirs = operations(state_at(args.rev, Path(tmp)).RecordedState(state, stream), idx, grains)
+        old_state = module_at(args.rev, "granular_crack/engine/state.py", Path(tmp))
+        theirs = operations(old_state.RecordedState(state, stream), idx, grains)
     times: dict[tuple[str, str], list[float]] = {}
     for r in range(args.rounds):
         order = (("plain", plain), ("this", mine), ("rev", theirs))
