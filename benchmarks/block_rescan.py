@@ -1,30 +1,35 @@
-"""What per-grain thresholds cost a run: the max structure's block rescans, uniform against per grain.
+"""What thresholds per grain cost a run: the max structure's block rescans, three ways.
 
     .venv/bin/python benchmarks/block_rescan.py [--size 500] [--avalanches 5000] [--rounds 3]
 
 A crack rule that writes any threshold (the weakening rule of
 ``benchmarks/user_components.py``, compiled or not) ends the kernel's
-uniform-threshold shortcut: from then on each stale block of the max
-structure is rescanned by dividing every grain's stress by its threshold
-(``refresh_blocks``' per-grain path), where uniform thresholds take an
-integer maximum over the stresses' bits. This script measures
+uniform-threshold shortcut (one threshold for all: a block's max is an
+integer maximum over its stresses' bits, times one reciprocal). From then
+on ``refresh_blocks`` keeps for each rescanned block its largest stress
+over the block's lowest threshold: an upper bound of its max ratio, exact
+where the block's thresholds are all equal, and the kernel divides grain by
+grain only the blocks that reach the largest value, before each loading
+step (``resolve_top``). Until 2026-12-17 (commit f2fa8ad) every rescanned
+block was divided grain by grain, which is still what a block whose lowest
+threshold is not positive and finite gets. This script measures
 
 1. ``refresh_blocks`` alone on a field of ``size x size`` grains, a random
-   30 % of the blocks stale, both paths (best of 20 passes, ns per block of
-   ``2**BLOCK_SHIFT`` grains), with hot caches and with cold ones (flushed,
-   then only the stale blocks' stresses read back, as an update leaves
-   them); the last column is what the extra per block of the two gives
-   for the run's rescans, hot to cold;
+   30 % of the blocks stale (best of 20 passes, ns per block of
+   ``2**BLOCK_SHIFT`` grains): ``uniform`` (one threshold), ``bound``
+   (thresholds per grain in [0.9, 1]: the bound), ``divided`` (the same
+   thresholds, every grain divided: the bounds of the blocks' thresholds
+   set to 0 to force it), with hot caches and with cold ones (flushed, then
+   only the stale blocks' stresses read back, as an update leaves them);
 2. three scenes of the paper (``size x size``, alpha 0.9, beta 0.25, seed 1,
    ``--avalanches``), alternated ``--rounds`` times in this process: the
    built-in rule; ``null-hook``, the threshold rule as a compiled hook of
    one's own (the hook mechanism alone); ``one-write``, the same hook that
    also writes grain 0's threshold unchanged after every sweep, so that the
-   run is the built-in one (checked) on the per-grain path. It prints each
-   scene's CPU seconds, median round ratio to the built-in, and the blocks
-   rescanned, with what (1) says those rescans add. All three run just in
-   time: the module that ``granular-crack compile`` builds would serve the
-   built-in run alone.
+   run is the built-in one (checked) off the uniform-threshold shortcut. It
+   prints each scene's CPU seconds, median round ratio to the built-in, and
+   the blocks rescanned. All three run just in time: the module that
+   ``granular-crack compile`` builds would serve the built-in run alone.
 
 Where the kernels' time goes, scene by scene, under Linux ``perf`` (an
 empty numba cache, so that the compiled functions have names)::
@@ -96,19 +101,23 @@ SCENES: dict[str, dict[str, str]] = {"builtin": {}, "null-hook": {"crack": "null
                                      "one-write": {"crack": "one-write"}}  # fmt: skip
 
 
-def rescan_ns(n: int, per_grain: bool, cold: bool) -> float:
+def rescan_ns(n: int, mode: str, cold: bool) -> float:
     """Best ns per block of ``refresh_blocks`` over ``n`` grains, a random 30 % of the blocks stale.
 
-    ``cold``: before each pass the caches are flushed (64 MB written) and only
-    the stale blocks' stresses read back in, as after an update, which has
-    just written them and has not read their thresholds.
+    ``mode``: ``"uniform"``, ``"bound"`` or ``"divided"`` (see the module's
+    docstring). ``cold``: before each pass the caches are flushed (64 MB
+    written) and only the stale blocks' stresses read back in, as after an
+    update, which has just written them and has not read their thresholds.
     """
     rng = np.random.default_rng(1)
     stress = rng.random(n)
-    thresholds = rng.uniform(0.9, 1.0, n) if per_grain else np.ones(n)
+    thresholds = np.ones(n) if mode == "uniform" else rng.uniform(0.9, 1.0, n)
     cracked = rng.random(n) < 0.1
     inv = incremental.uniform_inverse(thresholds)
     nb, ns = incremental.n_blocks(n), incremental.n_supers(n)
+    tmin, tmax = incremental.block_threshold_bounds(thresholds)
+    if mode == "divided":
+        tmin[:] = 0.0
     stale = np.flatnonzero(rng.random(nb) < 0.3)
     size = 1 << incremental.BLOCK_SHIFT
     stale_grains = (stale[:, None] * size + np.arange(size)).ravel()
@@ -116,9 +125,9 @@ def rescan_ns(n: int, per_grain: bool, cold: bool) -> float:
     flush = np.zeros(8 << 20)
     peek = np.zeros(1)
     bmax, smax, bstale = np.zeros(nb), np.zeros(ns), np.zeros(nb, dtype=np.uint8)
-    sstale = np.zeros(ns, dtype=np.uint8)
+    sstale, binexact = np.zeros(ns, dtype=np.uint8), np.zeros(nb, dtype=np.uint8)
     args = (stress, thresholds, cracked, bmax, smax, bstale, stale, stale.shape[0], sstale, inv,
-            stress.view(np.int64), peek, peek.view(np.int64))  # fmt: skip
+            stress.view(np.int64), peek, peek.view(np.int64), tmin, tmax, binexact)  # fmt: skip
     best = np.inf
     for _ in range(21):  # the first compiles or loads
         if cold:
@@ -128,7 +137,8 @@ def rescan_ns(n: int, per_grain: bool, cold: bool) -> float:
         incremental.refresh_blocks(*args)
         best = min(best, time.perf_counter() - start)
     ratio = np.where(cracked, 0.0, stress / thresholds)
-    assert np.array_equal(bmax[stale], np.maximum.reduceat(ratio, np.arange(0, n, size))[stale])
+    exact = np.maximum.reduceat(ratio, np.arange(0, n, size))[stale]
+    assert np.array_equal(bmax[stale], exact) if mode != "bound" else (bmax[stale] >= exact).all()
     return best / stale.shape[0] * 1e9
 
 
@@ -152,12 +162,10 @@ def main() -> None:
     args = parser.parse_args()
     aot.ENABLED = False
     n = args.size * args.size
-    extra_ns = {}  # what a per-grain rescan costs more than a uniform one, per block
     for cold in (False, True):
-        uniform, per_grain = rescan_ns(n, False, cold), rescan_ns(n, True, cold)
-        extra_ns[cold] = per_grain - uniform
-        print(f"refresh_blocks, {n} grains, {'cold' if cold else 'hot'} caches: uniform {uniform:.1f} ns per "
-              f"block, per grain {per_grain:.1f}")  # fmt: skip
+        ns_per_block = {mode: rescan_ns(n, mode, cold) for mode in ("uniform", "bound", "divided")}
+        print(f"refresh_blocks, {n} grains, {'cold' if cold else 'hot'} caches, ns per block: "
+              + ", ".join(f"{mode} {t:.1f}" for mode, t in ns_per_block.items()))  # fmt: skip
     print()
     registry = Registry(load_entry_points=False)
     registry.register(Plugin(), name="block-rescan")
@@ -183,17 +191,14 @@ def main() -> None:
                     times[name].append(time.process_time() - start)
                 crack_time[name] = state.crack_time.copy()
     print(f"{args.size} x {args.size}, {args.avalanches} avalanches, CPU s per run, {args.rounds} rounds")
-    print(
-        "| scene | CPU s (runs) | round ratio to builtin | blocks rescanned | their extra at (1), hot-cold |"
-    )
-    print("|---|---|---|---|---|")
+    print("| scene | CPU s (runs) | median round ratio to builtin | blocks rescanned |")
+    print("|---|---|---|---|")
     for name in scenes:
         per_round = [t / b for t, b in zip(times[name], times.get("builtin", []), strict=False)]
         ratio = statistics.median(per_round) if per_round else float("nan")
         blocks = counters[name]["blocks_rescanned"]
-        low, high = (blocks * extra_ns[c] * 1e-9 if name == "one-write" else 0.0 for c in (False, True))
         runs = ", ".join(f"{t:.2f}" for t in times[name])
-        print(f"| {name} | {runs} | {ratio:.3f} | {blocks} | {low:.2f}-{high:.2f} s |")
+        print(f"| {name} | {runs} | {ratio:.3f} | {blocks} |")
     for name in ("null-hook", "one-write"):
         if name in crack_time and "builtin" in crack_time:
             same = np.array_equal(crack_time[name], crack_time["builtin"])

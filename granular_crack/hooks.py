@@ -95,7 +95,11 @@ class Pile(NamedTuple):
         The transfer rule's variates (taken by :func:`threshold_crack`).
     block_max, super_max : ndarray of float64
         Largest intact ``stress / threshold`` of each block of 32 grains and of each
-        superblock of 64 blocks (read by :func:`most_loaded`).
+        superblock of 64 blocks (read by :func:`most_loaded`), when a load hook runs.
+        Exact for every block where the protocol declares ``reads_block_max``
+        (the default); where it does not (the extremal loading, which asks
+        :func:`most_loaded`), a block may keep an upper bound of its max, except
+        the lowest block holding the largest value, which is exact.
     uniforms : ndarray of int64, shape (2,)
         Where :func:`uniform` draws: the addresses of the run's uniform
         generator's state and of its ``next_double`` (:func:`uniform_source`);

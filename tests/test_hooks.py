@@ -111,6 +111,39 @@ class PushFirstColumnHook(LoadingProtocol):
         return (1.01,)
 
 
+@numba.njit(cache=True)
+def checking_extremal(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    """The extremal loading's hook, after checking every block's max against a division: a bad
+    scale (NaN, so the run fails with BAD_LOAD) where a block's ``block_max`` is not exact."""
+    n = pile.stress.shape[0]
+    size = 1 << hooks.BLOCK_SHIFT
+    for b in range(pile.block_max.shape[0]):
+        m = 0.0
+        for g in range(b * size, min((b + 1) * size, n)):
+            if not pile.cracked[g]:
+                r = pile.stress[g] / pile.thresholds[g]
+                m = r if r > m else m
+        if m != pile.block_max[b]:
+            return np.nan, 0
+    return hooks.extremal_load_hook(scale, params, pile, log)
+
+
+@attrs.frozen
+class CheckingExtremal(LoadingProtocol):
+    """The extremal loading by a hook that reads every ``block_max`` (``reads_block_max``, the default)."""
+
+    name = "t-checking-extremal"
+    load_hook = checking_extremal
+
+
+@attrs.frozen
+class TopOnlyExtremal(CheckingExtremal):
+    """The same hook declared as reading only the top (wrongly): it then meets the blocks' bounds."""
+
+    name = "t-top-only-extremal"
+    reads_block_max = False
+
+
 # The random rules' spread (that of test_python_events.RandomWeakening, the crack hook's plain
 # twin) and overshoot.
 SPREAD, OVERSHOOT = 0.2, 0.05
@@ -243,7 +276,7 @@ class Plugin:
     def register_loading_protocols(self) -> list:
         return [
             PushFirstColumn, PushFirstColumnHook, RandomOvershoot, RandomOvershootHook, ScaleOnly,
-            CrackedTrigger,
+            CrackedTrigger, CheckingExtremal, TopOnlyExtremal,
         ]  # fmt: skip
 
 
@@ -281,6 +314,18 @@ def test_a_hook_rule_gives_the_plain_python_rules_reference_run(registry: Regist
     # The oracle could not agree by accident: the weakening changes the paper's run.
     paper = gc.simulate(_scene(**lattice), registry=registry)
     assert not np.array_equal(paper.crack_time, compiled.crack_time)
+
+
+def test_a_load_hook_that_reads_block_max_gets_every_block_exact(registry: Registry) -> None:
+    """With thresholds per grain (the weakening rule) the kernel keeps upper bounds of most blocks'
+    maxima. A load hook that reads ``block_max`` itself (the default declaration) sees them exact,
+    and runs as the extremal loading; declared as reading only the top, it meets a bound."""
+    checked = gc.simulate(_scene(crack="t-weakening-hook", loading="t-checking-extremal"), registry=registry)
+    reference = gc.simulate(_scene(crack="t-weakening"), backend="reference", registry=registry)
+    assert checked.backend == "numba" and checked.n_avalanches > 5
+    _same(reference, checked)
+    with pytest.raises(ValueError, match="t-top-only-extremal"):
+        gc.simulate(_scene(crack="t-weakening-hook", loading="t-top-only-extremal"), registry=registry)
 
 
 def test_a_hook_rule_on_the_reference_backend_runs_its_hook(registry: Registry) -> None:

@@ -177,21 +177,27 @@ _BLOCK_VALUES = st.one_of(
 )
 
 
-@settings(max_examples=60)
+@settings(max_examples=80)
 @given(
     values=st.lists(_BLOCK_VALUES, min_size=1, max_size=200),
     data=st.data(),
     dtype=st.sampled_from([np.float64, np.float32]),
-    threshold=st.sampled_from([1.0, 0.25, 4.0, 0.7, None]),
+    threshold=st.sampled_from([1.0, 0.25, 4.0, 0.7, None, "blocks"]),
 )
 def test_block_rescan_equals_a_plain_maximum(values, data, dtype, threshold) -> None:  # type: ignore[no-untyped-def]
-    """refresh_blocks (integer maxima over bit patterns, or the division path) against NumPy."""
+    """refresh_blocks against NumPy: exact maxima with uniform thresholds (bit patterns, one product),
+    upper bounds with thresholds per grain, which resolve_top makes exact where the largest is and
+    resolve_all everywhere."""
     with np.errstate(over="ignore"):
         stress = np.array(values, dtype=dtype)
     n = stress.shape[0]
+    size = 1 << incremental.BLOCK_SHIFT
     cracked = np.array(data.draw(st.lists(st.booleans(), min_size=n, max_size=n)))
-    if threshold is None:  # thresholds that differ per grain: the division path
+    if threshold is None:  # thresholds that differ per grain
         thresholds = np.array(data.draw(st.lists(st.floats(0.1, 10.0), min_size=n, max_size=n)))
+    elif threshold == "blocks":  # one threshold per block, not a power of two: exact, by division
+        per_block = data.draw(st.lists(st.floats(0.1, 10.0), min_size=n, max_size=n))
+        thresholds = np.array(per_block)[np.arange(n) // size]
     else:
         thresholds = np.full(n, threshold)
     inv = incremental.uniform_inverse(thresholds)
@@ -201,19 +207,40 @@ def test_block_rescan_equals_a_plain_maximum(values, data, dtype, threshold) -> 
     stale = np.arange(nb, dtype=np.int64)
     bits = np.int32 if dtype is np.float32 else np.int64
     peek = np.zeros(1, dtype=dtype)
+    tmin, tmax = incremental.block_threshold_bounds(thresholds)
+    binexact = np.full(nb, 7, dtype=np.uint8)
     incremental.refresh_blocks(
         stress, thresholds, cracked, bmax, smax, bstale, stale, nb, np.zeros(ns, dtype=np.uint8), inv,
-        stress.view(bits), peek, peek.view(bits),
+        stress.view(bits), peek, peek.view(bits), tmin, tmax, binexact,
     )  # fmt: skip
-    size = 1 << incremental.BLOCK_SHIFT
     with np.errstate(over="ignore"):
         ratio = np.where(cracked, 0.0, stress.astype(np.float64) / thresholds)
-    expected = [max(0.0, float(ratio[b * size : (b + 1) * size].max())) for b in range(nb)]
-    np.testing.assert_array_equal(bmax, expected)
+    expected = np.array([max(0.0, float(ratio[b * size : (b + 1) * size].max())) for b in range(nb)])
     assert not bstale.any()
-    for s in range(ns):
-        blocks = bmax[s << incremental.SUPER_SHIFT : (s + 1) << incremental.SUPER_SHIFT]
-        assert smax[s] == max(0.0, blocks.max())
+    exact = binexact == 0
+    assert set(binexact.tolist()) <= {0, 1}
+    np.testing.assert_array_equal(bmax[exact], expected[exact])
+    assert (bmax[~exact] >= expected[~exact]).all()  # bounds, and only with thresholds per grain
+    if threshold is not None:
+        assert exact.all()
+
+    def supers_hold_their_blocks() -> None:
+        for s in range(ns):
+            assert smax[s] == max(
+                0.0, bmax[s << incremental.SUPER_SHIFT : (s + 1) << incremental.SUPER_SHIFT].max()
+            )
+
+    supers_hold_their_blocks()
+    incremental.resolve_top(stress, thresholds, cracked, bmax, smax, binexact)
+    supers_hold_their_blocks()
+    if bmax.max() > 0.0:  # what most_loaded() reads: the lowest block holding the largest value
+        top = int(np.flatnonzero(bmax == bmax.max())[0])
+        assert binexact[top] == 0 and bmax[top] == expected.max()
+        assert top == int(np.flatnonzero(ratio == expected.max())[0]) // size  # its lowest grain's block
+    incremental.resolve_all(stress, thresholds, cracked, bmax, smax, binexact)
+    np.testing.assert_array_equal(bmax, expected)
+    assert not binexact.any()
+    supers_hold_their_blocks()
 
 
 def test_update_modes_are_validated() -> None:

@@ -191,6 +191,9 @@ class Work(NamedTuple):
     peek_bits: np.ndarray  # ... viewed as an integer (refresh_blocks)
     pending: np.ndarray  # (N,) int64, or (0,) for the parallel update order (keep_pending)
     flag: np.ndarray  # (N,) uint8, likewise
+    tmin: np.ndarray  # (n_blocks,) float64: at most every threshold of the block (lowered on writes)
+    tmax: np.ndarray  # (n_blocks,) float64: at least every threshold of the block (raised on writes)
+    binexact: np.ndarray  # (n_blocks,) uint8: bmax is only an upper bound (refresh_blocks, resolve_top)
 
 
 class Lattice(NamedTuple):
@@ -240,6 +243,7 @@ class Settings(NamedTuple):
     key: np.uint64
     py_load: bool
     py_crack: bool
+    exact_blocks: bool  # a compiled load hook reads every block's max: all made exact before it runs
 
 
 class Progress(NamedTuple):
@@ -340,6 +344,7 @@ def work(
     bits = np.int32 if stress.dtype == np.float32 else np.int64
     peek = np.zeros(1, dtype=stress.dtype)
     b = blocks(stress, thresholds, cracked, inv)
+    tmin, tmax = block_threshold_bounds(thresholds)
     return Work(
         np.empty(n, dtype=np.int64), np.zeros(n, dtype=np.uint8),
         np.full(n_seg, NO_GRAIN, dtype=np.int64), np.full(n_seg, -1, dtype=np.int64),
@@ -348,8 +353,19 @@ def work(
         np.empty(n if check else 0, dtype=stress.dtype),
         np.zeros(n_rows, dtype=np.int64), np.zeros(n_rows, dtype=np.int64),
         np.empty(width, dtype=stress.dtype), stress.view(bits), peek, peek.view(bits),
-        np.empty(pend, dtype=np.int64), np.zeros(pend, dtype=np.uint8),
+        np.empty(pend, dtype=np.int64), np.zeros(pend, dtype=np.uint8), tmin, tmax,
+        np.zeros(b.bmax.shape[0], dtype=np.uint8),
     )  # fmt: skip
+
+
+def block_threshold_bounds(thresholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(tmin, tmax)``, shape ``(n_blocks,)``: each block's lowest and highest threshold."""
+    n = thresholds.shape[0]
+    if n == 0:
+        return np.zeros(0), np.zeros(0)
+    starts = np.arange(0, n, 1 << BLOCK_SHIFT)
+    t = np.asarray(thresholds, dtype=np.float64)
+    return np.minimum.reduceat(t, starts), np.maximum.reduceat(t, starts)
 
 
 def counters(start: int, n_cracked: int, scale: float) -> tuple[np.ndarray, np.ndarray]:
@@ -416,7 +432,8 @@ def build_blocks(stress, thresholds, cracked, bmax, smax, bstale, inv):
 # (error_model "python") the division of the per-grain path vectorises.
 @njit(cache=True, nogil=True, error_model="numpy")
 def refresh_blocks(
-    stress, thresholds, cracked, bmax, smax, bstale, stale, n_stale, sstale, inv, stress_bits, peek, peek_bits
+    stress, thresholds, cracked, bmax, smax, bstale, stale, n_stale, sstale, inv, stress_bits, peek,
+    peek_bits, tmin, tmax, binexact,
 ):  # fmt: skip
     """Rescan the ``n_stale`` blocks listed in ``stale`` and their superblocks.
 
@@ -433,6 +450,18 @@ def refresh_blocks(
     ``max(stress * inv)`` because rounding a product is monotone. ``peek``
     (one element, the field's dtype) and ``peek_bits`` (its integer view)
     turn the bits back into a float.
+
+    With thresholds per grain (``inv == 0``) a block's exact max would take a
+    division per grain, and reading the thresholds, which the update has not
+    brought into cache: most of what such a run costs more than the
+    built-in one. The block keeps instead its largest stress divided by
+    ``tmin[b]``, at most every threshold of the block: an upper bound of
+    every ratio in it, bit for bit, as rounding is monotone, and exact where
+    ``tmin[b] == tmax[b]`` (every threshold of the block the same). A bound
+    is flagged in ``binexact``; :func:`resolve_top` makes the blocks that
+    reach the largest value exact before a loading step reads it, and
+    :func:`resolve_all` every block, for a load hook that reads them all. A
+    ``tmin`` that is not positive and finite takes the division.
     """
     n = stress.shape[0]
     ratio = np.empty(1 << BLOCK_SHIFT, dtype=np.float64)
@@ -442,15 +471,21 @@ def refresh_blocks(
         lo = b << BLOCK_SHIFT
         hi = min(lo + (1 << BLOCK_SHIFT), n)
         m = 0.0
+        inexact = 0
         if lo >= 0:
-            if inv > 0.0:
+            low = tmin[b]
+            if inv > 0.0 or (low > 0.0 and low < np.inf):
                 mb = 0
                 for k in range(hi - lo):
                     x = stress_bits[lo + k]
                     r = 0 if cracked[lo + k] else x
                     mb = r if r > mb else mb
                 peek_bits[0] = mb
-                m = peek[0] * inv
+                if inv > 0.0:
+                    m = peek[0] * inv
+                else:
+                    m = peek[0] / low
+                    inexact = 0 if low == tmax[b] else 1
             else:
                 # The ratios into a buffer (a vectorised division), then their maximum over
                 # the bits, as above: ratios are never negative.
@@ -464,6 +499,7 @@ def refresh_blocks(
                 ratio_bits[0] = mb
                 m = ratio[0]
         bmax[b] = m
+        binexact[b] = inexact
         bstale[b] = 0
         sstale[b >> SUPER_SHIFT] = 1
     n_b = bmax.shape[0]
@@ -479,6 +515,50 @@ def refresh_blocks(
                     m = v if v > m else m
             smax[s] = m
             sstale[s] = 0
+
+
+@njit(cache=True, nogil=True)
+def _exact_block(b, stress, thresholds, cracked, bmax, smax, binexact):
+    """Rescan block ``b`` by division (its exact max) and refresh its superblock's max."""
+    bmax[b] = block_max(b, stress, thresholds, cracked, 0.0)
+    binexact[b] = 0
+    s = b >> SUPER_SHIFT
+    smax[s] = super_max(s, bmax)
+
+
+@njit(cache=True, nogil=True)
+def resolve_top(stress, thresholds, cracked, bmax, smax, binexact):
+    """Make the max structure exact where a loading step reads it: the lowest block holding its largest value.
+
+    Until that block's value is exact, it is rescanned (:func:`_exact_block`)
+    and the search starts again: afterwards the largest ``bmax`` is the
+    largest intact ratio of the pile, and the lowest block holding it holds
+    its lowest grain (every other block's bound is at least its own max).
+    What :func:`granular_crack.hooks.most_loaded` reads.
+    """
+    while True:
+        peak = 0.0
+        sb = -1
+        for s in range(smax.shape[0]):
+            if smax[s] > peak:
+                peak = smax[s]
+                sb = s
+        if sb < 0:
+            return
+        b = sb << SUPER_SHIFT
+        while bmax[b] != peak:
+            b += 1
+        if not binexact[b]:
+            return
+        _exact_block(b, stress, thresholds, cracked, bmax, smax, binexact)
+
+
+@njit(cache=True, nogil=True)
+def resolve_all(stress, thresholds, cracked, bmax, smax, binexact):
+    """Make every block's max exact (a load hook that reads ``block_max`` itself)."""
+    for b in range(bmax.shape[0]):
+        if binexact[b]:
+            _exact_block(b, stress, thresholds, cracked, bmax, smax, binexact)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -919,7 +999,7 @@ def keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale
 
 @njit(cache=True, nogil=True)
 def check_field(parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
-                bmax, bstale, scratch, state_i, state_f, inv):  # fmt: skip
+                bmax, bstale, scratch, state_i, state_f, inv, binexact):  # fmt: skip
     """Compare the kept field and block maxima with a fresh computation; 0 or a CHECK_ code."""
     propagate(parent_ptr, parent_idx, parent_edge, column, f, share, scratch)
     for g in range(stress.shape[0]):
@@ -931,7 +1011,7 @@ def check_field(parent_ptr, parent_idx, parent_edge, column, f, share, stress, t
     for b in range(bmax.shape[0]):
         if not bstale[b]:
             m = block_max(b, stress, thresholds, cracked, inv)
-            if m != bmax[b]:
+            if m > bmax[b] if binexact[b] else m != bmax[b]:  # a bound must be one
                 state_i[I_BAD] = b
                 state_f[1] = bmax[b]
                 state_f[2] = m
@@ -1006,13 +1086,13 @@ def run(inputs):  # type: ignore[no-untyped-def]
     (
         alpha, tie_tol, max_avalanches, max_fraction, check_every, tolerance, recompute_every, thr_ref,
         force_step, width, inv, one, renorm_below, renorm_by, band, reach, schedule, key, py_load,
-        py_crack,
+        py_crack, exact_blocks,
     ) = inputs.settings  # fmt: skip
     variates, state_i, state_f = inputs.progress
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger = inputs.record
     (
         candidates, dirty, seg_lo, seg_hi, bounds, bmax, smax, bstale, stale, sstale, scratch,
-        row_lo, row_n, tmp, stress_bits, peek, peek_bits, pending, flag,
+        row_lo, row_n, tmp, stress_bits, peek, peek_bits, pending, flag, tmin, tmax, binexact,
     ) = inputs.work  # fmt: skip
     q, in_share, edge_pos, edge_parent = inputs.shares
     ch_cols, ch_edges, ch_grains, ch_cracked = inputs.changes
@@ -1033,10 +1113,14 @@ def run(inputs):  # type: ignore[no-untyped-def]
                 return code
             refresh_blocks(
                 stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv,
-                stress_bits, peek, peek_bits,
+                stress_bits, peek, peek_bits, tmin, tmax, binexact,
             )  # fmt: skip
             state_i[I_RESCANNED] += state_i[I_NSTALE]
             state_i[I_NSTALE] = 0
+            if exact_blocks and not py_load:
+                resolve_all(stress, thresholds, cracked, bmax, smax, binexact)
+            else:  # most_loaded() reads the top alone
+                resolve_top(stress, thresholds, cracked, bmax, smax, binexact)
             if py_load:
                 state_i[I_PHASE] = PH_PY_LOAD
                 return NEED_LOAD
@@ -1048,7 +1132,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
                 inv, lim_u = _apply_log(
                     log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
                     share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale,
-                    state_i, inv, lim_u, thresholds, limit_factor, state_f,
+                    state_i, inv, lim_u, thresholds, tmin, tmax, limit_factor, state_f,
                 )  # fmt: skip
                 _update(width, band or state_i[I_BAND] != 0, f, q, stress, thresholds, cracked, state_f[0],
                         limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, one,
@@ -1057,7 +1141,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
                 _clear_log(log)
                 refresh_blocks(
                     stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv,
-                    stress_bits, peek, peek_bits,
+                    stress_bits, peek, peek_bits, tmin, tmax, binexact,
                 )  # fmt: skip
                 state_i[I_NSTALE] = 0
             if trigger < 0:
@@ -1095,7 +1179,9 @@ def run(inputs):  # type: ignore[no-untyped-def]
                 child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty, seg_lo, seg_hi, bounds,
                 row_lo, row_n, bstale, stale, state_i,
             )  # fmt: skip
-            inv, lim_u = thresholds_written(ch_grains, inv, lim_u, thresholds, limit_factor, state_i, state_f)
+            inv, lim_u = thresholds_written(
+                ch_grains, inv, lim_u, thresholds, tmin, tmax, limit_factor, state_i, state_f
+            )
             band_now = band or state_i[I_BAND] != 0
             if state_i[I_CH_STRESS]:
                 # The protocol wrote the field itself: the field is a function of f and the
@@ -1120,6 +1206,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
                     candidates,
                     state_i,
                 )
+                binexact[:] = 0
             else:
                 _update(width, band_now, f, q, stress, thresholds, cracked, scale, limit_factor, row_lo,
                         row_n, bounds, bstale, stale, state_i, candidates, tmp, one, reach, child_ptr,
@@ -1127,7 +1214,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
                         lim_u)  # fmt: skip
             refresh_blocks(
                 stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv,
-                stress_bits, peek, peek_bits,
+                stress_bits, peek, peek_bits, tmin, tmax, binexact,
             )  # fmt: skip
             state_i[I_NSTALE] = 0
             if state_i[I_CH_CRACKED]:
@@ -1163,7 +1250,9 @@ def run(inputs):  # type: ignore[no-untyped-def]
             if state_i[I_CH_CRACKED]:
                 state_i[I_CRACKED] = count_cracked(cracked)
                 state_i[I_CH_CRACKED] = 0
-            inv, lim_u = thresholds_written(ch_grains, inv, lim_u, thresholds, limit_factor, state_i, state_f)
+            inv, lim_u = thresholds_written(
+                ch_grains, inv, lim_u, thresholds, tmin, tmax, limit_factor, state_i, state_f
+            )
             if state_i[I_CH_STRESS]:
                 # The field was written by a component: it is a function of f and the shares, so
                 # it is recomputed whole (as after load(), and in the reference backend), and
@@ -1173,6 +1262,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
                     parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
                     bmax, smax, bstale, inv, scale, limit_factor, candidates, state_i,
                 )  # fmt: skip
+                binexact[:] = 0
             else:
                 band_now = band or state_i[I_BAND] != 0
                 m = _update(width, band_now, f, q, stress, thresholds, cracked, scale, limit_factor, row_lo,
@@ -1189,7 +1279,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
             if check_every > 0 and state_i[I_ALL_SWEEPS] % check_every == 0:
                 code = check_field(
                     parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
-                    bmax, bstale, scratch, state_i, state_f, inv,
+                    bmax, bstale, scratch, state_i, state_f, inv, binexact,
                 )  # fmt: skip
                 if code != 0:
                     return code
@@ -1207,6 +1297,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
             if full_now:
                 propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress)
                 build_blocks(stress, thresholds, cracked, bmax, smax, bstale, inv)
+                binexact[:] = 0
                 state_i[I_NSTALE] = 0
                 state_i[I_LAST_FULL] = state_i[I_ALL_SWEEPS]
             continue
@@ -1262,7 +1353,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
         inv, lim_u = _apply_log(
             log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
             share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i,
-            inv, lim_u, thresholds, limit_factor, state_f,
+            inv, lim_u, thresholds, tmin, tmax, limit_factor, state_f,
         )  # fmt: skip
         state_i[I_CRACKED] += hi - lo
         state_i[I_SIZE] += hi - lo
@@ -1296,7 +1387,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
         if EXTRAS and check_every > 0 and state_i[I_ALL_SWEEPS] % check_every == 0:
             code = check_field(
                 parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,
-                bmax, bstale, scratch, state_i, state_f, inv,
+                bmax, bstale, scratch, state_i, state_f, inv, binexact,
             )  # fmt: skip
             if code != 0:
                 return code
@@ -1329,7 +1420,7 @@ def insert_sorted(candidates, m, g):
 def _apply_log(
     log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
     share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i, inv, lim_u,
-    thresholds, limit_factor, state_f,
+    thresholds, tmin, tmax, limit_factor, state_f,
 ):  # fmt: skip
     """Mark what a hook noted in ``log`` (:func:`apply_changes`); return ``(inv, lim_u)``.
 
@@ -1341,7 +1432,9 @@ def _apply_log(
         edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty,
         seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i,
     )  # fmt: skip
-    return thresholds_written(log.grains[:ng], inv, lim_u, thresholds, limit_factor, state_i, state_f)
+    return thresholds_written(
+        log.grains[:ng], inv, lim_u, thresholds, tmin, tmax, limit_factor, state_i, state_f
+    )
 
 
 @njit(cache=True, nogil=True)
@@ -1398,20 +1491,28 @@ def lowest_limit(thresholds, limit_factor):
 
 
 @njit(cache=True, nogil=True)
-def thresholds_written(grains, inv, lim_u, thresholds, limit_factor, state_i, state_f):
+def thresholds_written(grains, inv, lim_u, thresholds, tmin, tmax, limit_factor, state_i, state_f):
     """``(inv, lim_u)`` after a component (hook or plain Python) wrote ``thresholds[grains]``.
 
     Any write ends the uniform-threshold shortcut: ``inv`` becomes 0 from then
     on (``state_i[I_NO_INV]``). ``lim_u`` is lowered to the
     written ``thresholds[grains] * limit_factor`` where they are below it (kept
     in ``state_f``); it is never raised: a threshold that grows leaves it
-    valid, only looser.
+    valid, only looser. The written grains' blocks' threshold bounds
+    ``tmin``, ``tmax`` widen to cover them (:func:`refresh_blocks`).
     """
     if grains.shape[0] == 0:
         return inv, lim_u
     for i in range(grains.shape[0]):
-        v = thresholds[grains[i]] * limit_factor
+        g = grains[i]
+        t = thresholds[g]
+        v = t * limit_factor
         lim_u = v if v < lim_u else lim_u
+        b = g >> BLOCK_SHIFT
+        if not t >= tmin[b]:  # NaN too: the block then divides
+            tmin[b] = t
+        if t > tmax[b]:
+            tmax[b] = t
     state_f[F_LIM] = lim_u
     state_i[I_NO_INV] = 1
     return 0.0, lim_u

@@ -464,7 +464,7 @@ def run(
     settings = incremental.Settings(
         alpha, tie_tol, max_av, max_frac, int(check_every or 0), float(tolerance),
         int(recompute_every or 0), thr_ref, float(force_step), width, inv, one, *renormalise,
-        band, reach, schedule, key, py_load, py_crack,
+        band, reach, schedule, key, py_load, py_crack, bool(loading.reads_block_max) and not py_load,
     )  # fmt: skip
     inputs = incremental.Inputs(
         incremental.Lattice(

@@ -53,6 +53,11 @@ class LoadingProtocol(Configurable, ABC):
     #: ``(scale, params, pile, log) -> (scale, trigger)`` the kernels call before each avalanche,
     #: with ``params = hook_parameters()``. Declaring one makes ``compiled_load`` True.
     load_hook: ClassVar[Any] = None
+    #: Whether :attr:`load_hook` reads ``pile.block_max`` / ``pile.super_max`` itself. Then the
+    #: kernel makes every block's max exact before each loading step. ``False`` (a hook that asks
+    #: only :func:`~granular_crack.hooks.most_loaded`) lets the blocks that cannot hold the
+    #: largest ratio keep an upper bound, which is cheaper where a rule has written thresholds.
+    reads_block_max: ClassVar[bool] = True
 
     def hook_parameters(self) -> tuple[float, ...]:
         """The numbers :attr:`load_hook` reads as ``params``; default none.

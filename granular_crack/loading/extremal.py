@@ -50,3 +50,4 @@ class ExtremalLoading(LoadingProtocol):
     # The kernels run load() as this hook (a subclass with its own load() and no hook gets False).
     load_hook = extremal_load_hook
     compiled_load = True
+    reads_block_max = False  # most_loaded() alone
