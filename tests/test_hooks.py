@@ -328,6 +328,29 @@ def test_a_load_hook_that_reads_block_max_gets_every_block_exact(registry: Regis
         gc.simulate(_scene(crack="t-weakening-hook", loading="t-top-only-extremal"), registry=registry)
 
 
+def test_a_subclass_with_a_load_hook_of_its_own_reads_every_block_max_by_default() -> None:
+    """``ExtremalLoading`` declares it reads only the top; a subclass with a hook of its own does not."""
+
+    class OwnHook(ExtremalLoading):
+        name = "t-own-hook"
+        load_hook = checking_extremal
+
+    class OwnHookTopOnly(ExtremalLoading):
+        name = "t-own-hook-top"
+        load_hook = checking_extremal
+        reads_block_max = False
+
+    class OwnLoad(ExtremalLoading):  # plain Python: most_loaded() alone
+        name = "t-own-load"
+
+        def load(self, state):  # type: ignore[no-untyped-def]
+            return super().load(state)
+
+    assert ExtremalLoading.reads_block_max is False and LoadingProtocol.reads_block_max is True
+    assert OwnHook.reads_block_max is True and OwnHookTopOnly.reads_block_max is False
+    assert OwnLoad.reads_block_max is False and not OwnLoad.compiled_load
+
+
 def test_a_hook_rule_on_the_reference_backend_runs_its_hook(registry: Registry) -> None:
     hooked = gc.simulate(_scene(crack="t-weakening-hook"), backend="reference", registry=registry)
     plain = gc.simulate(_scene(crack="t-weakening"), backend="reference", registry=registry)

@@ -243,6 +243,28 @@ def test_block_rescan_equals_a_plain_maximum(values, data, dtype, threshold) -> 
     supers_hold_their_blocks()
 
 
+def test_written_thresholds_widen_the_blocks_bounds_and_a_nan_stays() -> None:
+    """thresholds_written keeps tmin / tmax bounds of every threshold of a block: lowered and raised
+    by writes, and a NaN (not positive and finite: the block is then divided) is not replaced by a
+    later finite write, which could leave tmin above a threshold not written since."""
+    thresholds = np.array([1.0, 1.0, 0.3, 1.0] + [1.0] * 60)
+    tmin, tmax = incremental.block_threshold_bounds(thresholds)
+    assert tmin.tolist() == [0.3, 1.0] and tmax.tolist() == [1.0, 1.0]
+    state_i, state_f = incremental.counters(0, 0, 1.0)
+
+    def write(grain: int, value: float) -> None:
+        thresholds[grain] = value
+        grains = np.array([grain], dtype=np.int64)
+        incremental.thresholds_written(grains, 1.0, 1.0, thresholds, tmin, tmax, 1.0, state_i, state_f)
+
+    write(3, 0.2)
+    write(40, 2.0)
+    assert tmin.tolist() == [0.2, 1.0] and tmax.tolist() == [1.0, 2.0]
+    write(0, np.nan)
+    write(1, 0.5)  # finite, above grain 3's 0.2: tmin must not become 0.5
+    assert np.isnan(tmin[0]) and tmin[1] == 1.0
+
+
 def test_update_modes_are_validated() -> None:
     scene = Scene(width=10, height=10, alpha=0.5, beta=0.5, seed=1, max_avalanches=5)
     components = build(scene)

@@ -1509,7 +1509,7 @@ def thresholds_written(grains, inv, lim_u, thresholds, tmin, tmax, limit_factor,
         v = t * limit_factor
         lim_u = v if v < lim_u else lim_u
         b = g >> BLOCK_SHIFT
-        if not t >= tmin[b]:  # NaN too: the block then divides
+        if t != t or t < tmin[b]:  # a NaN stays: the block then divides (not positive and finite)
             tmin[b] = t
         if t > tmax[b]:
             tmax[b] = t

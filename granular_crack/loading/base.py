@@ -75,6 +75,8 @@ class LoadingProtocol(Configurable, ABC):
         if "load_hook" in own:
             if "compiled_load" not in own:
                 cls.compiled_load = cls.load_hook is not None
+            if "reads_block_max" not in own:  # a hook of its own: not the parent's declaration
+                cls.reads_block_max = True
             if "load" not in own and cls.load_hook is not None:
                 cls.load = _load_through_hook  # type: ignore[method-assign]
         elif "load" in own and "compiled_load" not in own:
