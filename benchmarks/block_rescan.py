@@ -12,15 +12,16 @@ where the block's thresholds are all equal, and the kernel divides grain by
 grain only the blocks that reach the largest value, before each loading
 step (``resolve_top``). Until 2026-12-17 (commit f2fa8ad) every rescanned
 block was divided grain by grain, which is still what a block whose lowest
-threshold is not positive and finite gets. This script measures
+threshold is not positive and finite gets, and every block where the load
+hook reads them all. This script measures
 
 1. ``refresh_blocks`` alone on a field of ``size x size`` grains, a random
    30 % of the blocks stale (best of 20 passes, ns per block of
    ``2**BLOCK_SHIFT`` grains): ``uniform`` (one threshold), ``bound``
    (thresholds per grain in [0.9, 1]: the bound), ``divided`` (the same
-   thresholds, every grain divided: the bounds of the blocks' thresholds
-   set to 0 to force it), with hot caches and with cold ones (flushed, then
-   only the stale blocks' stresses read back, as an update leaves them);
+   thresholds, every grain divided, as for a load hook that reads every
+   block's max), with hot caches and with cold ones (flushed, then only the
+   stale blocks' stresses read back, as an update leaves them);
 2. three scenes of the paper (``size x size``, alpha 0.9, beta 0.25, seed 1,
    ``--avalanches``), alternated ``--rounds`` times in this process: the
    built-in rule; ``null-hook``, the threshold rule as a compiled hook of
@@ -116,8 +117,6 @@ def rescan_ns(n: int, mode: str, cold: bool) -> float:
     inv = incremental.uniform_inverse(thresholds)
     nb, ns = incremental.n_blocks(n), incremental.n_supers(n)
     tmin, tmax = incremental.block_threshold_bounds(thresholds)
-    if mode == "divided":
-        tmin[:] = 0.0
     stale = np.flatnonzero(rng.random(nb) < 0.3)
     size = 1 << incremental.BLOCK_SHIFT
     stale_grains = (stale[:, None] * size + np.arange(size)).ravel()
@@ -127,7 +126,8 @@ def rescan_ns(n: int, mode: str, cold: bool) -> float:
     bmax, smax, bstale = np.zeros(nb), np.zeros(ns), np.zeros(nb, dtype=np.uint8)
     sstale, binexact = np.zeros(ns, dtype=np.uint8), np.zeros(nb, dtype=np.uint8)
     args = (stress, thresholds, cracked, bmax, smax, bstale, stale, stale.shape[0], sstale, inv,
-            stress.view(np.int64), peek, peek.view(np.int64), tmin, tmax, binexact)  # fmt: skip
+            stress.view(np.int64), peek, peek.view(np.int64), tmin, tmax, binexact,
+            mode == "divided")  # fmt: skip
     best = np.inf
     for _ in range(21):  # the first compiles or loads
         if cold:

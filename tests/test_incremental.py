@@ -186,8 +186,8 @@ _BLOCK_VALUES = st.one_of(
 )
 def test_block_rescan_equals_a_plain_maximum(values, data, dtype, threshold) -> None:  # type: ignore[no-untyped-def]
     """refresh_blocks against NumPy: exact maxima with uniform thresholds (bit patterns, one product),
-    upper bounds with thresholds per grain, which resolve_top makes exact where the largest is and
-    resolve_all everywhere."""
+    upper bounds with thresholds per grain, which resolve_top makes exact where the largest is, and
+    exact everywhere when asked (a load hook that reads every block)."""
     with np.errstate(over="ignore"):
         stress = np.array(values, dtype=dtype)
     n = stress.shape[0]
@@ -211,7 +211,7 @@ def test_block_rescan_equals_a_plain_maximum(values, data, dtype, threshold) -> 
     binexact = np.full(nb, 7, dtype=np.uint8)
     incremental.refresh_blocks(
         stress, thresholds, cracked, bmax, smax, bstale, stale, nb, np.zeros(ns, dtype=np.uint8), inv,
-        stress.view(bits), peek, peek.view(bits), tmin, tmax, binexact,
+        stress.view(bits), peek, peek.view(bits), tmin, tmax, binexact, False,
     )  # fmt: skip
     with np.errstate(over="ignore"):
         ratio = np.where(cracked, 0.0, stress.astype(np.float64) / thresholds)
@@ -237,7 +237,12 @@ def test_block_rescan_equals_a_plain_maximum(values, data, dtype, threshold) -> 
         top = int(np.flatnonzero(bmax == bmax.max())[0])
         assert binexact[top] == 0 and bmax[top] == expected.max()
         assert top == int(np.flatnonzero(ratio == expected.max())[0]) // size  # its lowest grain's block
-    incremental.resolve_all(stress, thresholds, cracked, bmax, smax, binexact)
+    # For a load hook that reads every block: all exact, by division.
+    bstale[:], binexact[:] = 1, 7
+    incremental.refresh_blocks(
+        stress, thresholds, cracked, bmax, smax, bstale, stale, nb, np.zeros(ns, dtype=np.uint8), inv,
+        stress.view(bits), peek, peek.view(bits), tmin, tmax, binexact, True,
+    )  # fmt: skip
     np.testing.assert_array_equal(bmax, expected)
     assert not binexact.any()
     supers_hold_their_blocks()

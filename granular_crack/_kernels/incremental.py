@@ -243,7 +243,7 @@ class Settings(NamedTuple):
     key: np.uint64
     py_load: bool
     py_crack: bool
-    exact_blocks: bool  # a compiled load hook reads every block's max: all made exact before it runs
+    exact_blocks: bool  # a compiled load hook reads every block's max: refresh_blocks keeps all exact
 
 
 class Progress(NamedTuple):
@@ -433,7 +433,7 @@ def build_blocks(stress, thresholds, cracked, bmax, smax, bstale, inv):
 @njit(cache=True, nogil=True, error_model="numpy")
 def refresh_blocks(
     stress, thresholds, cracked, bmax, smax, bstale, stale, n_stale, sstale, inv, stress_bits, peek,
-    peek_bits, tmin, tmax, binexact,
+    peek_bits, tmin, tmax, binexact, exact,
 ):  # fmt: skip
     """Rescan the ``n_stale`` blocks listed in ``stale`` and their superblocks.
 
@@ -459,9 +459,9 @@ def refresh_blocks(
     every ratio in it, bit for bit, as rounding is monotone, and exact where
     ``tmin[b] == tmax[b]`` (every threshold of the block the same). A bound
     is flagged in ``binexact``; :func:`resolve_top` makes the blocks that
-    reach the largest value exact before a loading step reads it, and
-    :func:`resolve_all` every block, for a load hook that reads them all. A
-    ``tmin`` that is not positive and finite takes the division.
+    reach the largest value exact before a loading step reads it. With
+    ``exact`` (a load hook that reads every block's max), and where ``tmin``
+    is not positive and finite, every grain is divided instead.
     """
     n = stress.shape[0]
     ratio = np.empty(1 << BLOCK_SHIFT, dtype=np.float64)
@@ -474,7 +474,7 @@ def refresh_blocks(
         inexact = 0
         if lo >= 0:
             low = tmin[b]
-            if inv > 0.0 or (low > 0.0 and low < np.inf):
+            if inv > 0.0 or (not exact and low > 0.0 and low < np.inf):
                 mb = 0
                 for k in range(hi - lo):
                     x = stress_bits[lo + k]
@@ -551,14 +551,6 @@ def resolve_top(stress, thresholds, cracked, bmax, smax, binexact):
         if not binexact[b]:
             return
         _exact_block(b, stress, thresholds, cracked, bmax, smax, binexact)
-
-
-@njit(cache=True, nogil=True)
-def resolve_all(stress, thresholds, cracked, bmax, smax, binexact):
-    """Make every block's max exact (a load hook that reads ``block_max`` itself)."""
-    for b in range(bmax.shape[0]):
-        if binexact[b]:
-            _exact_block(b, stress, thresholds, cracked, bmax, smax, binexact)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -1113,13 +1105,11 @@ def run(inputs):  # type: ignore[no-untyped-def]
                 return code
             refresh_blocks(
                 stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv,
-                stress_bits, peek, peek_bits, tmin, tmax, binexact,
+                stress_bits, peek, peek_bits, tmin, tmax, binexact, exact_blocks,
             )  # fmt: skip
             state_i[I_RESCANNED] += state_i[I_NSTALE]
             state_i[I_NSTALE] = 0
-            if exact_blocks and not py_load:
-                resolve_all(stress, thresholds, cracked, bmax, smax, binexact)
-            else:  # most_loaded() reads the top alone
+            if not exact_blocks:  # most_loaded() reads the top alone; exact blocks need nothing
                 resolve_top(stress, thresholds, cracked, bmax, smax, binexact)
             if py_load:
                 state_i[I_PHASE] = PH_PY_LOAD
@@ -1141,7 +1131,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
                 _clear_log(log)
                 refresh_blocks(
                     stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv,
-                    stress_bits, peek, peek_bits, tmin, tmax, binexact,
+                    stress_bits, peek, peek_bits, tmin, tmax, binexact, exact_blocks,
                 )  # fmt: skip
                 state_i[I_NSTALE] = 0
             if trigger < 0:
@@ -1214,7 +1204,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
                         lim_u)  # fmt: skip
             refresh_blocks(
                 stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv,
-                stress_bits, peek, peek_bits, tmin, tmax, binexact,
+                stress_bits, peek, peek_bits, tmin, tmax, binexact, exact_blocks,
             )  # fmt: skip
             state_i[I_NSTALE] = 0
             if state_i[I_CH_CRACKED]:
