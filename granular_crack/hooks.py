@@ -41,7 +41,7 @@ from numba import njit, types
 from numpy.typing import NDArray
 
 from granular_crack._kernels.compilation import tolerate_cache_failures
-from granular_crack._kernels.full import reroute
+from granular_crack._kernels.full import BLOCK_SHIFT, reroute, top_block
 from granular_crack._kernels.hookcall import call_next_double
 
 __all__ = [
@@ -70,8 +70,6 @@ __all__ = [
 
 #: Slots of ``Log.n``: entries noted so far in ``cols``, ``edges``, ``grains``; the next variate.
 N_COLS, N_EDGES, N_GRAINS, POS = 0, 1, 2, 3
-BLOCK_SHIFT = 5  # the incremental kernel's blocks (granular_crack._kernels.incremental)
-SUPER_SHIFT = 6
 
 
 class Pile(NamedTuple):
@@ -392,17 +390,9 @@ def most_loaded(pile):  # type: ignore[no-untyped-def]
     tuple of (float, int)
         ``(peak, grain)``; ``(0.0, -1)`` if no intact grain carries load.
     """
-    peak = 0.0
-    sb = -1
-    for s in range(pile.super_max.shape[0]):
-        if pile.super_max[s] > peak:
-            peak = pile.super_max[s]
-            sb = s
-    if sb < 0:
+    peak, b = top_block(pile.block_max, pile.super_max)
+    if b < 0:
         return 0.0, -1
-    b = sb << SUPER_SHIFT
-    while pile.block_max[b] != peak:
-        b += 1
     n = pile.stress.shape[0]
     for g in range(b << BLOCK_SHIFT, min((b + 1) << BLOCK_SHIFT, n)):
         if not pile.cracked[g] and pile.stress[g] / pile.thresholds[g] == peak:

@@ -25,6 +25,33 @@ PH_LOAD, PH_FIRST, PH_SWEEP = 0, 1, 2
 # f is renormalised by an exact power of two (see engine/state.py, the one definition).
 from granular_crack.engine.state import LOST_BELOW, RENORMALISE_BELOW, RENORMALISE_BY  # noqa: E402
 
+# The incremental kernel's max structure of stress / threshold: a max per block of 2**BLOCK_SHIFT
+# grains and per superblock of 2**SUPER_SHIFT blocks (incremental.refresh_blocks keeps it,
+# hooks.most_loaded reads it). Defined here, which both import.
+BLOCK_SHIFT = 5
+SUPER_SHIFT = 6
+
+
+@njit(cache=True, nogil=True)
+def top_block(bmax, smax):
+    """``(peak, b)``: the largest block max and the lowest block holding it; ``(0.0, -1)`` if none > 0.
+
+    The one search of the max structure's top, so that ``incremental.resolve_top``
+    makes exact the very block that ``hooks.most_loaded`` then reads.
+    """
+    peak = 0.0
+    sb = -1
+    for s in range(smax.shape[0]):
+        if smax[s] > peak:
+            peak = smax[s]
+            sb = s
+    if sb < 0:
+        return 0.0, -1
+    b = sb << SUPER_SHIFT
+    while bmax[b] != peak:
+        b += 1
+    return peak, b
+
 
 @njit(cache=True, nogil=True)
 def propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress):

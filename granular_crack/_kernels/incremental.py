@@ -38,9 +38,11 @@ from numba import njit
 from granular_crack._kernels import aot, full
 from granular_crack._kernels.compilation import tolerate_cache_failures
 from granular_crack._kernels.full import (
+    BLOCK_SHIFT,
     LOST_BELOW,
     PARALLEL,
     RENORMALISE_BY,
+    SUPER_SHIFT,
     close_avalanche,
     open_avalanche,
     pick,
@@ -48,6 +50,7 @@ from granular_crack._kernels.full import (
     renormalise,
     reroute,
     stop_code,
+    top_block,
 )
 from granular_crack._kernels.hookcall import call_crack_hook, call_load_hook
 
@@ -105,8 +108,6 @@ assert (I_T, I_PHASE, I_TRIGGER, I_CRACKED, I_SIZE, I_SWEEPS, PH_LOAD) == (
 ROWS = "both"  # the row update compiled: "square", "band", "both" (chosen per call) or "none"
 EXTRAS = True  # plain-Python loading and crack events, and the check_every debug check
 
-BLOCK_SHIFT = 5
-SUPER_SHIFT = 6
 SEG_SHIFT = 6
 NO_GRAIN = np.iinfo(np.int64).max
 
@@ -537,18 +538,8 @@ def resolve_top(stress, thresholds, cracked, bmax, smax, binexact):
     What :func:`granular_crack.hooks.most_loaded` reads.
     """
     while True:
-        peak = 0.0
-        sb = -1
-        for s in range(smax.shape[0]):
-            if smax[s] > peak:
-                peak = smax[s]
-                sb = s
-        if sb < 0:
-            return
-        b = sb << SUPER_SHIFT
-        while bmax[b] != peak:
-            b += 1
-        if not binexact[b]:
+        _, b = top_block(bmax, smax)
+        if b < 0 or not binexact[b]:
             return
         _exact_block(b, stress, thresholds, cracked, bmax, smax, binexact)
 
