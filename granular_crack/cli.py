@@ -362,32 +362,39 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
     from granular_crack.components import build
     from granular_crack.engine import BackendFallbackWarning, choose_backend, paths
     from granular_crack.engine.memory import check_memory
+    from granular_crack.engine.numba_backend import UPDATE_WORDS, lattice_update
     from granular_crack.recorder import build_recorders
     from granular_crack.scenefile import load_scene, locate, scene_to_toml
 
     failed = 0
     for path in files:
         note = ""
+        update = ""
         try:
             s = load_scene(path)
             components = build(s)
             build_recorders((), s)
             with warnings.catch_warnings():  # a fallback to the reference backend is no error
                 warnings.simplefilter("ignore", BackendFallbackWarning)
-                choose_backend(s, components)  # what run refuses (numba-only options), refused here
+                # What run refuses (numba-only options) is refused here.
+                backend, _, _ = choose_backend(s, components)
             try:
                 check_memory(s)
             except MemoryError as err:  # may be meant for a bigger machine: say so, do not fail
                 note = f"; its lattice was not built: {err}"
             else:
-                components.lattice.graph()  # a lattice read from a file reads it here
+                graph = components.lattice.graph()  # a lattice read from a file reads it here
+                if backend == "numba":  # on the reference backend the field is recomputed in full
+                    update = f"lattice: {UPDATE_WORDS[lattice_update(graph)]} update; "
         except ValueError as err:
             failed += 1
             message = str(locate(err, path))
             click.echo(message if message.startswith(path) else f"{path}: {message}", err=True)
             continue
         taken = paths(components)
-        where = f"crack rule: {taken['crack']}; loading: {taken['loading']}"
+        where = f"{update}crack rule: {taken['crack']}; loading: {taken['loading']}"
+        if backend == "reference" and s.backend == "reference":  # a fallback says why, above
+            where = "backend: reference, as the scene asks (components in Python, field recomputed in full)"
         click.echo(
             f"{path}: ok ({s.width} x {s.height}, alpha={s.alpha}, beta={s.beta}, seed={s.seed}; "
             f"{where}){note}"

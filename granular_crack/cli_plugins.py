@@ -31,7 +31,11 @@ def plugins_command(as_json: bool) -> None:
             "version": e.version,
             "class": f"{e.cls.__module__}.{e.cls.__qualname__}",
             "entry_point": e.source.entry_point,
-            "path": component_path(e.cls) if e.interface in ("crack", "loading") else "",
+            "path": component_path(e.cls)
+            if e.interface in ("crack", "loading")
+            else lattice_path(e.cls)
+            if e.interface == "lattice"
+            else "",
         }
         for e in entries
     ]
@@ -40,7 +44,7 @@ def plugins_command(as_json: bool) -> None:
         return
     if autoload_disabled():
         click.echo("entry-point plugins are switched off (GRANULAR_CRACK_DISABLE_PLUGINS); built-ins only\n")
-    click.echo("crack rules and loading protocols: [the path each takes on backend='numba']\n")
+    click.echo("lattices, crack rules and loading protocols: [the path each takes on backend='numba']\n")
     name_w = max(len(r["name"]) for r in rows)
     dist_w = max(len(f"{r['distribution']} {r['version']}") for r in rows)
     for key, interface in INTERFACES.items():
@@ -52,3 +56,32 @@ def plugins_command(as_json: bool) -> None:
                 path = f"  [{r['path']}]" if r["path"] else ""
                 click.echo(f"  {r['name']:<{name_w}}  {source:<{dist_w}}  {r['class']}{path}")
         click.echo("")
+
+
+def lattice_path(cls: type) -> str:
+    """The field update a lattice class gets on the compiled engine, read from an 8 x 8 one's graph.
+
+    The update follows what the graph declares (``numba_backend.lattice_update``),
+    which may depend on the lattice's parameters: a class that cannot be built
+    with only a width and height (a graph read from a file) is listed as
+    decided by its graph, which ``scene check`` reads for a given scene.
+
+    Parameters
+    ----------
+    cls : type
+        A registered :class:`~granular_crack.lattice.Lattice` subclass.
+
+    Returns
+    -------
+    str
+        ``"square rows update"``, ``"band rows update"``, ``"graph update"``,
+        or what decides it.
+    """
+    from granular_crack.engine.numba_backend import UPDATE_WORDS, lattice_update
+
+    try:
+        graph = cls(width=8, height=8).graph()
+        update = lattice_update(graph)
+    except Exception:  # a plugin's lattice must not break the listing
+        return "update decided by its graph: scene check names it"
+    return f"{UPDATE_WORDS[update]} update"

@@ -9,11 +9,15 @@ import sys
 import threading
 from pathlib import Path
 
+import networkx as nx
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 import granular_crack as gc
 from granular_crack.cli import main
+from granular_crack.lattice import RotatedSquareLattice
+from granular_crack.scenefile import load_scene
 
 SCENE = """# a small scene
 width = 30
@@ -138,6 +142,47 @@ def test_scene_check_accepts_and_rejects(tmp_path: Path) -> None:
     assert res.exit_code == 1
     assert f"{bad}:5: beta=-1.0 is not allowed" in res.output
     assert f"{unknown}:8: lattice='hexagonal' is not a known lattice" in res.output
+
+
+@pytest.mark.parametrize(
+    ("lattice", "update", "words"),
+    [
+        ("rotated-square", "square", "square rows"),
+        ("hard-walls", "band", "band rows"),
+        ("three-children", "band", "band rows"),
+        ("dag", "graph", "graph"),
+    ],
+)
+def test_scene_check_names_the_lattice_update_that_the_run_takes(
+    tmp_path: Path, lattice: str, update: str, words: str
+) -> None:
+    """What ``scene check`` says is read from the lattice's declarations; the run records what ran."""
+    pytest.importorskip("granular_crack_geometry")
+    text = SCENE + f'lattice = "{lattice}"\n'
+    if lattice == "dag":  # the paper's lattice as a plain DAG: no stencil declared, so the graph update
+        graph = tmp_path / "pile.graphml"
+        nx.write_graphml(RotatedSquareLattice(width=6, height=5).to_networkx(), graph)
+        text = SCENE.replace("width = 30", "width = 6").replace("height = 20", "height = 5")
+        text += f'lattice = "dag"\n\n[lattice_params]\npath = "{graph}"\n'
+    res = CliRunner().invoke(main, ["scene", "check", str(write(tmp_path, text))])
+    assert res.exit_code == 0, res.output
+    assert f"; lattice: {words} update; crack rule: compiled;" in res.output, res.output
+    assert gc.simulate(load_scene(tmp_path / "s.toml")).update == update
+
+
+def test_scene_check_and_plugins_say_a_reference_run_and_each_lattice_update(tmp_path: Path) -> None:
+    res = CliRunner().invoke(
+        main, ["scene", "check", str(write(tmp_path, SCENE + 'backend = "reference"\n'))]
+    )
+    assert res.exit_code == 0, res.output
+    assert "backend: reference, as the scene asks" in res.output and "lattice:" not in res.output
+    listed = CliRunner().invoke(main, ["plugins"]).output.splitlines()
+    square = next(ln for ln in listed if ln.strip().startswith("rotated-square "))
+    assert square.endswith("[square rows update]"), square
+    if any(ln.strip().startswith("hard-walls ") for ln in listed):  # granular-crack-geometry installed
+        walls = next(ln for ln in listed if ln.strip().startswith("hard-walls "))
+        dag = next(ln for ln in listed if ln.strip().startswith("dag "))
+        assert walls.endswith("[band rows update]") and dag.endswith("scene check names it]"), (walls, dag)
 
 
 def test_scene_check_passes_a_scene_too_big_for_this_machine_and_says_so(tmp_path: Path) -> None:

@@ -29,6 +29,8 @@ KERNELS = ("incremental", "full")
 PRECISIONS = ("float64", "float32")
 #: How the incremental kernel updates the field: ``auto`` picks the first that applies.
 UPDATES = ("auto", "square", "band", "graph")
+#: The updates in words (``scene check``, ``granular-crack plugins``).
+UPDATE_WORDS = {"square": "square rows", "band": "band rows", "graph": "graph"}
 
 
 def supports(crack: CrackRule, loading: LoadingProtocol) -> str:
@@ -139,6 +141,28 @@ def rotated_square_width(graph: LatticeGraph) -> int:
     if graph.stencil != ROTATED_SQUARE or graph.shape[1] < 3:
         return 0
     return int(graph.shape[1])
+
+
+def lattice_update(graph: LatticeGraph) -> str:
+    """The update that ``update="auto"`` picks for ``graph``, read from what it declares.
+
+    Parameters
+    ----------
+    graph : LatticeGraph
+        The lattice.
+
+    Returns
+    -------
+    str
+        ``"square"`` for the rotated square lattice's stencil with ``L >= 3``
+        (:func:`rotated_square_width`; a run whose shares are not all
+        ``(q, 1 - q)`` splits goes on as ``"band"``), ``"band"`` for any other
+        declared stencil, ``"graph"`` for a graph that declares none.
+        ``Result.update`` records what ran.
+    """
+    if rotated_square_width(graph):
+        return "square"
+    return "band" if graph.stencil is not None else "graph"
 
 
 def band_reach(graph: LatticeGraph) -> NDArray[np.int64] | None:
