@@ -58,7 +58,7 @@ def plugins_command(as_json: bool) -> None:
         click.echo("")
 
 
-def lattice_path(cls: type) -> str:
+def lattice_path(lattice_class: type) -> str:
     """The field update a lattice class gets on the compiled engine, read from an 8 x 8 one's graph.
 
     The update follows what the graph declares (``numba_backend.lattice_update``),
@@ -68,7 +68,7 @@ def lattice_path(cls: type) -> str:
 
     Parameters
     ----------
-    cls : type
+    lattice_class : type
         A registered :class:`~granular_crack.lattice.Lattice` subclass.
 
     Returns
@@ -80,7 +80,7 @@ def lattice_path(cls: type) -> str:
     from granular_crack.engine.numba_backend import UPDATE_WORDS, lattice_update
 
     try:
-        graph = cls(width=8, height=8).graph()
+        graph = lattice_class(width=8, height=8).graph()
         update = lattice_update(graph)
     except Exception:  # a plugin's lattice must not break the listing
         return "update decided by its graph: scene check names it"
