@@ -1,5 +1,7 @@
 """The rotated square lattice against docs/model.md's neighbour rules ("Geometry"), written out by hand."""
 
+import re
+
 import attrs
 import numpy as np
 import pytest
@@ -278,6 +280,21 @@ def test_from_children_names_an_array_of_the_wrong_form(bad: np.ndarray) -> None
     kids = np.array([[2], [2], [-1]])
     with pytest.raises(ValueError, match=r"parent_order as an array must be 2-D integers .*N=3"):
         LatticeGraph.from_children(kids, [0, 1, 0], 2, parent_order=bad)
+
+
+@pytest.mark.parametrize(
+    ("entry", "shown"),
+    [(1.5, "1.5 (float)"), ("2", "'2' (str)"), (None, "None (NoneType)"),
+     (2**64, f"{2**64} (int)"), ([2], "[2] (list)")],
+)  # fmt: skip
+def test_from_children_names_a_list_entry_that_is_no_grain_index(entry: object, shown: str) -> None:
+    """Cast to int64, 1.5 and "2" would have become grain indices unnoticed."""
+    with pytest.raises(ValueError, match=rf"^children holds {re.escape(shown)}: its entries must be grain"):
+        LatticeGraph.from_children([[entry], [2], []], [0, 1, 0], 2)
+    with pytest.raises(ValueError, match=rf"^parent_order holds {re.escape(shown)}: its entries must be"):
+        LatticeGraph.from_children([[2], [2], []], [0, 1, 0], 2, parent_order=[[], [], [0, entry]])
+    ok = LatticeGraph.from_children([[np.int32(2)], (2,), []], [0, 1, 0], 2, parent_order=[[], [], [1, 0]])
+    assert ok.child_idx.tolist() == [2, 2] and ok.parent_idx.tolist() == [1, 0]
 
 
 @settings(max_examples=60, deadline=None)

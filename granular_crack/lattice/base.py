@@ -10,7 +10,6 @@ works with every backend.
 
 from __future__ import annotations
 
-import itertools
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, ClassVar
 
@@ -50,8 +49,33 @@ def _ragged(lists: list[list[int]] | IntArray, n: int, what: str) -> tuple[IntAr
         keep = lists != -1
         return keep.sum(axis=1, dtype=np.int64), lists[keep].astype(np.int64)
     lengths = np.fromiter(map(len, lists), dtype=np.int64, count=n)
-    flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(lengths.sum()))
-    return lengths, flat
+    # One Python list, then one conversion: a third faster than np.fromiter over a chain of
+    # the lists (benchmarks/from_children.py), and NumPy's choice of dtype tells an entry that
+    # is no integer (1.5, "3", 2**64), which a cast to int64 would take silently.
+    flat: list[int] = []
+    extend = flat.extend
+    for entries in lists:
+        extend(entries)
+    if not flat:
+        return lengths, np.zeros(0, dtype=np.int64)
+    try:
+        array = np.array(flat)
+        integers = array.ndim == 1 and array.dtype.kind in "iu" and array.dtype != np.uint64
+    except (ValueError, TypeError):  # an entry that is itself a sequence
+        integers = False
+    if not integers:
+        bad = next((x for x in flat if not _int64(x)), flat[0])
+        raise ValueError(
+            f"{what} holds {bad!r} ({type(bad).__name__}): its entries must be grain indices, integers"
+        )
+    return lengths, array.astype(np.int64, copy=False)
+
+
+def _int64(x: object) -> bool:
+    """Whether ``x`` is an integer (not a bool) that int64 holds."""
+    if isinstance(x, bool | np.bool_) or not isinstance(x, int | np.integer):
+        return False
+    return bool(-(2**63) <= x < 2**63)
 
 
 def _parent_order(
