@@ -20,7 +20,12 @@ alpha = 0.9, beta = 0.25, seed 1) runs with
   ``load()`` calls ``super().load()``, which finds the grain with
   ``state.most_loaded()`` (the kernel's max structure, not NumPy over every
   grain): the plain-Python loading path with as little Python of its own as
-  a protocol can have; it must give the built-in run (checked and printed).
+  a protocol can have; it must give the built-in run (checked and printed);
+- ``own-test``: a ``ThresholdCrackRule`` subclass whose plain-Python
+  ``at_threshold()`` calls ``super().at_threshold()``: the paper's test run
+  in NumPy over every grain before every sweep (the compiled engine calls
+  it, and ``select()``, at each sweep); it must give the built-in run
+  (checked and printed).
 
 It first prints what the hook costs to compile (:func:`hook_compile_cost`).
 
@@ -33,7 +38,7 @@ the ratio of the best time to the built-in's best on the same scene, and
 built-in's in the same round (the figure least moved by the machine's noise).
 ``numpy-loading`` must give the built-in's run (checked and printed).
 ``in Python s`` is the time spent inside the plain-Python components' own
-``crack()`` / ``load()`` in that best run (``super().crack()`` included), and
+``crack()`` / ``load()`` / ``at_threshold()`` in that best run (``super().crack()`` included), and
 ``engine/builtin`` the rest of the run against the built-in: what the
 engine adds around a user's Python, apart from the Python itself.
 
@@ -59,6 +64,7 @@ import granular_crack as gc
 from granular_crack import hooks
 from granular_crack._kernels.compilation import kernel_time
 from granular_crack.components import build
+from granular_crack.crack import ThresholdCrackRule
 from granular_crack.engine import initial_state
 from granular_crack.loading import ExtremalLoading
 from granular_crack.registry import Registry
@@ -125,10 +131,24 @@ class ExtremalSubclass(ExtremalLoading):
     load = timed_load(ExtremalLoading.load)
 
 
+@attrs.frozen
+class OwnTestRule(ThresholdCrackRule):
+    """The paper's threshold rule through a plain-Python ``at_threshold()`` of its own, timed."""
+
+    name = "own-test"
+
+    def at_threshold(self, state):  # type: ignore[no-untyped-def]
+        start = time.perf_counter()
+        try:
+            return super().at_threshold(state)
+        finally:
+            IN_COMPONENT[0] += time.perf_counter() - start
+
+
 class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
-        return [WeakeningRule, WeakeningHookRule]
+        return [WeakeningRule, WeakeningHookRule, OwnTestRule]
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
@@ -143,6 +163,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "weakening-hook-1.0": {"crack": "weakening-hook", "crack_params": {"factor": 1.0}},
     "numpy-loading": {"loading": "numpy-extremal"},
     "extremal-subclass": {"loading": "extremal-subclass"},
+    "own-test": {"crack": "own-test"},
 }
 
 
@@ -230,6 +251,7 @@ def main() -> None:
             ("builtin", "extremal-subclass"),
             ("weakening", "weakening-hook"),
             ("builtin", "weakening-hook-1.0"),
+            ("builtin", "own-test"),
         ):
             if a in results and b in results:
                 same = np.array_equal(results[a].crack_time, results[b].crack_time) and np.array_equal(

@@ -551,16 +551,22 @@ def _blame(scene: Scene, components: Components, reference: Result, diff: str) -
     """
     check = "python and compiled paths agree"
     for key, event, component, flag in (
+        ("crack", "at_threshold", components.crack, "compiled_at_threshold"),
         ("crack", "crack", components.crack, "compiled_crack"),
         ("loading", "load", components.loading, "compiled_load"),
     ):
         if getattr(component, flag) and not _same(reference, _compiled_run(scene, components, (event,))):
-            # A compiled flag without a hook fails in the engine before this (numba_backend._hook).
-            hook = getattr(hooks.declared_hook(component, f"{event}_hook"), "__name__", "?")
-            what = (
-                f"the compiled engine runs its {event}_hook {hook!r} ({flag} = True), but its Python "
-                f"{event}() does something else"
-            )
+            if event == "at_threshold":  # the declared test is the kernels' own, not a hook
+                what = (
+                    f"the compiled engine runs the paper's threshold test and its schedule ({flag} = "
+                    "True), but its Python at_threshold() or select() does something else"
+                )
+            else:  # a compiled flag without a hook fails in the engine before this (numba_backend._hook)
+                hook = getattr(hooks.declared_hook(component, f"{event}_hook"), "__name__", "?")
+                what = (
+                    f"the compiled engine runs its {event}_hook {hook!r} ({flag} = True), but its Python "
+                    f"{event}() does something else"
+                )
             raise _blamed(
                 scene, key, component, check,
                 f"{what} ({diff} between the reference and numba backends; with its Python {event}() "

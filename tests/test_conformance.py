@@ -172,6 +172,29 @@ def test_a_python_path_disagreeing_with_its_compiled_path_fails() -> None:
         check_scene(scene, registry=registry)
 
 
+@attrs.frozen
+class MislabelledTest(ThresholdCrackRule):
+    """Claims the paper's threshold test, but its Python one cracks grains at 90 % of the threshold."""
+
+    name = "mislabelled-test"
+    compiled_at_threshold = True
+
+    def at_threshold(self, state):  # type: ignore[no-untyped-def]
+        return ~state.cracked & (state.scale * state.stress >= 0.9 * state.thresholds)
+
+
+def test_a_threshold_test_disagreeing_with_its_declaration_is_blamed() -> None:
+    scene = gc.Scene(
+        width=10, height=10, alpha=0.5, beta=0.25, max_avalanches=30, crack=MislabelledTest(alpha=0.5)
+    )
+    with pytest.raises(
+        ConformanceError,
+        match=r"'python and compiled paths agree' failed for crack='mislabelled-test' \(MislabelledTest.*"
+        r"runs the paper's threshold test and its schedule \(compiled_at_threshold = True\)",
+    ):
+        check_scene(scene)
+
+
 # -- components users write themselves: plain Python and compiled hooks (docs/plugins.md, 7 and 8) --
 
 SCENE = {"width": 8, "height": 8, "alpha": 0.9, "beta": 0.25, "seed": 3, "max_avalanches": 30}

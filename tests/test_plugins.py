@@ -231,10 +231,17 @@ def test_a_scene_of_toy_components_runs_with_the_default_engine(registry: Regist
         **SMALL, max_cracked_fraction=0.5, lattice="toy-lattice", lattice_params={"width": 5},
         q_distribution="toy-q", q_params={"value": 0.3}, crack="toy-crack", loading="toy-loading",
     )  # fmt: skip
-    with pytest.warns(BackendFallbackWarning, match=r"crack rule 'toy-crack' has its own at_threshold"):
-        result = gc.simulate(scene, registry=registry)
-    assert result.backend == "reference"
-    assert result.stop_reason == "max_cracked_fraction"
+    # Every method of the toy rule and protocol is plain Python: the compiled engine runs them all
+    # at their events, with the reference backend's run.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BackendFallbackWarning)
+        result = gc.simulate(scene, registry=registry, strict=True)
+    assert result.backend == "numba"
+    assert result.update.endswith(", python at_threshold(), python crack(), python load()")
+    reference = gc.simulate(scene, registry=registry, backend="reference")
+    np.testing.assert_array_equal(result.crack_time, reference.crack_time)
+    np.testing.assert_array_equal(result.sizes, reference.sizes)
+    assert result.stop_reason == reference.stop_reason == "max_cracked_fraction"
     assert result.crack_time.shape == (8, 5)  # the width from lattice_params, the height from the scene
     rec = registry.get("recorder", "toy-recorder")()
     assert rec.record(result) == {"n": result.n_avalanches}

@@ -194,10 +194,41 @@ class Strengthening(ExtremalLoading):
         return super().load(state)
 
 
+@attrs.frozen
+class Fatigue(ThresholdCrackRule):
+    """Its own at_threshold(): a grain below a cracked parent cracks at 90 % of its threshold."""
+
+    name = "fatigue"
+
+    def at_threshold(self, state):  # type: ignore[no-untyped-def]
+        g = state.graph
+        parent_of_edge = np.repeat(np.arange(g.n_grains), np.diff(g.child_ptr))
+        below = np.zeros(g.n_grains, dtype=bool)
+        below[g.child_idx[state.cracked[parent_of_edge]]] = True
+        limit = state.thresholds * np.where(below, 0.9, 1.0 - self.tie_tol)
+        return ~state.cracked & (state.scale * state.stress >= limit)
+
+
+@attrs.frozen
+class PickTwo(RandomWeakening):
+    """Its own select(): two grains at threshold drawn at random crack per sweep; a Python crack()."""
+
+    name = "pick-two"
+
+    def select(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        k = len(grains)
+        if k <= 2:
+            return grains
+        u = stream.uniform(2)
+        i, j = int(u[0] * k), int(u[1] * (k - 1))
+        return np.sort(grains[[i, j + (j >= i)]])
+
+
 class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
-        return [RandomWeakening, NoReroute, Contagious, LopsidedSplits, StressWriter, Ageing]
+        rules = [RandomWeakening, NoReroute, Contagious, LopsidedSplits, StressWriter, Ageing]
+        return [*rules, Fatigue, PickTwo]
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
@@ -248,6 +279,9 @@ COMPONENTS = [
     {"crack": "random-weakening", "loading": "overshoot"},
     {"crack": "random-weakening", "crack_params": {"schedule": "sequential"}},
     {"crack": "contagious", "crack_params": {"schedule": "random"}},
+    {"crack": "fatigue"},
+    {"crack": "pick-two"},
+    {"crack": "fatigue", "loading": "overshoot"},
 ]
 
 
@@ -379,7 +413,8 @@ def test_most_loaded_after_a_write_is_numpys() -> None:
 
 
 @pytest.mark.parametrize(
-    "parts", [{"crack": "random-weakening", "loading": "overshoot"}, {"crack": "contagious"}]
+    "parts",
+    [{"crack": "random-weakening", "loading": "overshoot"}, {"crack": "contagious"}, {"crack": "pick-two"}],
 )
 def test_a_checkpointed_python_run_resumes_bit_for_bit(registry: Registry, tmp_path, parts: dict) -> None:  # type: ignore[no-untyped-def]
     scene = gc.Scene(width=14, height=12, alpha=0.8, beta=0.4, seed=5, max_avalanches=80, **parts)
@@ -422,29 +457,84 @@ def test_components_declare_what_the_kernels_run() -> None:
     assert not OwnLoad().compiled
 
 
-def test_strict_makes_a_fallback_an_error(registry: Registry) -> None:
-    from granular_crack.testing import scenes  # noqa: F401  (the toy rule below needs no registry)
+def test_a_rule_with_its_own_threshold_test_runs_compiled_even_strict(registry: Registry) -> None:
+    scene = gc.Scene(width=8, height=8, alpha=0.9, beta=0.3, max_avalanches=5, crack="fatigue")
+    result = gc.simulate(scene, registry=registry, strict=True)
+    assert result.backend == "numba" and result.update == "square, python at_threshold()"
 
-    @attrs.frozen
-    class OwnTest(ThresholdCrackRule):
-        name = "own-test"
 
-        def at_threshold(self, state):  # type: ignore[no-untyped-def]
-            return super().at_threshold(state)
+def test_strict_makes_a_fallback_an_error(registry: Registry, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    # No component is refused by the compiled engine today; the fallback stays for one that is.
+    from granular_crack.engine import numba_backend
 
-    class P:
-        @gc.hookimpl
-        def register_crack_rules(self) -> list:
-            return [OwnTest]
-
-    reg = Registry(load_entry_points=False)
-    reg.register(P(), name="p")
-    scene = gc.Scene(width=8, height=8, alpha=0.9, beta=0.3, max_avalanches=5, crack="own-test")
+    monkeypatch.setattr(numba_backend, "supports", lambda crack, loading: f"crack rule {crack.name!r} is odd")
+    scene = gc.Scene(width=8, height=8, alpha=0.9, beta=0.3, max_avalanches=5, crack="fatigue")
     with pytest.raises(BackendFallbackError, match="strict=True: backend='numba' cannot run this scene"):
-        gc.simulate(scene, registry=reg, strict=True)
-    with pytest.warns(BackendFallbackWarning, match="at_threshold"):
-        assert gc.simulate(scene, registry=reg).backend == "reference"
-    assert gc.simulate(scene, registry=reg, backend="reference", strict=True).backend == "reference"
+        gc.simulate(scene, registry=registry, strict=True)
+    with pytest.warns(BackendFallbackWarning, match="crack rule 'fatigue' is odd"):
+        assert gc.simulate(scene, registry=registry).backend == "reference"
+    assert gc.simulate(scene, registry=registry, backend="reference", strict=True).backend == "reference"
+
+
+@attrs.frozen
+class BadTest(ThresholdCrackRule):
+    """A threshold test or update order that breaks the contract in the way ``how`` names."""
+
+    name = "bad-test"
+    how: str = "shape"
+
+    def at_threshold(self, state):  # type: ignore[no-untyped-def]
+        at = super().at_threshold(state)
+        if self.how == "shape":
+            return at[:-1]
+        if self.how == "cracked":
+            return at | state.cracked
+        if self.how == "writes":
+            state.thresholds[0] *= 2.0
+        return at
+
+    def select(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        if self.how == "none":
+            return grains[:0]
+        if self.how == "twice":
+            return np.concatenate([grains, grains[:1]])
+        if self.how == "stranger":
+            return np.setdiff1d(np.arange(state.graph.n_grains), grains)[:1]
+        if self.how == "float":
+            return grains.astype(float)
+        return grains
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+@pytest.mark.parametrize(
+    ("how", "message"),
+    [
+        (
+            "shape",
+            r"at_threshold\(\) returned an array of dtype bool and shape \(79,\); it must return a "
+            r"boolean mask of shape \(80,\)",
+        ),
+        ("cracked", r"at_threshold\(\) marked grain \d+, which is cracked"),
+        ("none", r"select\(\) returned no grain; it must return some of the \d+ grains at threshold"),
+        ("twice", r"select\(\) returned a grain twice"),
+        ("stranger", r"select\(\) returned grain \d+, which is not at threshold"),
+        ("float", r"select\(\) returned an array of dtype float64 and shape"),
+    ],
+)
+def test_a_broken_threshold_test_fails_alike_on_every_backend(backend: str, how: str, message: str) -> None:
+    scene = gc.Scene(
+        width=8, height=10, alpha=0.9, beta=0.3, max_avalanches=40, crack=BadTest(alpha=0.9, how=how)
+    )
+    with pytest.raises(ValueError, match=r"crack rule 'bad-test': " + message):
+        gc.simulate(scene, backend=backend)
+
+
+def test_a_threshold_test_that_writes_the_pile_is_refused() -> None:
+    scene = gc.Scene(
+        width=8, height=10, alpha=0.9, beta=0.3, max_avalanches=5, crack=BadTest(alpha=0.9, how="writes")
+    )
+    with pytest.raises(ValueError, match=r"at_threshold\(\) or select\(\) wrote the pile's thresholds"):
+        gc.simulate(scene)
 
 
 def _recorded(n: int = 6) -> Recorded:
@@ -636,10 +726,19 @@ def test_the_cli_says_which_path_runs_and_strict_fails(tmp_path, monkeypatch) ->
     scene.write_text(
         'width = 8\nheight = 8\nalpha = 0.9\nbeta = 0.3\nmax_avalanches = 5\ncrack = "own-test"\n'
     )
+    res = CliRunner().invoke(main, ["run", str(scene), "--quiet", "--strict"])
+    assert res.exit_code == 0, res.output
+    assert "backend=numba" in res.output and "update       : square, python at_threshold()" in res.output
+    out = CliRunner().invoke(main, ["scene", "check", str(scene)])
+    assert "crack rule: compiled engine, python at_threshold() per sweep;" in out.output
+    # A component the compiled engine refused would fall back, in one warning line, or fail strictly.
+    from granular_crack.engine import numba_backend
+
+    monkeypatch.setattr(numba_backend, "supports", lambda crack, loading: "crack rule 'own-test' is odd")
     res = CliRunner().invoke(main, ["run", str(scene), "--quiet"])
     assert res.exit_code == 0, res.output
     warning = [ln for ln in res.output.splitlines() if ln.startswith("warning:")]
-    assert len(warning) == 1 and "has its own at_threshold() in Python" in warning[0]
+    assert len(warning) == 1 and "crack rule 'own-test' is odd" in warning[0]
     assert "backend=reference" in res.output and "update       : full" in res.output
     res = CliRunner().invoke(main, ["run", str(scene), "--quiet", "--strict"])
     assert res.exit_code != 0 and "strict=True: backend='numba' cannot run this scene" in res.output

@@ -58,6 +58,7 @@ from granular_crack._kernels.hookcall import call_crack_hook, call_load_hook
 NEED_VARIATES = -1  # refill the variate buffer (state_i[I_NEED] of them) and call again
 NEED_LOAD = -4  # a plain-Python loading protocol's turn: set state_f[0], state_i[I_TRIGGER], the changes
 NEED_CRACK = -5  # a plain-Python crack() on candidates[:state_i[I_M]] (marked cracked); then the changes
+NEED_TEST = -7  # a plain-Python at_threshold() and select(): put the grains that crack in candidates
 BAD_LOAD = -6  # a load hook returned a trigger that is not an intact grain (state_i[I_BAD]) or a bad scale
 CHECK_STRESS = -2  # debug check: stress of grain state_i[I_BAD] differs (state_f[1] kept, [2] fresh)
 CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (state_f[1], [2])
@@ -94,8 +95,8 @@ N_STATE_F = 5
 F_LIM = 4
 # Phases: between avalanches; candidates of the next sweep collected, not yet cracked.
 PH_LOAD, PH_APPLY = 0, 1
-# Waiting for a plain-Python load() or crack(): the kernel resumes in these phases.
-PH_PY_LOAD, PH_PY_CRACK = 2, 3
+# Waiting for a plain-Python load(), crack() or at_threshold(): the kernel resumes in these phases.
+PH_PY_LOAD, PH_PY_CRACK, PH_PY_TEST = 2, 3, 4
 # full.open_avalanche, close_avalanche and stop_code read this layout through full's names.
 assert (I_T, I_PHASE, I_TRIGGER, I_CRACKED, I_SIZE, I_SWEEPS, PH_LOAD) == (
     full.I_T, full.I_PHASE, full.I_TRIGGER, full.I_CRACKED, full.I_SIZE, full.I_SWEEPS, full.PH_LOAD,
@@ -244,6 +245,7 @@ class Settings(NamedTuple):
     key: np.uint64
     py_load: bool
     py_crack: bool
+    py_test: bool  # a plain-Python at_threshold() and select() choose each sweep's grains (NEED_TEST)
     exact_blocks: bool  # a compiled load hook reads every block's max: refresh_blocks keeps all exact
 
 
@@ -1041,8 +1043,10 @@ def run(inputs):  # type: ignore[no-untyped-def]
     ``pending`` and ``flag`` (``(N,)`` each, empty for ``PARALLEL``) keep the
     grains at threshold that a sweep of one grain leaves (:func:`keep_pending`).
 
-    Plain-Python components (``py_load``, ``py_crack``): before each loading
-    step the kernel returns ``NEED_LOAD``, and after marking a sweep's
+    Plain-Python components (``py_load``, ``py_crack``, ``py_test``): before
+    each loading step the kernel returns ``NEED_LOAD``, before each sweep
+    ``NEED_TEST`` (the caller puts the grains that crack in ``candidates``),
+    and after marking a sweep's
     candidates cracked ``NEED_CRACK``; the caller runs the component and
     calls again with the entries it wrote: columns of ``f`` (``ch_cols``),
     edges of ``share`` (``ch_edges``, ``edge_parent[e]`` the edge's parent),
@@ -1069,7 +1073,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
     (
         alpha, tie_tol, max_avalanches, max_fraction, check_every, tolerance, recompute_every, thr_ref,
         force_step, width, inv, one, renorm_below, renorm_by, band, reach, schedule, key, py_load,
-        py_crack, exact_blocks,
+        py_crack, py_test, exact_blocks,
     ) = inputs.settings  # fmt: skip
     variates, state_i, state_f = inputs.progress
     out_force, out_force_after, out_sizes, out_sweeps, out_nu, out_trigger = inputs.record
@@ -1266,6 +1270,16 @@ def run(inputs):  # type: ignore[no-untyped-def]
                     return code
             continue
 
+        if EXTRAS and py_test:
+            # A plain-Python threshold test: before each sweep the caller runs at_threshold() and
+            # select() on the field as it now is and puts the grains that crack, in select()'s
+            # order, into candidates[:state_i[I_M]] (none: the avalanche ends). The kernel's own
+            # candidates are not used; every chosen grain cracks (the schedule is parallel).
+            if state_i[I_PHASE] == PH_PY_TEST:
+                state_i[I_PHASE] = PH_APPLY
+            else:
+                state_i[I_PHASE] = PH_PY_TEST
+                return NEED_TEST
         scale = state_f[0]
         t = state_i[I_T]
         m = state_i[I_M]

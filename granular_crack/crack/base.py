@@ -23,13 +23,16 @@ class CrackRule(Configurable, ABC):
     plain Python. The compiled engine keeps the stress field and calls
     :meth:`crack` once per sweep, on the grains that cracked in it; what
     ``crack`` writes into the state (``f``, shares, thresholds) is noted and
-    updated incrementally.
+    updated incrementally. A rule's own :meth:`at_threshold` and
+    :meth:`select` run before each sweep, on the whole field as it then is
+    (NumPy over ``N`` grains per sweep); they only read the state.
 
     A rule declares, as class attributes, what the compiled engine runs for
     it without calling Python: ``compiled_at_threshold = True`` says that
     :meth:`at_threshold` is the paper's test ``scale * stress >= thresholds *
-    (1 - self.tie_tol)`` on intact grains (the engine needs it: a rule with
-    another test runs on the reference backend); ``compiled_crack = True``
+    (1 - self.tie_tol)`` on intact grains and :meth:`select` the update order
+    ``self.schedule``, which the kernels then test only on the grains they
+    recompute; ``compiled_crack = True``
     says that :meth:`crack` is the paper's ``f -> self.alpha f`` and load
     rerouting. A class that defines its own ``at_threshold`` or ``crack``
     without declaring the flag next to it has the flag False (set when the
@@ -193,3 +196,120 @@ def _crack_through_hook(
     from granular_crack.hooks import run_crack_hook
 
     run_crack_hook(self, state, grains, stream)
+
+
+def checked_mask(rule: CrackRule, at: Any, cracked: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """``at_threshold()``'s return value as a plain boolean mask, or a ``ValueError`` saying why not.
+
+    Every backend checks it the same way.
+
+    Parameters
+    ----------
+    rule : CrackRule
+        The rule whose ``at_threshold()`` returned ``at`` (named in the message).
+    at : object
+        What ``at_threshold()`` returned.
+    cracked : ndarray of bool, shape (N,)
+        The pile's cracked grains.
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+        The mask, a plain array the caller may write (the trigger is added to it).
+
+    Raises
+    ------
+    ValueError
+        Not a boolean array of shape ``(N,)``.
+    """
+    mask = np.asarray(at)  # a plain array: the caller's writes are not the pile's
+    n = cracked.shape[0]
+    if mask.dtype != np.bool_ or mask.shape != (n,):
+        raise ValueError(
+            f"crack rule {rule.name!r}: at_threshold() returned an array of dtype {mask.dtype} and "
+            f"shape {mask.shape}; it must return a boolean mask of shape ({n},)"
+        )
+    return mask
+
+
+def checked_grains(rule: CrackRule, mask: NDArray[np.bool_], cracked: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """The grains a checked ``at_threshold()`` mask marks, ascending, or a ``ValueError`` if one is cracked.
+
+    Parameters
+    ----------
+    rule : CrackRule
+        The rule whose ``at_threshold()`` gave ``mask`` (named in the message).
+    mask : ndarray of bool, shape (N,)
+        From :func:`checked_mask`, the trigger added.
+    cracked : ndarray of bool, shape (N,)
+        The pile's cracked grains.
+
+    Returns
+    -------
+    ndarray of int64, shape (k,)
+        The marked grains.
+
+    Raises
+    ------
+    ValueError
+        A marked grain is cracked.
+    """
+    grains = np.flatnonzero(mask)
+    # On the k marked grains, not all N: the compiled engine calls this before every sweep.
+    bad = grains[cracked[grains]]
+    if bad.size:
+        raise ValueError(
+            f"crack rule {rule.name!r}: at_threshold() marked grain {int(bad[0])}, which is "
+            "cracked; it must mark intact grains only"
+        )
+    return grains
+
+
+def checked_selection(rule: CrackRule, chosen: Any, grains: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``select()``'s return value as grain numbers, or a ``ValueError`` saying what is wrong with it.
+
+    Every backend checks it the same way: the grains that crack must be some
+    of those at threshold, each once, at least one (else the sweep would never end).
+
+    Parameters
+    ----------
+    rule : CrackRule
+        The rule whose ``select()`` returned ``chosen`` (named in the message).
+    chosen : object
+        What ``select()`` returned.
+    grains : ndarray of int64, shape (k,)
+        The intact grains at threshold it chose from, ``k >= 1``.
+
+    Returns
+    -------
+    ndarray of int64, shape (m,)
+        The grains that crack, in ``select()``'s order, ``1 <= m <= k``.
+
+    Raises
+    ------
+    ValueError
+        Not integers, none, repeated, or not among ``grains``.
+    """
+    if chosen is grains:  # the default select(): all of them (the engine's own array, unchanged)
+        return grains
+    out = np.asarray(chosen)
+    if out.ndim != 1 or not (out.size == 0 or np.issubdtype(out.dtype, np.integer)):
+        raise ValueError(
+            f"crack rule {rule.name!r}: select() returned an array of dtype {out.dtype} and shape "
+            f"{out.shape}; it must return grain numbers, a 1-d integer array"
+        )
+    out = out.astype(np.int64, copy=False)
+    # grains is ascending: a bisection finds each chosen grain (np.isin costs ~50 us on a few grains).
+    at = np.minimum(np.searchsorted(grains, out), grains.size - 1)
+    bad = out[grains[at] != out]
+    if out.size == 0 or bad.size or (out.size > 1 and np.unique(at).size != out.size):
+        what = (
+            "no grain" if out.size == 0
+            else f"grain {int(bad[0])}, which is not at threshold" if bad.size
+            else "a grain twice"
+        )  # fmt: skip
+        raise ValueError(
+            f"crack rule {rule.name!r}: select() returned {what}; it must return some of the "
+            f"{grains.size} grains at threshold it was given, each once"
+        )
+    return out

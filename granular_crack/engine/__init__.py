@@ -67,10 +67,11 @@ def simulate(
         What to run.
     backend : {"numba", "reference"} or None, default None
         Overrides ``scene.backend``. Both give the same crack times and sizes for the same scene. If
-        ``"numba"`` cannot run a component (a crack rule whose
-        ``at_threshold`` is plain Python), the run falls back to
-        ``"reference"`` with a :class:`BackendFallbackWarning`, and
-        ``Result.backend`` says ``"reference"``.
+        ``"numba"`` cannot run a component (it runs every component
+        written against this package's interfaces, plain-Python methods at
+        their events), the run falls back to ``"reference"`` with a
+        :class:`BackendFallbackWarning`, and ``Result.backend`` says
+        ``"reference"``.
     progress : callable or bool or None, default None
         Called with a :class:`~granular_crack.engine.progress.Progress`
         at the start, a few times a second from a watcher thread while the

@@ -51,11 +51,10 @@ def compiled_support(components: Components) -> str:
     """Why the compiled backend cannot run ``components``, or ``""`` if it can.
 
     The compiled engine keeps the field for every component: it runs a
-    plain-Python ``crack()`` or ``load()`` at its events. It needs the crack
-    rule's threshold test compiled (``compiled_at_threshold``, declared by
-    the rule). Lattices and transfer rules never need a compiled path: the
-    kernels read the lattice's arrays and the variates come from the
-    transfer rule's vectorised ``sample`` in blocks.
+    plain-Python ``at_threshold()`` and ``select()``, ``crack()`` or
+    ``load()`` at its events. Lattices and transfer rules never need a
+    compiled path: the kernels read the lattice's arrays and the variates
+    come from the transfer rule's vectorised ``sample`` in blocks.
 
     Parameters
     ----------
@@ -88,9 +87,15 @@ def component_path(component: Any) -> str:
         The path, for ``scene check``.
     """
     if hasattr(component, "compiled_at_threshold"):
-        if not component.compiled_at_threshold:
-            return "reference backend (own at_threshold in Python)"
-        return "compiled" if component.compiled_crack else "compiled engine, python crack() per sweep"
+        python = [
+            method
+            for method, compiled in (
+                ("at_threshold()", component.compiled_at_threshold),
+                ("crack()", component.compiled_crack),
+            )
+            if not compiled
+        ]
+        return f"compiled engine, python {' and '.join(python)} per sweep" if python else "compiled"
     if hasattr(component, "compiled_load"):
         return "compiled" if component.compiled_load else "compiled engine, python load() per avalanche"
     return "compiled"
@@ -122,8 +127,8 @@ def choose_backend(
 ) -> tuple[str, Callable[..., Trace], dict[str, Any]]:
     """The backend that runs ``scene``, its run function and the scene's options for it.
 
-    If ``"numba"`` cannot run a component (a crack rule or loading protocol
-    without a compiled path), the choice falls back to ``"reference"`` with a
+    If ``"numba"`` cannot run a component (:func:`compiled_support` names
+    why; it runs every component this package knows of), the choice falls back to ``"reference"`` with a
     :class:`BackendFallbackWarning`, or, with ``strict``, raises
     :class:`BackendFallbackError`. Every way of running a scene (a plain
     run, a checkpointed one) goes through here, so all run it alike.
@@ -151,8 +156,7 @@ def choose_backend(
         why = compiled_support(components)
         if why and strict:
             raise BackendFallbackError(
-                f"strict=True: backend='numba' cannot run this scene ({why}); give the rule "
-                "compiled_at_threshold = True, or run it with backend='reference'"
+                f"strict=True: backend='numba' cannot run this scene ({why}); run it with backend='reference'"
             )
         if why:
             # A component written in plain Python still runs with the default

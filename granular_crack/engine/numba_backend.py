@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from granular_crack import hooks
 from granular_crack._kernels import aot, full, incremental
-from granular_crack.crack.base import CrackRule
+from granular_crack.crack.base import CrackRule, checked_grains, checked_mask, checked_selection
 from granular_crack.engine.state import PileState, Recorded, RecordedState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import STOP_REASONS, Limits, Trace
@@ -36,25 +36,24 @@ UPDATE_WORDS = {"square": "square rows", "band": "band rows", "graph": "graph"}
 def supports(crack: CrackRule, loading: LoadingProtocol) -> str:
     """Why the compiled engine cannot run these components, or ``""`` if it can.
 
-    A plain-Python ``crack()`` or ``load()`` is called at its events.
+    It runs every crack rule and loading protocol: a plain-Python
+    ``at_threshold()`` and ``select()``, ``crack()`` or ``load()`` is called
+    at its events while the kernel keeps the field. The fallback to the
+    reference backend (:func:`granular_crack.engine.driver.choose_backend`)
+    stays for a component this function refuses; none is refused today.
 
     Parameters
     ----------
     crack : CrackRule
-        The crack rule: it runs if its ``at_threshold`` is the compiled
-        threshold test (``compiled_at_threshold``).
+        The crack rule.
     loading : LoadingProtocol
-        The loading protocol: any one runs.
+        The loading protocol.
 
     Returns
     -------
     str
         The reason, naming the component; ``""`` if the engine runs them.
     """
-    if not crack.compiled_at_threshold:
-        return (
-            f"crack rule {crack.name!r} has its own at_threshold() in Python (compiled_at_threshold is False)"
-        )
     return ""
 
 
@@ -337,11 +336,13 @@ def run(
     info : dict of str to str or None, optional
         If given, receives ``update``: the update mode that ran
         (``"square"``, ``"band"``, ``"graph"``, ``"full"``), with
-        ``", python crack()"``, ``", python load()"`` for plain-Python events.
+        ``", python at_threshold()"``, ``", python crack()"``, ``", python load()"``
+        for plain-Python events.
     python : tuple of str, optional
         Run these components' Python methods at their events even
-        where they declare a compiled path: ``"crack"``, ``"load"`` (the
-        conformance check uses it to find which declaration is wrong).
+        where they declare a compiled path: ``"at_threshold"`` (with
+        ``select``), ``"crack"``, ``"load"`` (the conformance check uses it
+        to find which declaration is wrong).
 
     Returns
     -------
@@ -393,10 +394,11 @@ def run(
         if info is not None:
             info["update"] = "full"
         return _run_full(state, stream, crack, limits, counters, start, trace)
+    py_test = not crack.compiled_at_threshold or "at_threshold" in python
     py_crack = not crack.compiled_crack or "crack" in python
     py_load = not loading.compiled_load or "load" in python
-    if py_crack or py_load:
-        what = f"crack rule {crack.name!r}" if py_crack else f"loading protocol {loading.name!r}"
+    if py_test or py_crack or py_load:
+        what = f"crack rule {crack.name!r}" if py_test or py_crack else f"loading protocol {loading.name!r}"
         for name, value, exact in (
             ("precision", precision, "float64"),
             ("tolerance", tolerance, 0.0),
@@ -444,7 +446,7 @@ def run(
     # Band and graph kernels: each parent's share in parent-list order (one indirection less).
     # Square rows with a plain-Python component keep the band rows' shares too, for a switch to
     # band rows should it write a split that is not (q, 1 - q) (see incremental.apply_changes).
-    graph_kernels = not width or band or py_crack or py_load
+    graph_kernels = not width or band or py_crack or py_load or py_test
     # The band rows keep them by parent slot (band_shares), the graph kernel in parent-list order.
     if width and graph_kernels:
         in_share, edge_pos = band_shares(g, share)
@@ -453,12 +455,13 @@ def run(
         edge_pos = np.zeros(g.parent_edge.shape[0] if graph_kernels else 0, dtype=np.int64)
         if graph_kernels:
             edge_pos[g.parent_edge] = np.arange(g.parent_edge.shape[0])
-    schedule, key = _schedule(crack, stream)
+    # A plain-Python select() picks the grains itself: the kernel cracks all it is handed.
+    schedule, key = (full.PARALLEL, np.uint64(0)) if py_test else _schedule(crack, stream)
     work = incremental.work(
         stress, state.thresholds, state.cracked, inv, bool(check_every), width, schedule != full.PARALLEL
     )
     state_i, state_f = incremental.counters(start, int(state.cracked.sum()), float(state.scale))
-    events = py_crack or py_load
+    events = py_crack or py_load or py_test
     edge_parent = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.child_ptr))
     view = RecordedState(state, stream) if events else None
     changes = _Changes(view)
@@ -488,7 +491,8 @@ def run(
     settings = incremental.Settings(
         alpha, tie_tol, max_av, max_frac, int(check_every or 0), float(tolerance),
         int(recompute_every or 0), thr_ref, float(force_step), width, inv, one, *renormalise,
-        band, reach, schedule, key, py_load, py_crack, bool(loading.reads_block_max) and not py_load,
+        band, reach, schedule, key, py_load, py_crack, py_test,
+        bool(loading.reads_block_max) and not py_load,
     )  # fmt: skip
     inputs = incremental.Inputs(
         incremental.Lattice(
@@ -551,6 +555,11 @@ def run(
             crack.crack(view, work.candidates[lo:hi].copy(), stream)
             changes.collect(state_i)
             continue
+        if code == incremental.NEED_TEST:
+            assert view is not None
+            view.scale = float(state_f[0])
+            _python_test(crack, view, state, stream, state_i, work.candidates, changes)
+            continue
         if code in (incremental.CHECK_STRESS, incremental.CHECK_BLOCK):
             _check_failed(code, state_i, state_f)
         if code == incremental.BAD_LOAD:
@@ -562,7 +571,10 @@ def run(
     if info is not None:
         mode = "graph" if not width else "band" if band or state_i[incremental.I_BAND] else "square"
         info["update"] = (
-            mode + (", python crack()" if py_crack else "") + (", python load()" if py_load else "")
+            mode
+            + (", python at_threshold()" if py_test else "")
+            + (", python crack()" if py_crack else "")
+            + (", python load()" if py_load else "")
         )
     if dtype is np.float32:  # the state keeps float64 copies (exact widening)
         state.share[:] = share
@@ -635,6 +647,33 @@ def _hook(
     return hooks.hook_address(hook, signature, what), params
 
 
+def _python_test(
+    crack: CrackRule, view: RecordedState, state: PileState, stream: VariateStream,
+    state_i: NDArray[np.int64], candidates: NDArray[np.int64], changes: _Changes,
+) -> None:  # fmt: skip
+    """A plain-Python threshold test before a sweep: the grains that crack into ``candidates``.
+
+    As the reference backend does it: ``at_threshold()`` on the field as it
+    now is (exact: plain-Python components run with ``tolerance=0``), the
+    trigger added on an avalanche's first sweep, then ``select()``; their
+    count goes to ``state_i[I_M]`` (0 ends the avalanche).
+    """
+    at = checked_mask(crack, crack.at_threshold(view), state.cracked)
+    if state_i[incremental.I_SWEEPS] == 0:  # the trigger cracks whatever its stress
+        at[state_i[incremental.I_TRIGGER]] = True
+    grains = checked_grains(crack, at, state.cracked)
+    if grains.size:
+        grains = checked_selection(crack, crack.select(view, grains, stream), grains)
+    candidates[: grains.size] = grains
+    state_i[incremental.I_M] = grains.size
+    written = changes.written()
+    if written:
+        raise ValueError(
+            f"crack rule {crack.name!r}: at_threshold() or select() wrote the pile's {written}; "
+            "the threshold test only reads the pile (write in crack())"
+        )
+
+
 class _Changes:
     """The entries a plain-Python component wrote, as the kernel's change arrays."""
 
@@ -648,6 +687,14 @@ class _Changes:
 
     def clear(self) -> None:
         self.arrays = _NO_CHANGES
+
+    def written(self) -> str:
+        """The first of the pile's arrays a component wrote since the last collect, or ``""``."""
+        assert self.stress is not None
+        for name, array in (*zip(_CHANGE_ARRAYS, self.recorded, strict=True), ("stress", self.stress)):
+            if array.written():
+                return name
+        return ""
 
     def collect(self, state_i: NDArray[np.int64]) -> None:
         # Once per event of a plain-Python component, right after its Python, whose caches the

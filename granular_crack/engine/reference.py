@@ -11,7 +11,7 @@ import itertools
 import numpy as np
 from numpy.typing import NDArray
 
-from granular_crack.crack.base import CrackRule
+from granular_crack.crack.base import CrackRule, checked_grains, checked_mask, checked_selection
 from granular_crack.engine.state import LOST_BELOW, RENORMALISE_BELOW, RENORMALISE_BY, PileState, renormalise
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
@@ -142,11 +142,12 @@ def run(
             break
         t += 1
         force = state.scale * float(np.mean(state.f))
-        at = crack.at_threshold(state)
+        at = checked_mask(crack, crack.at_threshold(state), state.cracked)
         at[trigger] = True  # the trigger is at threshold by construction, rounding aside
         size = sweeps = 0
-        while at.any():
-            grains = crack.select(state, np.flatnonzero(at), stream)
+        at_threshold = checked_grains(crack, at, state.cracked)
+        while at_threshold.size:
+            grains = checked_selection(crack, crack.select(state, at_threshold, stream), at_threshold)
             state.cracked[grains] = True
             if state.crack_time.size:  # empty: the scene keeps no crack map
                 state.crack_time[grains] = t
@@ -154,7 +155,8 @@ def run(
             size += len(grains)
             sweeps += 1
             state.stress = plan.propagate(state.f, state.share)
-            at = crack.at_threshold(state)
+            at = checked_mask(crack, crack.at_threshold(state), state.cracked)
+            at_threshold = checked_grains(crack, at, state.cracked)
         force_after = state.scale * float(np.mean(state.f))
         trace.record(
             t, force=force, force_after=force_after, sizes=size, sweeps=sweeps,
