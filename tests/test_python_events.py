@@ -765,6 +765,15 @@ _REGISTRY = Registry(load_entry_points=False)
 _REGISTRY.register(Plugin(), name="python-events")
 
 
+@pytest.mark.parametrize("crack", ["fatigue", "pick-two"])
+@settings(max_examples=8, deadline=None)
+@given(data=st.data())
+def test_random_scenes_with_a_python_threshold_test_give_the_reference_run(crack: str, data) -> None:  # type: ignore[no-untyped-def]
+    """Its own at_threshold() (fatigue) or select() (pick-two, with a Python crack()), any small scene."""
+    scene = data.draw(scenes(max_width=9, max_height=8, max_avalanches=30, crack=crack))
+    _same(*_runs(scene, _REGISTRY))
+
+
 def test_a_contagious_rules_run_file_loads_back(registry: Registry, tmp_path) -> None:  # type: ignore[no-untyped-def]
     """Its rule cracks grains its avalanches do not count: the file is whole, not damaged."""
     scene = gc.Scene(width=20, height=20, alpha=0.8, beta=0.3, seed=1, crack="contagious")
