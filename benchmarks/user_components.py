@@ -43,6 +43,7 @@ built-in's in the same round (the figure least moved by the machine's noise).
 engine adds around a user's Python, apart from the Python itself.
 
     .venv/bin/python benchmarks/user_components.py [--repeat 3] [--only builtin] [--scenes 300]
+        [--reference own-test]
 """
 
 from __future__ import annotations
@@ -205,6 +206,14 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--only", nargs="*", default=list(VARIANTS))
     parser.add_argument("--scenes", nargs="*", default=["300", "paper-500"])
+    parser.add_argument(
+        "--reference",
+        nargs="*",
+        default=[],
+        metavar="VARIANT",
+        help="also run these variants once on the reference backend (what they cost before they ran "
+        "on the compiled engine; own-test takes about 100x the built-in run)",
+    )
     args = parser.parse_args()
     registry = Registry(load_entry_points=False)
     registry.register(Plugin(), name="user-components")
@@ -246,6 +255,14 @@ def main() -> None:
             median = statistics.median(times[variant])
             print(f"{variant:18} {results[variant].backend:8} {best:8.3f} {median:9.3f} {ratio} {rounds} "
                   f"{in_python[variant][k]:12.3f} {engine}")  # fmt: skip
+        for variant in args.reference:
+            start = time.perf_counter()
+            slow_scene = attrs.evolve(base, **VARIANTS[variant])
+            slow = gc.simulate(slow_scene, registry=registry, backend="reference")
+            took = time.perf_counter() - start
+            same = "builtin" in results and np.array_equal(slow.crack_time, results["builtin"].crack_time)
+            against = f", {took / best_builtin:.1f}x the built-in's best" if best_builtin else ""
+            print(f"{variant} on the reference backend: {took:.3f} s{against} (the built-in run: {same})")
         for a, b in (
             ("builtin", "numpy-loading"),
             ("builtin", "extremal-subclass"),
