@@ -850,3 +850,27 @@ def test_take_indices_hands_the_kernel_one_int64_array() -> None:
     a += 1.0
     np.testing.assert_array_equal(a.take_indices(), np.arange(a.shape[0]))
     assert a.take_indices() is None
+
+
+@pytest.mark.parametrize(
+    ("parts", "what"),
+    [
+        ({"crack": "fatigue"}, "crack rule 'fatigue'"),
+        ({"crack": "random-weakening"}, "crack rule 'random-weakening'"),
+        ({"loading": "numpy-extremal"}, "loading protocol 'numpy-extremal'"),
+    ],
+)
+@pytest.mark.parametrize(
+    ("option", "exact"),
+    [({"tolerance": 0.01}, "0.0"), ({"precision": "float32"}, "'float64'"), ({"force_step": 0.1}, "0.0")],
+)
+def test_approximate_settings_are_refused_for_plain_python_components(
+    registry: Registry, parts: dict, what: str, option: dict, exact: str
+) -> None:
+    scene = gc.Scene(width=8, height=8, alpha=0.9, beta=0.3, max_avalanches=5, **parts, **option)
+    [(name, value)] = option.items()
+    with pytest.raises(
+        ValueError, match=rf"{name}={value!r} needs compiled components, and {what} is plain Python; "
+        rf"use {name}={exact}",
+    ):  # fmt: skip
+        gc.simulate(scene, registry=registry)
