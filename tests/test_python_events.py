@@ -210,6 +210,20 @@ class Fatigue(ThresholdCrackRule):
 
 
 @attrs.frozen
+class Stubborn(ThresholdCrackRule):
+    """Its own at_threshold(): a grain cracks at 105 % of its threshold, but a trigger cracks anyway.
+
+    The loading brings the trigger only to its threshold, so the test never marks it: the engine
+    must add it on an avalanche's first sweep, as the reference backend does.
+    """
+
+    name = "stubborn"
+
+    def at_threshold(self, state):  # type: ignore[no-untyped-def]
+        return ~state.cracked & (state.scale * state.stress >= 1.05 * state.thresholds)
+
+
+@attrs.frozen
 class PickTwo(RandomWeakening):
     """Its own select(): two grains at threshold drawn at random crack per sweep; a Python crack()."""
 
@@ -228,7 +242,7 @@ class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
         rules = [RandomWeakening, NoReroute, Contagious, LopsidedSplits, StressWriter, Ageing]
-        return [*rules, Fatigue, PickTwo]
+        return [*rules, Fatigue, Stubborn, PickTwo]
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
@@ -280,7 +294,10 @@ COMPONENTS = [
     {"crack": "random-weakening", "crack_params": {"schedule": "sequential"}},
     {"crack": "contagious", "crack_params": {"schedule": "random"}},
     {"crack": "fatigue"},
+    {"crack": "stubborn"},
     {"crack": "pick-two"},
+    # Its own select() ignores the schedule: the kernel must not pick among what it chose.
+    {"crack": "pick-two", "crack_params": {"schedule": "sequential"}},
     {"crack": "fatigue", "loading": "overshoot"},
 ]
 
