@@ -38,7 +38,9 @@ checks:
   and not negative, every grain's shares summing to one, no negative
   stress ("thresholds in range", "no negative shares", "shares sum to one",
   "no negative stress"); ``load()`` returns an intact grain or -1, with a
-  positive finite scale ("valid trigger"); every change of ``f``,
+  positive finite scale ("valid trigger"); ``at_threshold()`` returns a
+  boolean mask of intact grains and ``select()`` some of the grains it was
+  given, each once ("valid selection"); every change of ``f``,
   ``share``, ``thresholds`` or ``cracked`` is one the compiled engine sees,
   noted by a hook's helpers or written through the state's arrays ("writes
   seen");
@@ -66,7 +68,7 @@ import numpy as np
 
 from granular_crack import hooks
 from granular_crack.components import Components, build
-from granular_crack.crack.base import _crack_through_hook
+from granular_crack.crack.base import SelectionError, _crack_through_hook
 from granular_crack.engine import BackendFallbackWarning, compiled_support, initial_state, simulate
 from granular_crack.engine import reference as _reference
 from granular_crack.engine.state import RecordedState
@@ -339,7 +341,10 @@ class _Watch:
         loading = _Component(self.components.loading, "load", self.load)
         limits = Limits(self.scene.max_avalanches, self.scene.max_cracked_fraction)
         self.keep("", "before the run", state)
-        return _reference.run(state, stream, cast(Any, crack), cast(Any, loading), limits)
+        try:
+            return _reference.run(state, stream, cast(Any, crack), cast(Any, loading), limits)
+        except SelectionError as err:  # the backends' own check of at_threshold() and select()
+            raise self.blame("crack", "valid selection", f"in avalanche {self.t}: {err}") from None
 
     def keep(self, key: str, when: str, state: Any, trigger: int = -1) -> None:
         """Keep a digest of the pile (and of the trigger) after an event."""
@@ -481,10 +486,6 @@ def check_scene(scene: Scene, *, registry: Registry | None = None) -> Conformanc
         _fail(
             scene, components, "stop rule", f"stop reason {trace.stop_reason!r} is not one of {STOP_REASONS}"
         )
-    if (trace.sizes < 1).any():
-        raise _blamed(
-            scene, "crack", components.crack, "avalanche sizes", "select() left an avalanche with no crack"
-        )
     _check_totals(scene, components, plan, state, "after the run")
     passed += [
         "thresholds in range",
@@ -492,6 +493,7 @@ def check_scene(scene: Scene, *, registry: Registry | None = None) -> Conformanc
         "no negative stress",
         "shares sum to one",
         "valid trigger",
+        "valid selection",
         "writes seen",
     ]
     if components.lattice.conserves_level_totals:

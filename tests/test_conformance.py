@@ -27,7 +27,7 @@ from granular_crack.testing import (
 )
 from granular_crack.transfer import QDistribution, QModel, UniformQ
 from tests.test_hooks import RandomOvershootHook, RandomWeakeningHook
-from tests.test_python_events import NumpyExtremal, RandomWeakening
+from tests.test_python_events import BadTest, NumpyExtremal, RandomWeakening
 
 
 def test_the_paper_model_conforms() -> None:
@@ -393,6 +393,7 @@ def test_user_components_that_conform_pass_every_check(parts: dict) -> None:
         "thresholds in range",
         "shares sum to one",
         "valid trigger",
+        "valid selection",
         "writes seen",
         "deterministic under a seed",
         "python and compiled paths agree",
@@ -471,6 +472,18 @@ def test_a_conforming_hook_rule_conforms_on_random_scenes(scene: gc.Scene) -> No
             "crack='hidden-write' (HiddenWrite object",
             "write through state.thresholds, not np.asarray(state.thresholds)",
         ),
+        (
+            {"crack": BadTest(alpha=0.9, how="none")},
+            "valid selection",
+            "crack='bad-test' (BadTest object",
+            "in avalanche 1: crack rule 'bad-test': select() returned no grain",
+        ),
+        (
+            {"crack": BadTest(alpha=0.9, how="cracked")},
+            "valid selection",
+            "crack='bad-test' (BadTest object",
+            "at_threshold() marked grain",
+        ),
     ],
     ids=[
         "hook-negative-threshold",
@@ -483,6 +496,8 @@ def test_a_conforming_hook_rule_conforms_on_random_scenes(scene: gc.Scene) -> No
         "python-cracked-trigger",
         "python-global-rng",
         "python-hidden-write",
+        "python-select-none",
+        "python-test-marks-cracked",
     ],
 )
 def test_a_broken_user_component_is_blamed(parts: dict, check: str, part: str, detail: str) -> None:

@@ -224,6 +224,19 @@ class Stubborn(ThresholdCrackRule):
 
 
 @attrs.frozen
+class RandomPick(ThresholdCrackRule):
+    """Its own select(): one grain at threshold drawn at random per sweep; crack() stays compiled."""
+
+    name = "random-pick"
+
+    def select(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        if len(grains) < 2:
+            return grains
+        j = int(stream.uniform() * len(grains))
+        return grains[j : j + 1]
+
+
+@attrs.frozen
 class PickTwo(RandomWeakening):
     """Its own select(): two grains at threshold drawn at random crack per sweep; a Python crack()."""
 
@@ -242,7 +255,7 @@ class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
         rules = [RandomWeakening, NoReroute, Contagious, LopsidedSplits, StressWriter, Ageing]
-        return [*rules, Fatigue, Stubborn, PickTwo]
+        return [*rules, Fatigue, Stubborn, RandomPick, PickTwo]
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:
@@ -295,6 +308,7 @@ COMPONENTS = [
     {"crack": "contagious", "crack_params": {"schedule": "random"}},
     {"crack": "fatigue"},
     {"crack": "stubborn"},
+    {"crack": "random-pick"},
     {"crack": "pick-two"},
     # Its own select() ignores the schedule: the kernel must not pick among what it chose.
     {"crack": "pick-two", "crack_params": {"schedule": "sequential"}},
@@ -472,6 +486,34 @@ def test_components_declare_what_the_kernels_run() -> None:
     assert Declared.compiled_crack
     assert ExtremalLoading.compiled_load and not OwnLoad.compiled_load
     assert not OwnLoad().compiled
+
+
+def test_a_random_select_calls_resume_alike_over_variate_refills(registry: Registry, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A refill of the variates in the middle of a sweep must not ask for the test again.
+
+    Blocks of 8 variates make the compiled crack hook stop for a refill (NEED_VARIATES) every few
+    sweeps; each extra call of a select() that draws would shift the run's stream.
+    """
+    from granular_crack.engine.stream import VariateStream
+
+    calls = {"reference": 0, "numba": 0}
+    backend = ["reference"]
+    select = RandomPick.select
+
+    def counted(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        calls[backend[0]] += 1
+        return select(self, state, grains, stream)
+
+    monkeypatch.setattr(VariateStream.__init__, "__defaults__", (8,))
+    rule = RandomPick(alpha=0.8)
+    monkeypatch.setattr(RandomPick, "select", counted)
+    scene = gc.Scene(width=12, height=12, alpha=0.8, beta=0.3, seed=2, max_avalanches=60, crack=rule)
+    reference = gc.simulate(scene, backend="reference")
+    backend[0] = "numba"
+    compiled = gc.simulate(scene, strict=True)
+    assert compiled.update == "square, python at_threshold()"
+    assert calls["numba"] == calls["reference"] > 100
+    _same(reference, compiled)
 
 
 def test_a_rule_with_its_own_threshold_test_runs_compiled_even_strict(registry: Registry) -> None:

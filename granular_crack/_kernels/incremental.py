@@ -1270,16 +1270,15 @@ def run(inputs):  # type: ignore[no-untyped-def]
                     return code
             continue
 
-        if EXTRAS and py_test:
+        if EXTRAS and py_test and state_i[I_PHASE] != PH_PY_TEST:
             # A plain-Python threshold test: before each sweep the caller runs at_threshold() and
             # select() on the field as it now is and puts the grains that crack, in select()'s
             # order, into candidates[:state_i[I_M]] (none: the avalanche ends). The kernel's own
-            # candidates are not used; every chosen grain cracks (the schedule is parallel).
-            if state_i[I_PHASE] == PH_PY_TEST:
-                state_i[I_PHASE] = PH_APPLY
-            else:
-                state_i[I_PHASE] = PH_PY_TEST
-                return NEED_TEST
+            # candidates are not used; every chosen grain cracks (the schedule is parallel). The
+            # phase stays PH_PY_TEST until the sweep is done, so that a refill of the variates
+            # (NEED_VARIATES) in between resumes this sweep instead of asking for the test again.
+            state_i[I_PHASE] = PH_PY_TEST
+            return NEED_TEST
         scale = state_f[0]
         t = state_i[I_T]
         m = state_i[I_M]
@@ -1379,6 +1378,8 @@ def run(inputs):  # type: ignore[no-untyped-def]
         if n_pend:
             m = keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale, limit_factor)
         state_i[I_M] = m
+        if EXTRAS and py_test:
+            state_i[I_PHASE] = PH_APPLY  # the sweep is done: the next one asks for the test again
         if EXTRAS and check_every > 0 and state_i[I_ALL_SWEEPS] % check_every == 0:
             code = check_field(
                 parent_ptr, parent_idx, parent_edge, column, f, share, stress, thresholds, cracked,

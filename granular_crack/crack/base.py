@@ -67,6 +67,9 @@ class CrackRule(Configurable, ABC):
     def at_threshold(self, state: PileState) -> NDArray[np.bool_]:
         """The intact grains that crack in the next sweep.
 
+        Called before every sweep; it only reads the state (``scale``
+        included). The engine adds an avalanche's trigger on its first sweep.
+
         Parameters
         ----------
         state : PileState
@@ -75,7 +78,7 @@ class CrackRule(Configurable, ABC):
         Returns
         -------
         ndarray of bool, shape (N,)
-            The mask.
+            The mask; it must mark intact grains only.
         """
 
     def select(self, state: PileState, grains: NDArray[np.int64], stream: VariateStream) -> NDArray[np.int64]:
@@ -89,14 +92,16 @@ class CrackRule(Configurable, ABC):
         state : PileState
             The pile.
         grains : ndarray of int64, shape (k,)
-            The intact grains at threshold, ascending.
+            The intact grains at threshold, ascending; read-only (return
+            a selection, do not change it).
         stream : VariateStream
             The run's variates, for a rule that draws.
 
         Returns
         -------
         ndarray of int64
-            The grains that crack, ascending.
+            The grains that crack, at least one, each once; they crack in
+            this order (the built-in rules return them ascending).
         """
         return grains
 
@@ -109,7 +114,8 @@ class CrackRule(Configurable, ABC):
         state : PileState
             The pile.
         grains : ndarray of int64, shape (k,)
-            The grains that crack, ascending, already marked cracked.
+            The grains that crack, in :meth:`select`'s order (ascending for
+            the built-in rules), already marked cracked.
         stream : VariateStream
             The run's variates, for a rule that draws.
         """
@@ -198,8 +204,16 @@ def _crack_through_hook(
     run_crack_hook(self, state, grains, stream)
 
 
+class SelectionError(ValueError):
+    """What a crack rule's ``at_threshold()`` or ``select()`` returned breaks their contract.
+
+    Raised alike by both backends (:func:`checked_mask`, :func:`checked_grains`,
+    :func:`checked_selection`); the conformance check reports it as "valid selection".
+    """
+
+
 def checked_mask(rule: CrackRule, at: Any, cracked: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """``at_threshold()``'s return value as a plain boolean mask, or a ``ValueError`` saying why not.
+    """``at_threshold()``'s return value as a boolean mask, or a :class:`SelectionError` saying why not.
 
     Every backend checks it the same way.
 
@@ -215,58 +229,67 @@ def checked_mask(rule: CrackRule, at: Any, cracked: NDArray[np.bool_]) -> NDArra
     Returns
     -------
     ndarray of bool, shape (N,)
-        The mask, a plain array the caller may write (the trigger is added to it).
+        The mask, ``at`` itself where it is an array (not copied: only read).
 
     Raises
     ------
-    ValueError
+    SelectionError
         Not a boolean array of shape ``(N,)``.
     """
-    mask = np.asarray(at)  # a plain array: the caller's writes are not the pile's
+    mask = np.asarray(at)
     n = cracked.shape[0]
     if mask.dtype != np.bool_ or mask.shape != (n,):
-        raise ValueError(
+        raise SelectionError(
             f"crack rule {rule.name!r}: at_threshold() returned an array of dtype {mask.dtype} and "
             f"shape {mask.shape}; it must return a boolean mask of shape ({n},)"
         )
     return mask
 
 
-def checked_grains(rule: CrackRule, mask: NDArray[np.bool_], cracked: NDArray[np.bool_]) -> NDArray[np.int64]:
-    """The grains a checked ``at_threshold()`` mask marks, ascending, or a ``ValueError`` if one is cracked.
+def checked_grains(
+    rule: CrackRule, mask: NDArray[np.bool_], cracked: NDArray[np.bool_], trigger: int = -1
+) -> NDArray[np.int64]:
+    """The grains a checked ``at_threshold()`` mask marks, with the trigger; raise if one is cracked.
 
     Parameters
     ----------
     rule : CrackRule
         The rule whose ``at_threshold()`` gave ``mask`` (named in the message).
     mask : ndarray of bool, shape (N,)
-        From :func:`checked_mask`, the trigger added.
+        From :func:`checked_mask`; only read.
     cracked : ndarray of bool, shape (N,)
         The pile's cracked grains.
+    trigger : int, optional
+        On an avalanche's first sweep, its trigger, which cracks whatever the
+        test says (docs/model.md); -1 (default) on the later sweeps.
 
     Returns
     -------
     ndarray of int64, shape (k,)
-        The marked grains.
+        The marked grains and the trigger, ascending, read-only: ``select()``
+        gets this array and may not change it.
 
     Raises
     ------
-    ValueError
+    SelectionError
         A marked grain is cracked.
     """
     grains = np.flatnonzero(mask)
     # On the k marked grains, not all N: the compiled engine calls this before every sweep.
     bad = grains[cracked[grains]]
     if bad.size:
-        raise ValueError(
+        raise SelectionError(
             f"crack rule {rule.name!r}: at_threshold() marked grain {int(bad[0])}, which is "
             "cracked; it must mark intact grains only"
         )
+    if trigger >= 0 and not mask[trigger]:  # added here, not written into the rule's array
+        grains = np.insert(grains, np.searchsorted(grains, trigger), trigger)
+    grains.flags.writeable = False  # what select() returns is checked against it
     return grains
 
 
 def checked_selection(rule: CrackRule, chosen: Any, grains: NDArray[np.int64]) -> NDArray[np.int64]:
-    """``select()``'s return value as grain numbers, or a ``ValueError`` saying what is wrong with it.
+    """``select()``'s return value as grain numbers, or a :class:`SelectionError` saying what is wrong.
 
     Every backend checks it the same way: the grains that crack must be some
     of those at threshold, each once, at least one (else the sweep would never end).
@@ -278,27 +301,29 @@ def checked_selection(rule: CrackRule, chosen: Any, grains: NDArray[np.int64]) -
     chosen : object
         What ``select()`` returned.
     grains : ndarray of int64, shape (k,)
-        The intact grains at threshold it chose from, ``k >= 1``.
+        The intact grains at threshold it chose from, ascending, ``k >= 1``,
+        read-only (:func:`checked_grains`).
 
     Returns
     -------
     ndarray of int64, shape (m,)
-        The grains that crack, in ``select()``'s order, ``1 <= m <= k``.
+        The grains that crack, in ``select()``'s order, ``1 <= m <= k``;
+        a writable array.
 
     Raises
     ------
-    ValueError
+    SelectionError
         Not integers, none, repeated, or not among ``grains``.
     """
-    if chosen is grains:  # the default select(): all of them (the engine's own array, unchanged)
-        return grains
+    if chosen is grains:  # the default select(): all of them (read-only, so unchanged)
+        return grains.copy()  # writable, as crack() gets it (a compiled hook is typed for that)
     out = np.asarray(chosen)
     if out.ndim != 1 or not (out.size == 0 or np.issubdtype(out.dtype, np.integer)):
-        raise ValueError(
+        raise SelectionError(
             f"crack rule {rule.name!r}: select() returned an array of dtype {out.dtype} and shape "
             f"{out.shape}; it must return grain numbers, a 1-d integer array"
         )
-    out = out.astype(np.int64, copy=False)
+    out = np.array(out, dtype=np.int64)  # a writable copy: select() may return a view of grains
     # grains is ascending: a bisection finds each chosen grain (np.isin costs ~50 us on a few grains).
     at = np.minimum(np.searchsorted(grains, out), grains.size - 1)
     bad = out[grains[at] != out]
@@ -308,7 +333,7 @@ def checked_selection(rule: CrackRule, chosen: Any, grains: NDArray[np.int64]) -
             else f"grain {int(bad[0])}, which is not at threshold" if bad.size
             else "a grain twice"
         )  # fmt: skip
-        raise ValueError(
+        raise SelectionError(
             f"crack rule {rule.name!r}: select() returned {what}; it must return some of the "
             f"{grains.size} grains at threshold it was given, each once"
         )

@@ -56,7 +56,7 @@ class Checkpointed(Run):
         What to run.
     backend : str or None, optional
         Overrides ``scene.backend``; chosen as :func:`simulate` does
-        (a component without a compiled path falls back to ``"reference"``).
+        (a component the compiled engine refused would fall back to ``"reference"``; none is now).
     registry : Registry or None, optional
         Where component names are looked up (default: the process-wide one).
     strict : bool, optional

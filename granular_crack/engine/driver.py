@@ -267,7 +267,7 @@ class Run:
         What to run.
     backend : str or None, optional
         Overrides ``scene.backend``; chosen by :func:`choose_backend`
-        (a crack rule without a compiled threshold test falls back to ``"reference"``).
+        (a component the compiled engine refused would fall back to ``"reference"``; none is now).
     registry : Registry or None, optional
         Where component names are looked up (default: the process-wide one).
     strict : bool, optional

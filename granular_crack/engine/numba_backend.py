@@ -659,9 +659,9 @@ def _python_test(
     count goes to ``state_i[I_M]`` (0 ends the avalanche).
     """
     at = checked_mask(crack, crack.at_threshold(view), state.cracked)
-    if state_i[incremental.I_SWEEPS] == 0:  # the trigger cracks whatever its stress
-        at[state_i[incremental.I_TRIGGER]] = True
-    grains = checked_grains(crack, at, state.cracked)
+    # The trigger cracks whatever its stress, on the avalanche's first sweep.
+    first = state_i[incremental.I_SWEEPS] == 0
+    grains = checked_grains(crack, at, state.cracked, int(state_i[incremental.I_TRIGGER]) if first else -1)
     if grains.size:
         grains = checked_selection(crack, crack.select(view, grains, stream), grains)
     candidates[: grains.size] = grains

@@ -143,9 +143,9 @@ def run(
         t += 1
         force = state.scale * float(np.mean(state.f))
         at = checked_mask(crack, crack.at_threshold(state), state.cracked)
-        at[trigger] = True  # the trigger is at threshold by construction, rounding aside
         size = sweeps = 0
-        at_threshold = checked_grains(crack, at, state.cracked)
+        # The trigger is at threshold by construction, rounding aside: it cracks in the first sweep.
+        at_threshold = checked_grains(crack, at, state.cracked, trigger)
         while at_threshold.size:
             grains = checked_selection(crack, crack.select(state, at_threshold, stream), at_threshold)
             state.cracked[grains] = True
