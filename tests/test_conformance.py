@@ -27,7 +27,7 @@ from granular_crack.testing import (
 )
 from granular_crack.transfer import QDistribution, QModel, UniformQ
 from tests.test_hooks import RandomOvershootHook, RandomWeakeningHook
-from tests.test_python_events import BadTest, NumpyExtremal, RandomWeakening
+from tests.test_python_events import BadTest, Fatigue, NumpyExtremal, PickTwo, RandomWeakening
 
 
 def test_the_paper_model_conforms() -> None:
@@ -383,8 +383,18 @@ class HiddenWrite(ThresholdCrackRule):
         {"crack": HookWeakening(alpha=0.9)},
         {"crack": HookWeakening(alpha=0.9), "loading": PushHook()},
         {"crack": RandomWeakeningHook(alpha=0.9), "loading": RandomOvershootHook()},
+        {"crack": Fatigue(alpha=0.9)},
+        {"crack": PickTwo(alpha=0.9)},
     ],
-    ids=["plain-rule", "plain-loading", "hook-rule", "hook-rule-and-loading", "hooks-drawing-uniforms"],
+    ids=[
+        "plain-rule",
+        "plain-loading",
+        "hook-rule",
+        "hook-rule-and-loading",
+        "hooks-drawing-uniforms",
+        "own-threshold-test",
+        "own-random-select",
+    ],
 )
 def test_user_components_that_conform_pass_every_check(parts: dict) -> None:
     report = check_scene(gc.Scene(**SCENE, **parts))
