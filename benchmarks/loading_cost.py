@@ -39,7 +39,7 @@ from granular_crack.registry import Registry
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 # The timed NumPy loading and ExtremalLoading subclass of user_components.py (this folder), and
 # its timing: seconds inside load(), summed over a run.
-from user_components import IN_COMPONENT, ExtremalSubclass, NumpyExtremalLoading, timed_load
+from user_components import IN_COMPONENT, ExtremalSubclass, NumpyExtremalLoading, timed
 
 from tests.test_python_events import NumpyExtremal
 
@@ -71,7 +71,7 @@ def _replay(state) -> int:  # type: ignore[no-untyped-def]
 class Replay(LoadingProtocol):
     name = "replay"
 
-    @timed_load
+    @timed
     def load(self, state) -> int:  # type: ignore[no-untyped-def]
         return _replay(state)
 
@@ -80,7 +80,7 @@ class Replay(LoadingProtocol):
 class ReplayStream(LoadingProtocol):
     name = "replay-stream"
 
-    @timed_load
+    @timed
     def load(self, state) -> int:  # type: ignore[no-untyped-def]
         ratio = np.where(JUNK[0] > 2.0, 0.0, JUNK[1] / JUNK[2])
         int(np.argmax(ratio))

@@ -65,7 +65,6 @@ import granular_crack as gc
 from granular_crack import hooks
 from granular_crack._kernels.compilation import kernel_time
 from granular_crack.components import build
-from granular_crack.crack import ThresholdCrackRule
 from granular_crack.engine import initial_state
 from granular_crack.loading import ExtremalLoading
 from granular_crack.registry import Registry
@@ -74,7 +73,7 @@ from granular_crack.registry import Registry
 # them (--import-mode=importlib), which numba's cache of the hook records.
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from tests.test_hooks import Weakening, WeakeningHook, weaken
-from tests.test_python_events import NumpyExtremal
+from tests.test_python_events import NumpyExtremal, OwnTestRule
 
 #: Seconds spent inside the plain-Python components' crack() / load() (what the user's own
 #: Python costs, super().crack() included), summed by the runs; read and reset by main().
@@ -102,17 +101,18 @@ class WeakeningHookRule(WeakeningHook):
     factor: float = 0.98
 
 
-def timed_load(load):  # type: ignore[no-untyped-def]
-    """A ``load()`` that runs ``load`` and adds its time to :data:`IN_COMPONENT`."""
+def timed(method):  # type: ignore[no-untyped-def]
+    """A method ``(self, state)`` (``load``, ``at_threshold``) that runs ``method``, its time added to
+    :data:`IN_COMPONENT`."""
 
-    def timed(self, state) -> int:  # type: ignore[no-untyped-def]
+    def run_timed(self, state):  # type: ignore[no-untyped-def]
         start = time.perf_counter()
         try:
-            return load(self, state)
+            return method(self, state)
         finally:
             IN_COMPONENT[0] += time.perf_counter() - start
 
-    return timed
+    return run_timed
 
 
 @attrs.frozen
@@ -120,7 +120,7 @@ class NumpyExtremalLoading(NumpyExtremal):
     """tests/test_python_events.py's extremal loading written again in NumPy, its ``load()`` timed."""
 
     name = "numpy-extremal"
-    load = timed_load(NumpyExtremal.load)
+    load = timed(NumpyExtremal.load)
 
 
 @attrs.frozen
@@ -129,27 +129,21 @@ class ExtremalSubclass(ExtremalLoading):
 
     name = "extremal-subclass"
     # A load() of its own (so compiled_load is False), the parent's inside: super().load().
-    load = timed_load(ExtremalLoading.load)
+    load = timed(ExtremalLoading.load)
 
 
 @attrs.frozen
-class OwnTestRule(ThresholdCrackRule):
-    """The paper's threshold rule through a plain-Python ``at_threshold()`` of its own, timed."""
+class TimedOwnTest(OwnTestRule):
+    """tests/test_python_events.py's rule whose own ``at_threshold()`` calls the parent's, timed."""
 
     name = "own-test"
-
-    def at_threshold(self, state):  # type: ignore[no-untyped-def]
-        start = time.perf_counter()
-        try:
-            return super().at_threshold(state)
-        finally:
-            IN_COMPONENT[0] += time.perf_counter() - start
+    at_threshold = timed(OwnTestRule.at_threshold)
 
 
 class Plugin:
     @gc.hookimpl
     def register_crack_rules(self) -> list:
-        return [WeakeningRule, WeakeningHookRule, OwnTestRule]
+        return [WeakeningRule, WeakeningHookRule, TimedOwnTest]
 
     @gc.hookimpl
     def register_loading_protocols(self) -> list:

@@ -488,7 +488,7 @@ def test_components_declare_what_the_kernels_run() -> None:
     assert not OwnLoad().compiled
 
 
-def test_a_random_select_calls_resume_alike_over_variate_refills(registry: Registry, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_a_random_select_calls_resume_alike_over_variate_refills(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """A refill of the variates in the middle of a sweep must not ask for the test again.
 
     Blocks of 8 variates make the compiled crack hook stop for a refill (NEED_VARIATES) every few

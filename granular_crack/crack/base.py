@@ -212,7 +212,7 @@ class SelectionError(ValueError):
     """
 
 
-def checked_mask(rule: CrackRule, at: Any, cracked: NDArray[np.bool_]) -> NDArray[np.bool_]:
+def checked_mask(rule: CrackRule, at: Any, n: int) -> NDArray[np.bool_]:
     """``at_threshold()``'s return value as a boolean mask, or a :class:`SelectionError` saying why not.
 
     Every backend checks it the same way.
@@ -223,8 +223,8 @@ def checked_mask(rule: CrackRule, at: Any, cracked: NDArray[np.bool_]) -> NDArra
         The rule whose ``at_threshold()`` returned ``at`` (named in the message).
     at : object
         What ``at_threshold()`` returned.
-    cracked : ndarray of bool, shape (N,)
-        The pile's cracked grains.
+    n : int
+        The number of grains ``N``.
 
     Returns
     -------
@@ -237,7 +237,6 @@ def checked_mask(rule: CrackRule, at: Any, cracked: NDArray[np.bool_]) -> NDArra
         Not a boolean array of shape ``(N,)``.
     """
     mask = np.asarray(at)
-    n = cracked.shape[0]
     if mask.dtype != np.bool_ or mask.shape != (n,):
         raise SelectionError(
             f"crack rule {rule.name!r}: at_threshold() returned an array of dtype {mask.dtype} and "

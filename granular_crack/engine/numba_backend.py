@@ -658,7 +658,7 @@ def _python_test(
     trigger added on an avalanche's first sweep, then ``select()``; their
     count goes to ``state_i[I_M]`` (0 ends the avalanche).
     """
-    at = checked_mask(crack, crack.at_threshold(view), state.cracked)
+    at = checked_mask(crack, crack.at_threshold(view), state.graph.n_grains)
     # The trigger cracks whatever its stress, on the avalanche's first sweep.
     first = state_i[incremental.I_SWEEPS] == 0
     grains = checked_grains(crack, at, state.cracked, int(state_i[incremental.I_TRIGGER]) if first else -1)

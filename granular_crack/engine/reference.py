@@ -142,7 +142,7 @@ def run(
             break
         t += 1
         force = state.scale * float(np.mean(state.f))
-        at = checked_mask(crack, crack.at_threshold(state), state.cracked)
+        at = checked_mask(crack, crack.at_threshold(state), n)
         size = sweeps = 0
         # The trigger is at threshold by construction, rounding aside: it cracks in the first sweep.
         at_threshold = checked_grains(crack, at, state.cracked, trigger)
@@ -155,7 +155,7 @@ def run(
             size += len(grains)
             sweeps += 1
             state.stress = plan.propagate(state.f, state.share)
-            at = checked_mask(crack, crack.at_threshold(state), state.cracked)
+            at = checked_mask(crack, crack.at_threshold(state), n)
             at_threshold = checked_grains(crack, at, state.cracked)
         force_after = state.scale * float(np.mean(state.f))
         trace.record(
