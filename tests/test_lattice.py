@@ -1,5 +1,6 @@
 """The rotated square lattice against docs/model.md's neighbour rules ("Geometry"), written out by hand."""
 
+import itertools
 import re
 
 import attrs
@@ -145,11 +146,16 @@ def test_a_declaration_that_lies_is_refused() -> None:
     lie = r"declares stencil=.*child_ptr differs from the stencil.s at index 1 \(2, the stencil gives 3\)"
     with pytest.raises(ValueError, match=lie):
         LatticeGraph(shape=(4, 5), n_columns=5, stencil=three, **arrays)
-    # One child swapped (grain 0's two edges in the other order).
+    # One child swapped (grain 0's two edges in the other order, the parent side following them):
+    # a consistent graph, but not the stencil's.
     child_idx = g.child_idx.copy()
     child_idx[[0, 1]] = child_idx[[1, 0]]
+    parent_edge = g.parent_edge.copy()
+    first, second = (parent_edge == 0), (parent_edge == 1)
+    parent_edge[first], parent_edge[second] = 1, 0
+    swapped = {**arrays, "child_idx": child_idx, "parent_edge": parent_edge}
     with pytest.raises(ValueError, match=r"child_idx differs from the stencil's at index 0 \(5, the stencil"):
-        LatticeGraph(shape=(4, 5), n_columns=5, stencil=ROTATED_SQUARE, **{**arrays, "child_idx": child_idx})
+        LatticeGraph(shape=(4, 5), n_columns=5, stencil=ROTATED_SQUARE, **swapped)
     # Hard walls declared on periodic arrays.
     walls = RowStencil(even=(-1, 0), odd=(0, 1), periodic=False)
     with pytest.raises(ValueError, match="declares stencil"):
@@ -157,10 +163,14 @@ def test_a_declaration_that_lies_is_refused() -> None:
     with pytest.raises(ValueError, match="needs shape"):
         LatticeGraph(shape=(20,), n_columns=5, stencil=ROTATED_SQUARE, **arrays)
     with pytest.raises(ValueError, match="rows need H"):
-        LatticeGraph(shape=(4, 5), n_columns=4, stencil=ROTATED_SQUARE, **arrays)
+        LatticeGraph(shape=(4, 5), n_columns=6, stencil=ROTATED_SQUARE, **arrays)
     # attrs.evolve re-checks: a graph cannot keep a declaration its new arrays break.
+    # (Grain 5's two parents listed the other way round, with their edges.)
+    a = int(g.parent_ptr[5])
+    parent_idx, parent_edge = g.parent_idx.copy(), g.parent_edge.copy()
+    parent_idx[[a, a + 1]], parent_edge[[a, a + 1]] = parent_idx[[a + 1, a]], parent_edge[[a + 1, a]]
     with pytest.raises(ValueError, match="parent_idx differs"):
-        attrs.evolve(g, parent_idx=g.parent_idx[::-1].copy())
+        attrs.evolve(g, parent_idx=parent_idx, parent_edge=parent_edge)
 
 
 @pytest.mark.parametrize("bad", [(), (0, 0), (1, 0), (0.5,), ("a",), (True,), None])
@@ -314,3 +324,82 @@ def test_from_children_names_a_parent_missing_from_the_parent_order() -> None:
         LatticeGraph.from_children([[2], [2], []], [0, 1, 0], 2, parent_order=[[], []])
     with pytest.raises(ValueError, match=r"children\[1\] contains 5: .* below N=3"):
         LatticeGraph.from_children([[2], [5], []], [0, 1, 0], 2)
+
+
+def plain_graph_is_consistent(a: dict[str, np.ndarray], n_columns: int) -> bool:
+    """The graph's rules, loop by loop (the oracle of LatticeGraph's one-pass check)."""
+    n, e = len(a["column"]), len(a["child_idx"])
+    for ptr in ("child_ptr", "parent_ptr"):
+        p = a[ptr].tolist()
+        if len(p) != n + 1 or p[0] != 0 or p[-1] != e or any(x > y for x, y in itertools.pairwise(p)):
+            return False
+    if len(a["parent_idx"]) != e or len(a["parent_edge"]) != e or len(a["level"]) != n:
+        return False
+    edges = {}  # edge -> (parent, child), from the child lists
+    for g in range(n):
+        for k in range(a["child_ptr"][g], a["child_ptr"][g + 1]):
+            if not g < a["child_idx"][k] < n:
+                return False
+            edges[k] = (g, int(a["child_idx"][k]))
+    slots = []  # (edge, parent, child), from the parent lists
+    for c in range(n):
+        for j in range(a["parent_ptr"][c], a["parent_ptr"][c + 1]):
+            slots.append((int(a["parent_edge"][j]), int(a["parent_idx"][j]), c))
+    if sorted(s[0] for s in slots) != list(range(e)):
+        return False
+    if any(edges[k] != (p, c) for k, p, c in slots):
+        return False
+    for c in range(n):
+        parents = [int(p) for p in a["parent_idx"][a["parent_ptr"][c] : a["parent_ptr"][c + 1]]]
+        if a["level"][c] != (1 + max(a["level"][p] for p in parents) if parents else 0):
+            return False
+    return all(0 <= x < n_columns for x in a["column"].tolist())
+
+
+@settings(max_examples=300, deadline=None)
+@given(dag=any_dag(), data=st.data())
+def test_a_graph_with_one_entry_changed_is_refused_exactly_when_it_breaks_the_rules(dag, data) -> None:  # type: ignore[no-untyped-def]
+    """The kernels index with these arrays unchecked: an out-of-range child or column was a segfault."""
+    children, column, n_columns, order = dag
+    g = LatticeGraph.from_children(children, column, n_columns, parent_order=order)
+    arrays = {name: getattr(g, name).copy() for name in ARRAYS}
+    name = data.draw(st.sampled_from([k for k in ARRAYS if arrays[k].size]))
+    i = data.draw(st.integers(0, arrays[name].size - 1))
+    arrays[name][i] = data.draw(st.integers(-2, g.n_grains + g.n_edges + 1))
+    if plain_graph_is_consistent(arrays, n_columns):
+        changed = LatticeGraph(shape=g.shape, n_columns=n_columns, **arrays)
+        np.testing.assert_array_equal(getattr(changed, name), arrays[name])
+    else:
+        with pytest.raises(ValueError, match=r"^LatticeGraph [a-z_]+\[\d+\] = -?\d+: "):
+            LatticeGraph(shape=g.shape, n_columns=n_columns, **arrays)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"column": [0, 1, 0, 1, 0, 7]}, r"column\[5\] = 7: piston segments are 0 \.\. n_columns-1 = 1"),
+        ({"column": [0, -1, 0, 1, 0, 1]}, r"column\[1\] = -1"),
+        ({"column": [0.0, 1.0, 0.0, 1.0, 0.0, 1.0]}, r"LatticeGraph column: an array of dtype float64"),
+        ({"column": [[0, 1, 0, 1, 0, 1]]}, r"column: an array of dtype int64 and shape \(1, 6\)"),
+        ({"n_columns": 0}, r"n_columns=0 is not allowed: it must be an integer >= 1"),
+        ({"n_columns": 2.5}, r"n_columns=2\.5 is not allowed"),
+        ({"n_columns": True}, r"n_columns=True is not allowed"),
+        ({"shape": (2, 2)}, r"shape=\(2, 2\) is not allowed: .* product is the number of grains N = 6"),
+        ({"shape": (3, 2.0)}, r"shape=\(3, 2\.0\) is not allowed"),
+        ({"level": [0, 0, 1, 1, 2]}, r"level has 5 entries; it needs 6"),
+        ({"child_idx": [2, 3, 2, 3, 4, 9, 4, 5]}, r"child_idx\[5\] = 9: a child must be numbered above"),
+        ({"child_ptr": [0, 2, 4, 6, 8, 8, 9]}, r"child_ptr\[6\] = 9: CSR offsets must rise from 0 to E = 8"),
+    ],
+)
+def test_a_graph_that_breaks_the_rules_is_refused_naming_the_entry(change: dict, message: str) -> None:
+    g = LatticeGraph.from_children([[2, 3], [2, 3], [4, 5], [4, 5], [], []], [0, 1, 0, 1, 0, 1], 2)
+    fields = {name: getattr(g, name) for name in ARRAYS}
+    with pytest.raises(ValueError, match=message):
+        LatticeGraph(**{"shape": g.shape, "n_columns": 2, **fields, **change})
+
+
+def test_from_children_needs_one_column_per_grain() -> None:
+    with pytest.raises(ValueError, match=r"column has shape \(4,\); it needs one entry per grain, shape \(3"):
+        LatticeGraph.from_children([[2], [2], []], [0, 1, 0, 1], 2)
+    with pytest.raises(ValueError, match=r"column has shape \(\)"):
+        LatticeGraph.from_children([[2], [2], []], 0, 2)

@@ -68,5 +68,77 @@ def parent_ranks(parent_ptr, parent, order_ptr, listed, pos, perm):
     return -1
 
 
+#: Codes of :func:`structure_error`: what is wrong at the index it returns.
+(
+    BAD_CHILD_PTR, BAD_PARENT_PTR, BAD_CHILD, BAD_PARENT, BAD_PARENT_EDGE, EDGE_TWICE, EDGE_ENDS,
+    BAD_COLUMN, BAD_LEVEL,
+) = range(1, 10)  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _bad_ptr(ptr, n_edges):
+    """The first index where the CSR offsets ``ptr`` (N+1,) break 0 = ptr[0] <= ... <= ptr[N] = E, or -1."""
+    if ptr[0] != 0:
+        return 0
+    for g in range(ptr.shape[0] - 1):
+        if ptr[g + 1] < ptr[g]:
+            return g + 1
+    if ptr[ptr.shape[0] - 1] != n_edges:
+        return ptr.shape[0] - 1
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def structure_error(child_ptr, child_idx, parent_ptr, parent_idx, parent_edge, column, level, n_columns,
+                    seen):  # fmt: skip
+    """``(code, index)`` of the first entry of a lattice's arrays breaking the graph's rules, or ``(0, -1)``.
+
+    One O(N + E) pass, run on every :class:`~granular_crack.lattice.LatticeGraph`:
+    the kernels index with these arrays unchecked, so a wrong entry would
+    read or write out of bounds. The lengths are checked before (``N`` =
+    ``column.shape[0]``, ``E`` = ``child_idx.shape[0]``). ``seen (E,)`` is
+    zeroed scratch. The rules, by code: the offsets are CSR (``BAD_*_PTR``);
+    each edge's child is above its parent and below N (``BAD_CHILD``); each
+    parent slot's parent is below its child (``BAD_PARENT``) and its edge a
+    valid edge (``BAD_PARENT_EDGE``) used by no other slot (``EDGE_TWICE``)
+    that joins that very parent and child (``EDGE_ENDS``); ``column`` is in
+    ``0 .. n_columns-1`` (``BAD_COLUMN``); ``level`` is 0 for a grain without
+    parents and one more than its deepest parent's otherwise (``BAD_LEVEL``).
+    """
+    n = column.shape[0]
+    n_edges = child_idx.shape[0]
+    k = _bad_ptr(child_ptr, n_edges)
+    if k >= 0:
+        return BAD_CHILD_PTR, k
+    k = _bad_ptr(parent_ptr, n_edges)
+    if k >= 0:
+        return BAD_PARENT_PTR, k
+    for g in range(n):
+        for e in range(child_ptr[g], child_ptr[g + 1]):
+            if child_idx[e] <= g or child_idx[e] >= n:
+                return BAD_CHILD, e
+    for c in range(n):
+        deepest = -1
+        for j in range(parent_ptr[c], parent_ptr[c + 1]):
+            p = parent_idx[j]
+            if p < 0 or p >= c:
+                return BAD_PARENT, j
+            e = parent_edge[j]
+            if e < 0 or e >= n_edges:
+                return BAD_PARENT_EDGE, j
+            if seen[e]:
+                return EDGE_TWICE, j
+            seen[e] = 1
+            if child_idx[e] != c or e < child_ptr[p] or e >= child_ptr[p + 1]:
+                return EDGE_ENDS, j
+            if level[p] > deepest:
+                deepest = level[p]
+        if column[c] < 0 or column[c] >= n_columns:
+            return BAD_COLUMN, c
+        if level[c] != deepest + 1:
+            return BAD_LEVEL, c
+    return 0, -1
+
+
 # A first run on a full disk compiles the kernels in memory instead of failing (compilation.py).
 tolerate_cache_failures(globals())

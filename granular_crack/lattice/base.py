@@ -27,9 +27,41 @@ if TYPE_CHECKING:
 IntArray = NDArray[np.int64]
 
 
-def _frozen_array(value: object) -> IntArray:
-    array = np.ascontiguousarray(value, dtype=np.int64)
-    array.setflags(write=False)
+#: The arrays of a :class:`LatticeGraph`, each checked and stored as read-only int64.
+_ARRAYS = ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", "column", "level")
+
+_STRUCTURE = {
+    graph_kernels.BAD_CHILD_PTR: "child_ptr[{i}] = {v}: CSR offsets must rise from 0 to E = {e}",
+    graph_kernels.BAD_PARENT_PTR: "parent_ptr[{i}] = {v}: CSR offsets must rise from 0 to E = {e}",
+    graph_kernels.BAD_CHILD: "child_idx[{i}] = {v}: a child must be numbered above its parent "
+    "(topological order) and below N = {n}",
+    graph_kernels.BAD_PARENT: "parent_idx[{i}] = {v}: a parent must be numbered below its child and >= 0",
+    graph_kernels.BAD_PARENT_EDGE: "parent_edge[{i}] = {v}: edges are numbered 0 .. E-1 = {e1}",
+    graph_kernels.EDGE_TWICE: "parent_edge[{i}] = {v}: that edge is some other parent slot's already",
+    graph_kernels.EDGE_ENDS: "parent_edge[{i}] = {v}: that edge does not join parent_idx[{i}] to this "
+    "slot's grain",
+    graph_kernels.BAD_COLUMN: "column[{i}] = {v}: piston segments are 0 .. n_columns-1 = {c1}",
+    graph_kernels.BAD_LEVEL: "level[{i}] = {v}: a grain's level is 0 without parents, else one more "
+    "than its deepest parent's",
+}
+
+
+def _integers(name: str, value: object) -> IntArray:
+    """``value`` as a read-only C-contiguous int64 array of one dimension, or a ValueError naming ``name``."""
+    array = np.asarray(value)
+    if array.size == 0 and array.ndim == 1:
+        array = array.astype(np.int64)
+    if (
+        array.ndim != 1
+        or array.dtype.kind not in "iu"
+        or (array.dtype == np.uint64 and array.size and array.max() >= 2**63)
+    ):
+        raise ValueError(
+            f"LatticeGraph {name}: an array of dtype {array.dtype} and shape {array.shape}; it must be "
+            "a 1-d array of integers (int64)"
+        )
+    array = np.ascontiguousarray(array, dtype=np.int64)
+    array.setflags(write=False)  # as before: an int64 array passed in is frozen, not copied
     return array
 
 
@@ -152,13 +184,13 @@ class LatticeGraph:
 
     shape: tuple[int, ...]
     n_columns: int
-    child_ptr: IntArray = attrs.field(converter=_frozen_array)
-    child_idx: IntArray = attrs.field(converter=_frozen_array)
-    parent_ptr: IntArray = attrs.field(converter=_frozen_array)
-    parent_idx: IntArray = attrs.field(converter=_frozen_array)
-    parent_edge: IntArray = attrs.field(converter=_frozen_array)
-    column: IntArray = attrs.field(converter=_frozen_array)
-    level: IntArray = attrs.field(converter=_frozen_array)
+    child_ptr: IntArray
+    child_idx: IntArray
+    parent_ptr: IntArray
+    parent_idx: IntArray
+    parent_edge: IntArray
+    column: IntArray
+    level: IntArray
     stencil: RowStencil | None = attrs.field(
         default=None,
         kw_only=True,
@@ -166,8 +198,59 @@ class LatticeGraph:
     )
 
     def __attrs_post_init__(self) -> None:
+        for name in _ARRAYS:
+            object.__setattr__(self, name, _integers(name, getattr(self, name)))
+        self._check_sizes()
+        self._check_structure()
         if self.stencil is not None:
             self._check_stencil(self.stencil)
+
+    def _check_sizes(self) -> None:
+        """Refuse a shape, column count or array length that does not fit N and E."""
+        n, e = self.n_grains, self.n_edges
+        if n < 1:
+            raise ValueError("LatticeGraph column is empty: a lattice needs at least one grain")
+        nc = self.n_columns
+        if isinstance(nc, bool) or not isinstance(nc, int | np.integer) or nc < 1:
+            raise ValueError(f"LatticeGraph n_columns={nc!r} is not allowed: it must be an integer >= 1")
+        object.__setattr__(self, "n_columns", int(nc))
+        for name, size in (
+            ("child_ptr", n + 1), ("parent_ptr", n + 1), ("parent_idx", e), ("parent_edge", e), ("level", n),
+        ):  # fmt: skip
+            have = getattr(self, name).shape[0]
+            if have != size:
+                raise ValueError(
+                    f"LatticeGraph {name} has {have} entries; it needs {size} (N = {n} grains, from "
+                    f"column; E = {e} edges, from child_idx)"
+                )
+        shape = tuple(self.shape) if isinstance(self.shape, list) else self.shape
+        if (
+            not isinstance(shape, tuple)
+            or not shape
+            or not all(isinstance(x, int | np.integer) and not isinstance(x, bool) and x >= 1 for x in shape)
+            or int(np.prod(shape)) != n
+        ):
+            raise ValueError(
+                f"LatticeGraph shape={shape!r} is not allowed: it must be a tuple of integers >= 1 whose "
+                f"product is the number of grains N = {n}"
+            )
+        object.__setattr__(self, "shape", tuple(int(x) for x in shape))
+
+    def _check_structure(self) -> None:
+        """Refuse arrays that are not one consistent DAG: the kernels index with them unchecked."""
+        code, i = graph_kernels.structure_error(
+            self.child_ptr, self.child_idx, self.parent_ptr, self.parent_idx, self.parent_edge,
+            self.column, self.level, self.n_columns, np.zeros(self.n_edges, dtype=np.uint8),
+        )  # fmt: skip
+        if code:
+            name = _STRUCTURE[code].split("[", 1)[0]
+            value = int(getattr(self, name)[i])
+            raise ValueError(
+                "LatticeGraph "
+                + _STRUCTURE[code].format(
+                    i=i, v=value, n=self.n_grains, e=self.n_edges, e1=self.n_edges - 1, c1=self.n_columns - 1
+                )
+            )
 
     def _check_stencil(self, stencil: RowStencil) -> None:
         """Refuse a declared stencil that the arrays do not follow (a lie would corrupt the field)."""
@@ -286,6 +369,11 @@ class LatticeGraph:
             The lattice.
         """
         n = len(children)
+        if np.shape(column) != (n,):
+            raise ValueError(
+                f"column has shape {np.shape(column)}; it needs one entry per grain, shape ({n},) "
+                "(N from children)"
+            )
         lengths, child_idx = _ragged(children, n, "children")
         child_ptr = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(lengths, out=child_ptr[1:])
@@ -317,7 +405,7 @@ class LatticeGraph:
             parent_ptr=parent_ptr,
             parent_idx=parent_idx,
             parent_edge=parent_edge,
-            column=np.asarray(column, dtype=np.int64),
+            column=column,
             level=level,
         )
 
