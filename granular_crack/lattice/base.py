@@ -405,7 +405,7 @@ class LatticeGraph:
             parent_ptr=parent_ptr,
             parent_idx=parent_idx,
             parent_edge=parent_edge,
-            column=column,
+            column=np.asarray(column),  # checked by the constructor: integers, in range
             level=level,
         )
 
