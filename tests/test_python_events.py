@@ -596,6 +596,68 @@ def test_a_threshold_test_that_writes_the_pile_is_refused() -> None:
         gc.simulate(scene)
 
 
+@attrs.frozen
+class ScaleWriter(ThresholdCrackRule):
+    """Changes ``state.scale`` in the method ``where`` names (only ``load()`` may)."""
+
+    name = "scale-writer"
+    where: str = "crack"
+
+    def at_threshold(self, state):  # type: ignore[no-untyped-def]
+        at = super().at_threshold(state)
+        if self.where == "at_threshold" and state.cracked.any():
+            state.scale *= 1.5
+        return at
+
+    def select(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        if self.where == "select":
+            state.scale = 2.0 * state.scale
+        return grains
+
+    def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        if self.where == "crack":
+            state.scale = float(state.scale) * 0.5
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+@pytest.mark.parametrize("where", ["at_threshold", "select", "crack"])
+def test_a_crack_rule_that_sets_the_scale_fails_alike_on_every_backend(backend: str, where: str) -> None:
+    """Before, the backends read the changed scale at different times: 7 avalanches against 8."""
+    scene = gc.Scene(
+        width=8, height=10, alpha=0.9, beta=0.3, max_avalanches=40, crack=ScaleWriter(alpha=0.9, where=where)
+    )
+    with pytest.raises(ValueError, match=rf"crack rule 'scale-writer': {where}\(\) set state.scale from "):
+        gc.simulate(scene, backend=backend)
+
+
+@attrs.frozen
+class BadScale(ExtremalLoading):
+    """The extremal loading, then ``state.scale = value``."""
+
+    name = "bad-scale"
+    value: object = 0.0
+
+    def load(self, state):  # type: ignore[no-untyped-def]
+        trigger = super().load(state)
+        state.scale = self.value
+        return trigger
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf"), "1.0", True])
+def test_a_load_that_leaves_a_bad_scale_fails_alike_on_every_backend(backend: str, value: object) -> None:
+    """Before, 0 divided by zero in the compiled engine and NaN ran on both, recording NaN forces."""
+    base = {"width": 8, "height": 10, "alpha": 0.9, "beta": 0.3, "max_avalanches": 40}
+    scene = gc.Scene(**base, loading=BadScale(value=value))
+    with pytest.raises(ValueError, match=r"loading protocol 'bad-scale': load\(\) set state.scale = "):
+        gc.simulate(scene, backend=backend)
+    # A NumPy float is a number too: the run goes on (the scale of 3 cracks all in the first avalanches).
+    ok = gc.Scene(**base, loading=BadScale(value=np.float32(3)))
+    result = gc.simulate(ok, backend=backend)
+    assert result.stop_reason == "all_cracked" and np.isfinite(result.force).all()
+
+
 def _recorded(n: int = 6) -> Recorded:
     return Recorded.wrap(np.zeros(n))
 

@@ -212,6 +212,34 @@ class SelectionError(ValueError):
     """
 
 
+def checked_scale_kept(rule: CrackRule, method: str, before: float, after: Any) -> None:
+    """Raise a ``ValueError`` where a crack rule's ``method`` changed ``state.scale``.
+
+    The scale is the loading protocol's (``load()`` sets it before an
+    avalanche); the two backends would read a changed one at different
+    times, so both refuse it, alike.
+
+    Parameters
+    ----------
+    rule : CrackRule
+        The rule (named in the message).
+    method : str
+        ``"at_threshold"``, ``"select"`` or ``"crack"``.
+    before, after : float, object
+        ``state.scale`` before and after the call.
+
+    Raises
+    ------
+    ValueError
+        ``after`` is not ``before``.
+    """
+    if after is not before and not (isinstance(after, float) and after == before):
+        raise ValueError(
+            f"crack rule {rule.name!r}: {method}() set state.scale from {before!r} to {after!r}; a crack "
+            "rule only reads the scale (the loading protocol's load() sets it)"
+        )
+
+
 def checked_mask(rule: CrackRule, at: Any, n: int) -> NDArray[np.bool_]:
     """``at_threshold()``'s return value as a boolean mask, or a :class:`SelectionError` saying why not.
 

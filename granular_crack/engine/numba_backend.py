@@ -17,13 +17,19 @@ from numpy.typing import NDArray
 
 from granular_crack import hooks
 from granular_crack._kernels import aot, full, incremental
-from granular_crack.crack.base import CrackRule, checked_grains, checked_mask, checked_selection
+from granular_crack.crack.base import (
+    CrackRule,
+    checked_grains,
+    checked_mask,
+    checked_scale_kept,
+    checked_selection,
+)
 from granular_crack.engine.state import PileState, Recorded, RecordedState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import STOP_REASONS, Limits, Trace
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.lattice.rows import ROTATED_SQUARE
-from granular_crack.loading.base import LoadingProtocol, checked_trigger
+from granular_crack.loading.base import LoadingProtocol, checked_scale, checked_trigger
 
 KERNELS = ("incremental", "full")
 PRECISIONS = ("float64", "float32")
@@ -543,7 +549,7 @@ def run(
             # components run in float64 only, checked above).
             with view.reading_max_structure(inputs.hooks.pile):
                 trigger = checked_trigger(loading, loading.load(view), state.cracked)
-            last_scale = float(view.scale)
+            last_scale = checked_scale(loading, view.scale) if trigger >= 0 else float(view.scale)
             state_f[0] = last_scale
             state_i[incremental.I_TRIGGER] = int(trigger)
             changes.collect(state_i)
@@ -551,8 +557,9 @@ def run(
         if code == incremental.NEED_CRACK:
             assert view is not None
             lo, hi = int(state_i[incremental.I_LO]), int(state_i[incremental.I_HI])
-            view.scale = float(state_f[0])
+            view.scale = scale = float(state_f[0])
             crack.crack(view, work.candidates[lo:hi].copy(), stream)
+            checked_scale_kept(crack, "crack", scale, view.scale)
             changes.collect(state_i)
             continue
         if code == incremental.NEED_TEST:
@@ -658,12 +665,15 @@ def _python_test(
     trigger added on an avalanche's first sweep, then ``select()``; their
     count goes to ``state_i[I_M]`` (0 ends the avalanche).
     """
+    scale = view.scale
     at = checked_mask(crack, crack.at_threshold(view), state.graph.n_grains)
+    checked_scale_kept(crack, "at_threshold", scale, view.scale)
     # The trigger cracks whatever its stress, on the avalanche's first sweep.
     first = state_i[incremental.I_SWEEPS] == 0
     grains = checked_grains(crack, at, state.cracked, int(state_i[incremental.I_TRIGGER]) if first else -1)
     if grains.size:
         grains = checked_selection(crack, crack.select(view, grains, stream), grains)
+        checked_scale_kept(crack, "select", scale, view.scale)
     candidates[: grains.size] = grains
     state_i[incremental.I_M] = grains.size
     written = changes.written()

@@ -11,12 +11,18 @@ import itertools
 import numpy as np
 from numpy.typing import NDArray
 
-from granular_crack.crack.base import CrackRule, checked_grains, checked_mask, checked_selection
+from granular_crack.crack.base import (
+    CrackRule,
+    checked_grains,
+    checked_mask,
+    checked_scale_kept,
+    checked_selection,
+)
 from granular_crack.engine.state import LOST_BELOW, RENORMALISE_BELOW, RENORMALISE_BY, PileState, renormalise
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
 from granular_crack.lattice.base import LatticeGraph
-from granular_crack.loading.base import LoadingProtocol, checked_trigger
+from granular_crack.loading.base import LoadingProtocol, checked_scale, checked_trigger
 
 
 class LevelPlan:
@@ -134,6 +140,8 @@ def run(
         if reason:
             break
         trigger = checked_trigger(loading, loading.load(state), state.cracked)
+        if trigger >= 0:
+            state.scale = checked_scale(loading, state.scale)
         # The field is a function of f and the shares: a protocol that changed f (or wrote the
         # field itself) gets it recomputed, so every sweep reads the field of the state it left.
         state.stress = plan.propagate(state.f, state.share)
@@ -142,20 +150,25 @@ def run(
             break
         t += 1
         force = state.scale * float(np.mean(state.f))
+        scale = state.scale
         at = checked_mask(crack, crack.at_threshold(state), n)
+        checked_scale_kept(crack, "at_threshold", scale, state.scale)
         size = sweeps = 0
         # The trigger is at threshold by construction, rounding aside: it cracks in the first sweep.
         at_threshold = checked_grains(crack, at, state.cracked, trigger)
         while at_threshold.size:
             grains = checked_selection(crack, crack.select(state, at_threshold, stream), at_threshold)
+            checked_scale_kept(crack, "select", scale, state.scale)
             state.cracked[grains] = True
             if state.crack_time.size:  # empty: the scene keeps no crack map
                 state.crack_time[grains] = t
             crack.crack(state, grains, stream)
+            checked_scale_kept(crack, "crack", scale, state.scale)
             size += len(grains)
             sweeps += 1
             state.stress = plan.propagate(state.f, state.share)
             at = checked_mask(crack, crack.at_threshold(state), n)
+            checked_scale_kept(crack, "at_threshold", scale, state.scale)
             at_threshold = checked_grains(crack, at, state.cracked)
         force_after = state.scale * float(np.mean(state.f))
         trace.record(

@@ -88,6 +88,42 @@ class LoadingProtocol(Configurable, ABC):
         return self.compiled_load
 
 
+def checked_scale(protocol: LoadingProtocol, scale: Any) -> float:
+    """The ``state.scale`` a ``load()`` left, as a float, or a ``ValueError`` saying what is wrong with it.
+
+    Every backend checks it the same way, after a ``load()`` that named a
+    trigger, as the kernels check a compiled load hook's scale
+    (:func:`granular_crack.hooks.bad_load`): a scale of 0 divided by zero in
+    the compiled engine, and NaN, negative or infinite scales recorded
+    meaningless forces on both backends.
+
+    Parameters
+    ----------
+    protocol : LoadingProtocol
+        The protocol whose ``load()`` set ``scale`` (named in the message).
+    scale : object
+        ``state.scale`` after ``load()``.
+
+    Returns
+    -------
+    float
+        The scale: a positive finite real number.
+
+    Raises
+    ------
+    ValueError
+        Not a real number, or not positive and finite.
+    """
+    number = isinstance(scale, int | float | np.integer | np.floating)
+    real = number and not isinstance(scale, bool | np.bool_)
+    if not real or not (np.isfinite(scale) and scale > 0):
+        raise ValueError(
+            f"loading protocol {protocol.name!r}: load() set state.scale = {scale!r}; with a trigger it "
+            "must set a positive finite number (the force factor that brings the trigger to threshold)"
+        )
+    return float(scale)
+
+
 def _load_through_hook(self: LoadingProtocol, state: PileState) -> int:
     """``load()`` of a protocol declaring only a :attr:`LoadingProtocol.load_hook`: the hook, from Python."""
     from granular_crack.hooks import run_load_hook
