@@ -71,7 +71,7 @@ class Result:
     update : str
         How the field was kept up to date: ``"square"``, ``"band"``
         or ``"graph"`` (the compiled engine's incremental update modes),
-        ``"full"`` (the reference backend), with ``", python at_threshold()"``,
+        ``"full"`` (the reference backend), with ``", python at_threshold()/select()"``,
         ``", python crack()"``, ``", python load()"`` where a plain-Python
         component ran at its events; ``""`` for a run file written before it was recorded.
     """

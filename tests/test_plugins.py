@@ -237,7 +237,7 @@ def test_a_scene_of_toy_components_runs_with_the_default_engine(registry: Regist
         warnings.simplefilter("error", BackendFallbackWarning)
         result = gc.simulate(scene, registry=registry, strict=True)
     assert result.backend == "numba"
-    assert result.update.endswith(", python at_threshold(), python crack(), python load()")
+    assert result.update.endswith(", python at_threshold()/select(), python crack(), python load()")
     reference = gc.simulate(scene, registry=registry, backend="reference")
     np.testing.assert_array_equal(result.crack_time, reference.crack_time)
     np.testing.assert_array_equal(result.sizes, reference.sizes)

@@ -511,7 +511,7 @@ def test_a_random_select_calls_resume_alike_over_variate_refills(monkeypatch) ->
     reference = gc.simulate(scene, backend="reference")
     backend[0] = "numba"
     compiled = gc.simulate(scene, strict=True)
-    assert compiled.update == "square, python at_threshold()"
+    assert compiled.update == "square, python at_threshold()/select()"
     assert calls["numba"] == calls["reference"] > 100
     _same(reference, compiled)
 
@@ -519,7 +519,7 @@ def test_a_random_select_calls_resume_alike_over_variate_refills(monkeypatch) ->
 def test_a_rule_with_its_own_threshold_test_runs_compiled_even_strict(registry: Registry) -> None:
     scene = gc.Scene(width=8, height=8, alpha=0.9, beta=0.3, max_avalanches=5, crack="fatigue")
     result = gc.simulate(scene, registry=registry, strict=True)
-    assert result.backend == "numba" and result.update == "square, python at_threshold()"
+    assert result.backend == "numba" and result.update == "square, python at_threshold()/select()"
 
 
 def test_strict_makes_a_fallback_an_error(registry: Registry, monkeypatch) -> None:  # type: ignore[no-untyped-def]
@@ -849,9 +849,9 @@ def test_the_cli_says_which_path_runs_and_strict_fails(tmp_path, monkeypatch) ->
     )
     res = CliRunner().invoke(main, ["run", str(scene), "--quiet", "--strict"])
     assert res.exit_code == 0, res.output
-    assert "backend=numba" in res.output and "update       : square, python at_threshold()" in res.output
+    assert "backend=numba" in res.output and "update       : square, python at_threshold()/select()" in res.output
     out = CliRunner().invoke(main, ["scene", "check", str(scene)])
-    assert "crack rule: compiled engine, python at_threshold() per sweep;" in out.output
+    assert "crack rule: compiled engine, python at_threshold()/select() per sweep;" in out.output
     # A component the compiled engine refused would fall back, in one warning line, or fail strictly.
     from granular_crack.engine import numba_backend
 

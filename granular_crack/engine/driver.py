@@ -90,7 +90,7 @@ def component_path(component: Any) -> str:
         python = [
             method
             for method, compiled in (
-                ("at_threshold()", component.compiled_at_threshold),
+                ("at_threshold()/select()", component.compiled_at_threshold),
                 ("crack()", component.compiled_crack),
             )
             if not compiled

@@ -342,7 +342,7 @@ def run(
     info : dict of str to str or None, optional
         If given, receives ``update``: the update mode that ran
         (``"square"``, ``"band"``, ``"graph"``, ``"full"``), with
-        ``", python at_threshold()"``, ``", python crack()"``, ``", python load()"``
+        ``", python at_threshold()/select()"``, ``", python crack()"``, ``", python load()"``
         for plain-Python events.
     python : tuple of str, optional
         Run these components' Python methods at their events even
@@ -579,7 +579,7 @@ def run(
         mode = "graph" if not width else "band" if band or state_i[incremental.I_BAND] else "square"
         info["update"] = (
             mode
-            + (", python at_threshold()" if py_test else "")
+            + (", python at_threshold()/select()" if py_test else "")
             + (", python crack()" if py_crack else "")
             + (", python load()" if py_load else "")
         )
