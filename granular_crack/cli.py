@@ -149,6 +149,7 @@ def run(
     import warnings
 
     from granular_crack.engine import BackendFallbackError, BackendFallbackWarning
+    from granular_crack.errors import ComponentError
 
     with (
         _progress_bar(enabled=not quiet and sys.stderr.isatty()) as progress,
@@ -167,6 +168,8 @@ def run(
             raise click.ClickException(f"{err} (drop --strict to let it fall back)") from None
         except CheckpointError as err:  # names the checkpoint, not a key of the scene file
             raise click.UsageError(str(err)) from None
+        except ComponentError as err:  # a component broke its contract mid-run: not a usage error
+            raise click.ClickException(f"the run stopped: {err}") from None
         except ValueError as err:  # a component rejects its parameters: name the file's line
             raise click.UsageError(str(err if scene_file is None else locate(err, scene_file))) from None
     for w in caught:  # one readable line per warning (a fallback, a checkpoint not written), no dump

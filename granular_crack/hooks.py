@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 from granular_crack._kernels.compilation import tolerate_cache_failures
 from granular_crack._kernels.full import BLOCK_SHIFT, reroute, top_block
 from granular_crack._kernels.hookcall import call_next_double
+from granular_crack.errors import ComponentError
 
 __all__ = [
     "CRACK_FORM",
@@ -659,7 +660,7 @@ def run_crack_hook(rule: Any, state: Any, grains: NDArray[np.int64], stream: Any
     _note(state, log)
 
 
-def bad_load(what: str, scale: float, trigger: int, n: int) -> ValueError:
+def bad_load(what: str, scale: float, trigger: int, n: int) -> ComponentError:
     """The error for a load hook that returned a bad ``(scale, trigger)``, on either backend.
 
     Parameters
@@ -673,10 +674,10 @@ def bad_load(what: str, scale: float, trigger: int, n: int) -> ValueError:
 
     Returns
     -------
-    ValueError
+    ComponentError
         To raise.
     """
-    return ValueError(
+    return ComponentError(
         f"{what}: load_hook returned scale {scale!r} and trigger {trigger}; it must return a positive "
         f"finite scale and an intact grain in 0 .. {n - 1}, or trigger -1"
     )

@@ -849,7 +849,10 @@ def test_the_cli_says_which_path_runs_and_strict_fails(tmp_path, monkeypatch) ->
     )
     res = CliRunner().invoke(main, ["run", str(scene), "--quiet", "--strict"])
     assert res.exit_code == 0, res.output
-    assert "backend=numba" in res.output and "update       : square, python at_threshold()/select()" in res.output
+    assert (
+        "backend=numba" in res.output
+        and "update       : square, python at_threshold()/select()" in res.output
+    )
     out = CliRunner().invoke(main, ["scene", "check", str(scene)])
     assert "crack rule: compiled engine, python at_threshold()/select() per sweep;" in out.output
     # A component the compiled engine refused would fall back, in one warning line, or fail strictly.
@@ -995,3 +998,42 @@ def test_approximate_settings_are_refused_for_plain_python_components(
         rf"use {name}={exact}",
     ):  # fmt: skip
         gc.simulate(scene, registry=registry)
+
+
+@pytest.mark.parametrize(
+    ("key", "message"),
+    [
+        (
+            'crack = "bad-test"\ncrack_params = { how = "twice" }',
+            "crack rule 'bad-test': select() returned a grain twice",
+        ),
+        ('loading = "bad-scale"', "loading protocol 'bad-scale': load() set state.scale = 0.0"),
+    ],
+)
+def test_the_cli_reports_a_broken_component_as_its_error_not_a_usage_error(  # type: ignore[no-untyped-def]
+    key: str, message: str, tmp_path, monkeypatch
+) -> None:
+    from click.testing import CliRunner
+
+    from granular_crack import registry as registry_module
+    from granular_crack.cli import main
+
+    class P:
+        @gc.hookimpl
+        def register_crack_rules(self) -> list:
+            return [BadTest]
+
+        @gc.hookimpl
+        def register_loading_protocols(self) -> list:
+            return [BadScale]
+
+    reg = Registry()
+    reg.register(P(), name="broken")
+    monkeypatch.setattr(registry_module, "_REGISTRY", reg)
+    scene = tmp_path / "s.toml"
+    scene.write_text(f"width = 8\nheight = 10\nalpha = 0.9\nbeta = 0.3\nmax_avalanches = 40\n{key}\n")
+    out = tmp_path / "run.h5"
+    res = CliRunner().invoke(main, ["run", str(scene), "--quiet", "--out", str(out)])
+    assert res.exit_code == 1, res.output
+    assert f"Error: the run stopped: {message}" in res.output and "Usage:" not in res.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]  # nothing written

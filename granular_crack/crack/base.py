@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from granular_crack.errors import ComponentError
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.parameters import Configurable
 
@@ -204,7 +205,7 @@ def _crack_through_hook(
     run_crack_hook(self, state, grains, stream)
 
 
-class SelectionError(ValueError):
+class SelectionError(ComponentError):
     """What a crack rule's ``at_threshold()`` or ``select()`` returned breaks their contract.
 
     Raised alike by both backends (:func:`checked_mask`, :func:`checked_grains`,
@@ -213,7 +214,7 @@ class SelectionError(ValueError):
 
 
 def checked_scale_kept(rule: CrackRule, method: str, before: float, after: Any) -> None:
-    """Raise a ``ValueError`` where a crack rule's ``method`` changed ``state.scale``.
+    """Raise a :class:`~granular_crack.errors.ComponentError` where a rule's ``method`` changed the scale.
 
     The scale is the loading protocol's (``load()`` sets it before an
     avalanche); the two backends would read a changed one at different
@@ -230,11 +231,11 @@ def checked_scale_kept(rule: CrackRule, method: str, before: float, after: Any) 
 
     Raises
     ------
-    ValueError
+    ComponentError
         ``after`` is not ``before``.
     """
     if after is not before and not (isinstance(after, float) and after == before):
-        raise ValueError(
+        raise ComponentError(
             f"crack rule {rule.name!r}: {method}() set state.scale from {before!r} to {after!r}; a crack "
             "rule only reads the scale (the loading protocol's load() sets it)"
         )

@@ -21,6 +21,7 @@ from granular_crack.engine.memory import check_memory
 from granular_crack.engine.state import PileState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
+from granular_crack.errors import ComponentError
 from granular_crack.registry import Registry
 from granular_crack.result import Result, Snapshots
 from granular_crack.scene import BACKENDS, THRESHOLD_RANGE, Scene
@@ -217,7 +218,7 @@ def initial_state(scene: Scene, components: Components) -> tuple[PileState, Vari
     thresholds = np.ascontiguousarray(components.crack.thresholds(graph, rng), dtype=np.float64)
     low, high = THRESHOLD_RANGE  # beyond it float64 loads overflow or underflow
     if thresholds.shape != (graph.n_grains,) or not ((thresholds >= low) & (thresholds <= high)).all():
-        raise ValueError(
+        raise ComponentError(
             f"crack rule {components.crack.name!r}: thresholds must be in [{low:g}, {high:g}] "
             f"and of shape ({graph.n_grains},)"
         )

@@ -27,6 +27,7 @@ from granular_crack.crack.base import (
 from granular_crack.engine.state import PileState, Recorded, RecordedState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import STOP_REASONS, Limits, Trace
+from granular_crack.errors import ComponentError
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.lattice.rows import ROTATED_SQUARE
 from granular_crack.loading.base import LoadingProtocol, checked_scale, checked_trigger
@@ -678,7 +679,7 @@ def _python_test(
     state_i[incremental.I_M] = grains.size
     written = changes.written()
     if written:
-        raise ValueError(
+        raise ComponentError(
             f"crack rule {crack.name!r}: at_threshold() or select() wrote the pile's {written}; "
             "the threshold test only reads the pile (write in crack())"
         )

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from granular_crack.errors import ComponentError
 from granular_crack.parameters import Configurable
 
 if TYPE_CHECKING:
@@ -89,7 +90,7 @@ class LoadingProtocol(Configurable, ABC):
 
 
 def checked_scale(protocol: LoadingProtocol, scale: Any) -> float:
-    """The ``state.scale`` a ``load()`` left, as a float, or a ``ValueError`` saying what is wrong with it.
+    """The ``state.scale`` a ``load()`` left, as a float, or a ``ComponentError`` saying what is wrong.
 
     Every backend checks it the same way, after a ``load()`` that named a
     trigger, as the kernels check a compiled load hook's scale
@@ -111,13 +112,13 @@ def checked_scale(protocol: LoadingProtocol, scale: Any) -> float:
 
     Raises
     ------
-    ValueError
+    ComponentError
         Not a real number, or not positive and finite.
     """
     number = isinstance(scale, int | float | np.integer | np.floating)
     real = number and not isinstance(scale, bool | np.bool_)
     if not real or not (np.isfinite(scale) and scale > 0):
-        raise ValueError(
+        raise ComponentError(
             f"loading protocol {protocol.name!r}: load() set state.scale = {scale!r}; with a trigger it "
             "must set a positive finite number (the force factor that brings the trigger to threshold)"
         )
@@ -132,7 +133,7 @@ def _load_through_hook(self: LoadingProtocol, state: PileState) -> int:
 
 
 def checked_trigger(protocol: LoadingProtocol, trigger: Any, cracked: Any) -> int:
-    """``load()``'s return value as a grain number, or a ``ValueError`` saying what is wrong with it.
+    """``load()``'s return value as a grain number, or a ``ComponentError`` saying what is wrong with it.
 
     Every backend checks it the same way, so that a protocol that returns a
     cracked grain fails on both (the compiled engine cannot start an
@@ -154,17 +155,17 @@ def checked_trigger(protocol: LoadingProtocol, trigger: Any, cracked: Any) -> in
 
     Raises
     ------
-    ValueError
+    ComponentError
         Not an integer in ``-1 .. N-1``, or a cracked grain.
     """
     n = len(cracked)
     if not isinstance(trigger, int | np.integer) or isinstance(trigger, bool) or not -1 <= int(trigger) < n:
-        raise ValueError(
+        raise ComponentError(
             f"loading protocol {protocol.name!r}: load() returned {trigger!r}; it must return a "
             f"grain number in 0 .. {n - 1}, or -1"
         )
     if trigger >= 0 and cracked[int(trigger)]:
-        raise ValueError(
+        raise ComponentError(
             f"loading protocol {protocol.name!r}: load() returned grain {int(trigger)}, which is "
             "cracked; the trigger must be an intact grain"
         )
