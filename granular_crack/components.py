@@ -39,12 +39,39 @@ class Components:
     loading: LoadingProtocol
 
 
+def _check_object(key: str, component: Any, scene: Scene) -> None:
+    """Refuse scene values that a component object would silently override.
+
+    The object keeps its own parameters: parameters for it in the scene would
+    be ignored, and a scene field it also takes (``alpha`` for the paper's
+    crack rule, ``width`` and ``height`` for its lattice) would be recorded
+    with the run while the object's value ran.
+    """
+    field = getattr(type(component), "params_field", "")
+    params = getattr(scene, field, None) if field else None
+    if params:
+        raise ValueError(
+            f"{field}={dict(params)!r} is not allowed with {key}={component!r}: a component object keeps "
+            f"its own parameters (set them on the object), so {field} must be empty"
+        )
+    for name in getattr(type(component), "scene_parameters", ()):
+        if not hasattr(component, name) or not hasattr(scene, name):
+            continue
+        ours, theirs = getattr(component, name), getattr(scene, name)
+        if ours != theirs:
+            raise ValueError(
+                f"{name}={theirs!r} is not allowed with {key}={component!r}, whose {name} is {ours!r}: "
+                f"the object's {name} runs and the scene's is recorded, so they must agree"
+            )
+
+
 def _make(registry: Registry, key: str, scene: Scene) -> Any:
     value = getattr(scene, key)
     base = INTERFACES[key].base_class()
     if not isinstance(value, str):
         # A component object given in Python (Scene(crack=MyRule(alpha=0.9))): used as it is.
         if isinstance(value, base):
+            _check_object(key, value, scene)
             return value
         raise TypeError(
             f"{key}={value!r} is not allowed: {key} must be a registered name or a {INTERFACES[key].base} "

@@ -98,7 +98,9 @@ def scene_attrs(result: Result) -> dict[str, Any]:
     Every scene field that is a number or a string under its own name; a
     field that is None is left out; booleans become 0 or 1; component
     parameters and recorders are in ``scene_toml``, which rebuilds the scene
-    exactly (:func:`granular_crack.scenefile.scene_from_toml`).
+    exactly (:func:`granular_crack.scenefile.scene_from_toml`). A scene
+    given component objects, which no scene file can name, has
+    ``scene_repr`` (the scene's ``repr``, to read) instead.
 
     Parameters
     ----------
@@ -125,8 +127,11 @@ def scene_attrs(result: Result) -> dict[str, Any]:
         wall_time=float(result.wall_time),
         version=result.version,
         n_avalanches=result.n_avalanches,
-        scene_toml=scene_to_toml(result.scene),
     )
+    try:
+        out["scene_toml"] = scene_to_toml(result.scene)
+    except ValueError:  # component objects, which no scene file can name: their repr, to read
+        out["scene_repr"] = repr(result.scene)
     return out
 
 

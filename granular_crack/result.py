@@ -208,7 +208,8 @@ class Result:
             snapshots, ``stress`` on ``(snapshot, row, col)`` (coordinate
             ``snapshot``: the avalanche after which each was taken). The
             attributes hold the scene (each number or string field, booleans
-            as 0 or 1, and ``scene_toml``, the whole scene as a scene file)
+            as 0 or 1, and ``scene_toml``, the whole scene as a scene file, or
+            ``scene_repr`` where it holds component objects)
             and the run's ``backend``, ``stop_reason``, ``wall_time`` and
             ``version``.
 

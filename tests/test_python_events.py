@@ -24,6 +24,7 @@ from granular_crack.crack import ThresholdCrackRule
 from granular_crack.engine import BackendFallbackError, BackendFallbackWarning
 from granular_crack.engine.checkpoint import Checkpointed
 from granular_crack.engine.state import PileState, Recorded
+from granular_crack.lattice import RotatedSquareLattice
 from granular_crack.loading import ExtremalLoading, LoadingProtocol
 from granular_crack.registry import Registry
 from granular_crack.testing import scenes
@@ -794,6 +795,26 @@ def test_scene_and_simulate_take_component_objects(registry: Registry) -> None:
         scene_to_toml(by_object)
     with pytest.raises(TypeError, match="crack=3 is not allowed: crack must be a registered name or a"):
         gc.simulate(attrs.evolve(by_name, crack=3))
+    # In memory, the scene is kept as its repr (a file that cannot rebuild it is refused, above).
+    ds = gc.simulate(by_object).to_xarray()
+    assert "scene_toml" not in ds.attrs and "RandomWeakening(alpha=0.7" in ds.attrs["scene_repr"]
+
+
+def test_a_component_object_refuses_scene_values_it_would_override() -> None:
+    """Before, the object's alpha ran while the scene's was recorded, and crack_params were ignored."""
+    base = {"width": 8, "height": 10, "alpha": 0.9, "beta": 0.3, "max_avalanches": 5}
+    rule = ThresholdCrackRule(alpha=0.1)
+    overridden = r"alpha=0.9 is not allowed with crack=ThresholdCrackRule\(alpha=0.1.*whose alpha is 0.1: "
+    with pytest.raises(ValueError, match=overridden + "the object's alpha runs and the scene's is recorded"):
+        gc.simulate(gc.Scene(**base, crack=rule))
+    with pytest.raises(ValueError, match=r"crack_params=\{'tie_tol': 0.0\} is not allowed with crack="):
+        gc.simulate(gc.Scene(**{**base, "alpha": 0.1}, crack=rule, crack_params={"tie_tol": 0.0}))
+    with pytest.raises(
+        ValueError, match=r"width=8 is not allowed with lattice=RotatedSquareLattice\(.*whose width"
+    ):
+        gc.simulate(gc.Scene(**base, lattice=RotatedSquareLattice(width=4, height=4)))
+    agreed = gc.simulate(gc.Scene(**base, lattice=RotatedSquareLattice(width=8, height=10)))
+    assert agreed.crack_time.shape == (10, 8)
 
 
 def test_a_class_defined_again_and_registered_again_replaces_the_first() -> None:
