@@ -403,3 +403,18 @@ def test_from_children_needs_one_column_per_grain() -> None:
         LatticeGraph.from_children([[2], [2], []], [0, 1, 0, 1], 2)
     with pytest.raises(ValueError, match=r"column has shape \(\)"):
         LatticeGraph.from_children([[2], [2], []], 0, 2)
+
+
+@pytest.mark.parametrize(
+    ("children", "message"),
+    [
+        (None, r"children=None is not allowed: it must be a list of lists of grain indices or a 2-D"),
+        (5, r"children=5 is not allowed"),
+        ([1, []], r"children\[0\] is 1 \(int\): each entry must be a list of grain indices"),
+        (np.array([[2**64 - 1], [1]], dtype=np.uint64), rf"children holds {2**64 - 1}: .* below N=2"),
+    ],
+)
+def test_from_children_names_children_of_the_wrong_form(children: object, message: str) -> None:
+    """Before: a bare TypeError from len(), or 2**64 - 1 read as grain -1."""
+    with pytest.raises(ValueError, match=message):
+        LatticeGraph.from_children(children, [0, 0], 1)  # type: ignore[arg-type]

@@ -551,6 +551,8 @@ class BadTest(ThresholdCrackRule):
             return at | state.cracked
         if self.how == "writes":
             state.thresholds[0] *= 2.0
+        if self.how == "none-mask":
+            return None
         return at
 
     def select(self, state, grains, stream):  # type: ignore[no-untyped-def]
@@ -562,6 +564,10 @@ class BadTest(ThresholdCrackRule):
             return np.setdiff1d(np.arange(state.graph.n_grains), grains)[:1]
         if self.how == "float":
             return grains.astype(float)
+        if self.how == "int":
+            return int(grains[0])
+        if self.how == "huge":
+            return np.array([2**64 - 1], dtype=np.uint64)
         return grains
 
 
@@ -579,6 +585,9 @@ class BadTest(ThresholdCrackRule):
         ("twice", r"select\(\) returned a grain twice"),
         ("stranger", r"select\(\) returned grain \d+, which is not at threshold"),
         ("float", r"select\(\) returned an array of dtype float64 and shape"),
+        ("int", r"select\(\) returned \d+ \(int\); it must return grain numbers, a 1-d integer array"),
+        ("huge", rf"select\(\) returned grain {2**64 - 1}, which is not at threshold"),
+        ("none-mask", r"at_threshold\(\) returned None \(NoneType\); it must return a boolean mask"),
     ],
 )
 def test_a_broken_threshold_test_fails_alike_on_every_backend(backend: str, how: str, message: str) -> None:

@@ -268,10 +268,17 @@ def checked_mask(rule: CrackRule, at: Any, n: int) -> NDArray[np.bool_]:
     mask = np.asarray(at)
     if mask.dtype != np.bool_ or mask.shape != (n,):
         raise SelectionError(
-            f"crack rule {rule.name!r}: at_threshold() returned an array of dtype {mask.dtype} and "
-            f"shape {mask.shape}; it must return a boolean mask of shape ({n},)"
+            f"crack rule {rule.name!r}: at_threshold() returned {_described(at, mask)}; it must return "
+            f"a boolean mask of shape ({n},)"
         )
     return mask
+
+
+def _described(value: Any, array: NDArray[Any]) -> str:
+    """What a method returned, for an error: an array's dtype and shape, anything else its type."""
+    if isinstance(value, np.ndarray):
+        return f"an array of dtype {array.dtype} and shape {array.shape}"
+    return f"{value!r} ({type(value).__name__})" if len(repr(value)) <= 60 else f"a {type(value).__name__}"
 
 
 def checked_grains(
@@ -348,8 +355,13 @@ def checked_selection(rule: CrackRule, chosen: Any, grains: NDArray[np.int64]) -
     out = np.asarray(chosen)
     if out.ndim != 1 or not (out.size == 0 or np.issubdtype(out.dtype, np.integer)):
         raise SelectionError(
-            f"crack rule {rule.name!r}: select() returned an array of dtype {out.dtype} and shape "
-            f"{out.shape}; it must return grain numbers, a 1-d integer array"
+            f"crack rule {rule.name!r}: select() returned {_described(chosen, out)}; it must return "
+            "grain numbers, a 1-d integer array"
+        )
+    if out.dtype == np.uint64 and out.size and int(out.max()) > grains[-1]:  # int64 would wrap it
+        raise SelectionError(
+            f"crack rule {rule.name!r}: select() returned grain {int(out.max())}, which is not at "
+            f"threshold; it must return some of the {grains.size} grains at threshold it was given, each once"
         )
     out = np.array(out, dtype=np.int64)  # a writable copy: select() may return a view of grains
     # grains is ascending: a bisection finds each chosen grain (np.isin costs ~50 us on a few grains).

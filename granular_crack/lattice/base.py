@@ -79,8 +79,19 @@ def _ragged(lists: list[list[int]] | IntArray, n: int, what: str) -> tuple[IntAr
                 f"padding; got shape {lists.shape} and dtype {lists.dtype}"
             )
         keep = lists != -1
-        return keep.sum(axis=1, dtype=np.int64), lists[keep].astype(np.int64)
-    lengths = np.fromiter(map(len, lists), dtype=np.int64, count=n)
+        entries = lists[keep]
+        if entries.dtype == np.uint64 and entries.size and int(entries.max()) >= 2**63:  # int64 wraps it
+            raise ValueError(
+                f"{what} holds {int(entries.max())}: its entries must be grain indices below N={n}"
+            )
+        return keep.sum(axis=1, dtype=np.int64), entries.astype(np.int64)
+    try:
+        lengths = np.fromiter(map(len, lists), dtype=np.int64, count=n)
+    except TypeError:
+        g, entry = next((g, x) for g, x in enumerate(lists) if not hasattr(x, "__len__"))
+        raise ValueError(
+            f"{what}[{g}] is {entry!r} ({type(entry).__name__}): each entry must be a list of grain indices"
+        ) from None
     # One Python list, then one conversion: a third faster than np.fromiter over a chain of
     # the lists (benchmarks/from_children.py), and NumPy's choice of dtype tells an entry that
     # is no integer (1.5, "3", 2**64), which a cast to int64 would take silently.
@@ -368,6 +379,11 @@ class LatticeGraph:
         LatticeGraph
             The lattice.
         """
+        if not isinstance(children, np.ndarray | list | tuple):
+            raise ValueError(
+                f"children={children!r} is not allowed: it must be a list of lists of grain indices or a "
+                "2-D integer array"
+            )
         n = len(children)
         if np.shape(column) != (n,):
             raise ValueError(
