@@ -364,6 +364,7 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
 
     from granular_crack.components import build
     from granular_crack.engine import BackendFallbackWarning, choose_backend, paths
+    from granular_crack.engine.driver import lattice_graph
     from granular_crack.engine.memory import check_memory
     from granular_crack.engine.numba_backend import UPDATE_WORDS, lattice_update
     from granular_crack.recorder import build_recorders
@@ -386,7 +387,14 @@ def scene_check(files: tuple[str, ...], show: bool) -> None:
             except MemoryError as err:  # may be meant for a bigger machine: say so, do not fail
                 note = f"; its lattice was not built: {err}"
             else:
-                graph = components.lattice.graph()  # a lattice read from a file reads it here
+                try:
+                    graph = lattice_graph(components.lattice)  # a lattice read from a file reads it here
+                except (ValueError, MemoryError):
+                    raise
+                except Exception as err:  # a plugin's graph() that fails: this file's error, not a crash
+                    raise ValueError(
+                        f"lattice {s.lattice!r}: graph() raised {type(err).__name__}: {err}"
+                    ) from None
                 if backend == "numba":  # on the reference backend the field is recomputed in full
                     update = f"lattice: {UPDATE_WORDS[lattice_update(graph)]} update; "
         except ValueError as err:

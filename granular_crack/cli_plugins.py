@@ -75,13 +75,22 @@ def lattice_path(lattice_class: type) -> str:
     -------
     str
         ``"square rows update"``, ``"band rows update"``, ``"graph update"``,
-        or what decides it.
+        what decides it, or ``"broken: ..."`` for an 8 x 8 lattice whose
+        ``graph()`` raises or returns no ``LatticeGraph``.
     """
     from granular_crack.engine.numba_backend import UPDATE_WORDS, lattice_update
+    from granular_crack.lattice import LatticeGraph
 
     try:
-        graph = lattice_class(width=8, height=8).graph()
-        update = lattice_update(graph)
-    except Exception:  # a plugin's lattice must not break the listing
+        lattice = lattice_class(width=8, height=8)
+    except Exception:  # it needs more than a width and height (a plugin must not break the listing)
         return "update decided by its graph: scene check names it"
-    return f"{UPDATE_WORDS[update]} update"
+    try:
+        graph = lattice.graph()
+    except Exception as err:
+        why = str(err).splitlines()[0] if str(err) else ""
+        why = why if len(why) <= 70 else why[:67] + "..."
+        return f"broken: an 8 x 8 one's graph() raised {type(err).__name__}: {why}"
+    if not isinstance(graph, LatticeGraph):
+        return f"broken: graph() returned a {type(graph).__name__}, not a LatticeGraph"
+    return f"{UPDATE_WORDS[lattice_update(graph)]} update"

@@ -16,7 +16,7 @@ from click.testing import CliRunner
 
 import granular_crack as gc
 from granular_crack.cli import main
-from granular_crack.lattice import RotatedSquareLattice
+from granular_crack.lattice import Lattice, RotatedSquareLattice
 from granular_crack.scenefile import load_scene
 
 SCENE = """# a small scene
@@ -270,3 +270,60 @@ def test_an_error_that_names_no_key_of_the_file_is_reported_as_it_is(tmp_path: P
     assert res.exit_code == 2
     assert f"Error: {out}.ckpt: not a granular-crack checkpoint" in res.output
     assert str(scene_file) not in res.output
+
+
+class _NotAGraph(Lattice):
+    name = "not-a-graph"
+
+    def __init__(self, width: int = 8, height: int = 8) -> None:
+        pass
+
+    def graph(self):  # type: ignore[no-untyped-def, override]
+        return [[1], []]
+
+
+class _RaisingGraph(_NotAGraph):
+    name = "raising-graph"
+
+    def graph(self):  # type: ignore[no-untyped-def, override]
+        raise RuntimeError("boom in graph()")
+
+
+def test_a_lattice_whose_graph_is_broken_is_named_by_plugins_scene_check_and_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Before: 'decided by its graph' in the listing, and an AttributeError or a traceback."""
+    from granular_crack import registry as registry_module
+    from granular_crack.cli_plugins import lattice_path
+    from granular_crack.errors import ComponentError
+    from granular_crack.registry import Registry
+
+    assert lattice_path(_NotAGraph) == "broken: graph() returned a list, not a LatticeGraph"
+    assert (
+        lattice_path(_RaisingGraph) == "broken: an 8 x 8 one's graph() raised RuntimeError: boom in graph()"
+    )
+    assert lattice_path(RotatedSquareLattice) == "square rows update"
+    for backend in ("reference", "numba"):
+        scene = gc.Scene(width=8, height=8, alpha=0.9, beta=0.3, max_avalanches=5, lattice=_NotAGraph())
+        with pytest.raises(
+            ComponentError, match=r"lattice 'not-a-graph': graph\(\) returned \[\[1\], \[\]\]; it "
+        ):
+            gc.simulate(scene, backend=backend)
+
+    class P:
+        @gc.hookimpl
+        def register_lattices(self) -> list:
+            return [_NotAGraph, _RaisingGraph]
+
+    reg = Registry()
+    reg.register(P(), name="broken-lattices")
+    monkeypatch.setattr(registry_module, "_REGISTRY", reg)
+    for name, message in (
+        ("not-a-graph", "lattice 'not-a-graph': graph() returned [[1], []]; it must return a"),
+        ("raising-graph", "lattice 'raising-graph': graph() raised RuntimeError: boom in graph()"),
+    ):
+        res = CliRunner().invoke(
+            main, ["scene", "check", str(write(tmp_path, SCENE + f'lattice = "{name}"\n'))]
+        )
+        assert res.exit_code == 1 and message in res.output, res.output
+        assert res.exception is None or isinstance(res.exception, SystemExit)

@@ -22,6 +22,7 @@ from granular_crack.engine.state import PileState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
 from granular_crack.errors import ComponentError
+from granular_crack.lattice.base import Lattice, LatticeGraph
 from granular_crack.registry import Registry
 from granular_crack.result import Result, Snapshots
 from granular_crack.scene import BACKENDS, THRESHOLD_RANGE, Scene
@@ -193,6 +194,34 @@ def choose_backend(
     return backend, _BACKENDS[backend], options
 
 
+def lattice_graph(lattice: Lattice) -> LatticeGraph:
+    """``lattice.graph()``, checked to be a :class:`~granular_crack.lattice.LatticeGraph`.
+
+    Parameters
+    ----------
+    lattice : Lattice
+        The scene's lattice.
+
+    Returns
+    -------
+    LatticeGraph
+        Its graph.
+
+    Raises
+    ------
+    ComponentError
+        ``graph()`` returned something else.
+    """
+    graph = lattice.graph()
+    if not isinstance(graph, LatticeGraph):
+        shown = repr(graph) if len(repr(graph)) <= 60 else f"a {type(graph).__name__}"
+        raise ComponentError(
+            f"lattice {getattr(lattice, 'name', type(lattice).__name__)!r}: graph() returned {shown}; it "
+            "must return a granular_crack.lattice.LatticeGraph"
+        )
+    return graph
+
+
 def initial_state(scene: Scene, components: Components) -> tuple[PileState, VariateStream]:
     """The pile before any crack, and the variate stream that continues its random numbers.
 
@@ -213,7 +242,7 @@ def initial_state(scene: Scene, components: Components) -> tuple[PileState, Vari
     """
     check_memory(scene)
     rng = np.random.default_rng(scene.seed)
-    graph = components.lattice.graph()
+    graph = lattice_graph(components.lattice)
     share = components.transfer.initial_shares(graph, rng)
     thresholds = np.ascontiguousarray(components.crack.thresholds(graph, rng), dtype=np.float64)
     low, high = THRESHOLD_RANGE  # beyond it float64 loads overflow or underflow
