@@ -612,6 +612,8 @@ def scenes(
         Largest stop rule ``max_avalanches``.
     **fixed : Any
         Scene fields to fix; each value may itself be a strategy (``beta=st.just(0.0)``).
+        A component object fixes the scene fields it takes too (``alpha`` of
+        ``crack=ThresholdCrackRule(alpha=0.8)``).
 
     Returns
     -------
@@ -631,6 +633,11 @@ def scenes(
     }
     for key, value in fixed.items():
         fields[key] = value if isinstance(value, st.SearchStrategy) else st.just(value)
+        # A component object keeps its own parameters: the scene fields it takes are its values
+        # (a scene that contradicts it is refused, components.build).
+        for name in getattr(type(value), "scene_parameters", ()):
+            if name in fields and name not in fixed and hasattr(value, name):
+                fields[name] = st.just(getattr(value, name))
     return st.fixed_dictionaries(fields).map(lambda kw: Scene(**kw))
 
 

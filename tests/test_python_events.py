@@ -1067,3 +1067,37 @@ def test_the_cli_reports_a_broken_component_as_its_error_not_a_usage_error(  # t
     assert res.exit_code == 1, res.output
     assert f"Error: the run stopped: {message}" in res.output and "Usage:" not in res.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]  # nothing written
+
+
+@attrs.frozen
+class WholeArrays(ThresholdCrackRule):
+    """``crack()`` assigns whole arrays: ``state.<name> = value(state)``."""
+
+    name = "whole-arrays"
+    what: str = "f"
+    how: str = "list"
+
+    def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        current = getattr(state, self.what)
+        value = {
+            "list": current.tolist(),
+            "scalar": 1.5,
+            "short": current[:-1].copy(),
+        }[self.how]
+        setattr(state, self.what, value)
+
+
+@pytest.mark.parametrize("what", ["f", "thresholds"])
+def test_a_whole_array_assignment_is_taken_alike_on_every_backend(what: str) -> None:
+    """Before: a list ran on the compiled engine and was a TypeError on the reference backend."""
+    base = {"width": 8, "height": 10, "alpha": 0.9, "beta": 0.3, "seed": 2, "max_avalanches": 30}
+    for how in ("list", "scalar"):
+        scene = gc.Scene(**base, crack=WholeArrays(alpha=0.9, what=what, how=how))
+        _same(*(gc.simulate(scene, backend=b) for b in ("reference", "numba")))
+    scene = gc.Scene(**base, crack=WholeArrays(alpha=0.9, what=what, how="short"))
+    for backend in ("reference", "numba"):
+        with pytest.raises(
+            ValueError, match=rf"state.{what} = an array of shape \(\d+,\): it must be numbers of"
+        ):
+            gc.simulate(scene, backend=backend)

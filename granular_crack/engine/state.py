@@ -68,6 +68,30 @@ def renormalise(f: NDArray[np.float64], below: float, by: float, lost_below: flo
     return changed
 
 
+def _assigned(state: Any, name: str, value: Any) -> Any:
+    """What ``state.<name> = value`` stores: an array of the field's dtype and shape, or a ValueError.
+
+    Both backends take a whole-array assignment alike: a value that NumPy
+    broadcasts to the array's shape, as the array's dtype (a list or a scalar
+    works; another shape is refused, naming the field).
+    """
+    current = getattr(state, name)
+    if type(value) is np.ndarray and value.dtype == current.dtype and value.shape == current.shape:
+        return value  # the engine's own replacements (the reference's recomputed field): no copy
+    try:
+        return np.array(np.broadcast_to(np.asarray(value, dtype=current.dtype), current.shape))
+    except (ValueError, TypeError):
+        raise ValueError(
+            f"state.{name} = {'an array' if isinstance(value, np.ndarray) else 'a ' + type(value).__name__}"
+            f" of shape {np.shape(value)}: it must be numbers of "
+            f"shape {current.shape} (or one number for every entry), as {current.dtype}"
+        ) from None
+
+
+def _on_assign(state: Any, attribute: Any, value: Any) -> Any:
+    return _assigned(state, attribute.name, value)
+
+
 @attrs.define(eq=False)
 class PileState:
     """Arrays of one pile.
@@ -96,12 +120,13 @@ class PileState:
     """
 
     graph: LatticeGraph
-    f: NDArray[np.float64]
-    share: NDArray[np.float64]
-    thresholds: NDArray[np.float64]
-    cracked: NDArray[np.bool_]
-    crack_time: NDArray[np.int64]
-    stress: NDArray[np.float64]
+    # A whole-array assignment after construction goes through _assigned (both backends alike).
+    f: NDArray[np.float64] = attrs.field(on_setattr=_on_assign)
+    share: NDArray[np.float64] = attrs.field(on_setattr=_on_assign)
+    thresholds: NDArray[np.float64] = attrs.field(on_setattr=_on_assign)
+    cracked: NDArray[np.bool_] = attrs.field(on_setattr=_on_assign)
+    crack_time: NDArray[np.int64] = attrs.field(on_setattr=_on_assign)
+    stress: NDArray[np.float64] = attrs.field(on_setattr=_on_assign)
     scale: float = 1.0
     stream: VariateStream | None = None
 
@@ -582,7 +607,7 @@ class RecordedState(PileState):
         if name in RECORDED and hasattr(self, name):
             mine = getattr(self, name)
             if value is not mine:
-                mine[...] = value
+                mine[...] = _assigned(self, name, value)
             return
         super().__setattr__(name, value)
 
