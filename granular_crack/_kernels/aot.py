@@ -55,6 +55,7 @@ SOURCES = (
     "_kernels/aot.py", "_kernels/compilation.py", "_kernels/full.py", "_kernels/hookcall.py",
     "_kernels/incremental.py", "hooks.py",
     "engine/state.py",  # the renormalisation constants full.py takes, which numba compiles in
+    "errors.py",  # hooks.py imports its error class (no kernel code; listed so the key covers imports)
 )  # fmt: skip
 #: The functions of the module, in the order :func:`build` compiles them.
 FUNCTIONS = ("run_square", "propagate", "build_blocks")
