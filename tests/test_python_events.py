@@ -1101,3 +1101,41 @@ def test_a_whole_array_assignment_is_taken_alike_on_every_backend(what: str) -> 
             ValueError, match=rf"state.{what} = an array of shape \(\d+,\): it must be numbers of"
         ):
             gc.simulate(scene, backend=backend)
+
+
+@attrs.frozen
+class BadThresholdLoad(ExtremalLoading):
+    """The extremal loading, then ``state.thresholds[3] = value``."""
+
+    name = "bad-threshold-load"
+    value: float = float("nan")
+
+    def load(self, state):  # type: ignore[no-untyped-def]
+        trigger = super().load(state)
+        state.thresholds[3] = self.value
+        return trigger
+
+
+@attrs.frozen
+class BadThresholdCrack(ThresholdCrackRule):
+    """The paper's crack, then every intact grain's threshold set to ``value`` on the second sweep."""
+
+    name = "bad-threshold-crack"
+    value: float = 0.0
+
+    def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        if state.cracked.sum() > 1:
+            state.thresholds[~state.cracked] = self.value
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+@pytest.mark.parametrize("value", [float("nan"), 0.0, -1.0, 1e301])
+def test_a_threshold_written_out_of_range_fails_alike_on_every_backend(backend: str, value: float) -> None:
+    """Before, a NaN written by load() ran on both: 1 avalanche on one, 4 on the other."""
+    base = {"width": 8, "height": 10, "alpha": 0.9, "beta": 0.3, "seed": 1, "max_avalanches": 40}
+    wrote = r"loading protocol 'bad-threshold-load': load\(\) wrote threshold .* at grain 3; thresholds must"
+    with pytest.raises(ValueError, match=wrote + r" be in \[1e-300, 1e\+300\]"):
+        gc.simulate(gc.Scene(**base, loading=BadThresholdLoad(value=value)), backend=backend)
+    with pytest.raises(ValueError, match=r"crack rule 'bad-threshold-crack': crack\(\) wrote threshold "):
+        gc.simulate(gc.Scene(**base, crack=BadThresholdCrack(alpha=0.9, value=value)), backend=backend)

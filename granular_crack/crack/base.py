@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 from granular_crack.errors import ComponentError
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.parameters import Configurable
+from granular_crack.scene import THRESHOLD_RANGE
 
 if TYPE_CHECKING:
     from granular_crack.engine.state import PileState
@@ -211,6 +212,40 @@ class SelectionError(ComponentError):
     Raised alike by both backends (:func:`checked_mask`, :func:`checked_grains`,
     :func:`checked_selection`); the conformance check reports it as "valid selection".
     """
+
+
+def checked_thresholds(what: str, thresholds: NDArray[np.float64], grains: NDArray[np.int64] | None) -> None:
+    """Raise a :class:`~granular_crack.errors.ComponentError` where a written threshold is out of range.
+
+    Both backends check what a plain-Python ``crack()`` or ``load()`` wrote,
+    as the engine checks the thresholds a run starts with
+    (``scene.THRESHOLD_RANGE``: beyond it float64 loads overflow or underflow;
+    a NaN made the backends give different runs).
+
+    Parameters
+    ----------
+    what : str
+        The method, with its component ("crack rule 'x': crack()").
+    thresholds : ndarray of float64, shape (N,)
+        The pile's thresholds.
+    grains : ndarray of int64, shape (k,), or None
+        The grains written (the compiled engine knows them); None: every grain.
+
+    Raises
+    ------
+    ComponentError
+        A threshold outside ``THRESHOLD_RANGE`` or NaN.
+    """
+    low, high = THRESHOLD_RANGE
+    values = thresholds if grains is None else thresholds[grains]
+    ok = (values >= low) & (values <= high)
+    if not ok.all():
+        k = int(np.flatnonzero(~ok)[0])
+        g = k if grains is None else int(grains[k])
+        raise ComponentError(
+            f"{what} wrote threshold {float(values[k])!r} at grain {g}; thresholds must be in "
+            f"[{low:g}, {high:g}]"
+        )
 
 
 def checked_scale_kept(rule: CrackRule, method: str, before: float, after: Any) -> None:

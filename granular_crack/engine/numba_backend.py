@@ -23,6 +23,7 @@ from granular_crack.crack.base import (
     checked_mask,
     checked_scale_kept,
     checked_selection,
+    checked_thresholds,
 )
 from granular_crack.engine.state import PileState, Recorded, RecordedState
 from granular_crack.engine.stream import VariateStream
@@ -554,6 +555,7 @@ def run(
             state_f[0] = last_scale
             state_i[incremental.I_TRIGGER] = int(trigger)
             changes.collect(state_i)
+            changes.check_thresholds(f"loading protocol {loading.name!r}: load()", state.thresholds)
             continue
         if code == incremental.NEED_CRACK:
             assert view is not None
@@ -562,6 +564,7 @@ def run(
             crack.crack(view, work.candidates[lo:hi].copy(), stream)
             checked_scale_kept(crack, "crack", scale, view.scale)
             changes.collect(state_i)
+            changes.check_thresholds(f"crack rule {crack.name!r}: crack()", state.thresholds)
             continue
         if code == incremental.NEED_TEST:
             assert view is not None
@@ -706,6 +709,11 @@ class _Changes:
             if array.written():
                 return name
         return ""
+
+    def check_thresholds(self, what: str, thresholds: NDArray[np.float64]) -> None:
+        """Refuse thresholds out of range among those just written (:func:`checked_thresholds`)."""
+        if self.arrays.grains.size:
+            checked_thresholds(what, thresholds, self.arrays.grains)
 
     def collect(self, state_i: NDArray[np.int64]) -> None:
         # Once per event of a plain-Python component, right after its Python, whose caches the

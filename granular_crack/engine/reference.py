@@ -17,6 +17,7 @@ from granular_crack.crack.base import (
     checked_mask,
     checked_scale_kept,
     checked_selection,
+    checked_thresholds,
 )
 from granular_crack.engine.state import LOST_BELOW, RENORMALISE_BELOW, RENORMALISE_BY, PileState, renormalise
 from granular_crack.engine.stream import VariateStream
@@ -140,6 +141,8 @@ def run(
         if reason:
             break
         trigger = checked_trigger(loading, loading.load(state), state.cracked)
+        if not loading.compiled_load:  # what the compiled engine checks of a Python load()'s writes
+            checked_thresholds(f"loading protocol {loading.name!r}: load()", state.thresholds, None)
         if trigger >= 0:
             state.scale = checked_scale(loading, state.scale)
         # The field is a function of f and the shares: a protocol that changed f (or wrote the
@@ -164,6 +167,8 @@ def run(
                 state.crack_time[grains] = t
             crack.crack(state, grains, stream)
             checked_scale_kept(crack, "crack", scale, state.scale)
+            if not crack.compiled_crack:
+                checked_thresholds(f"crack rule {crack.name!r}: crack()", state.thresholds, None)
             size += len(grains)
             sweeps += 1
             state.stress = plan.propagate(state.f, state.share)
