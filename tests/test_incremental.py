@@ -362,23 +362,28 @@ def test_graph_update_equals_reference_on_random_dags(graph: LatticeGraph, alpha
     candidates=st.sets(st.integers(0, 63)),
     pending=st.sets(st.integers(0, 63)),
     at_threshold=st.lists(st.booleans(), min_size=64, max_size=64),
+    cracked=st.sets(st.integers(0, 63)),
 )
 def test_keep_pending_merges_the_pending_grains_still_at_threshold_in_grain_order(
-    candidates: set[int], pending: set[int], at_threshold: list[bool]
+    candidates: set[int], pending: set[int], at_threshold: list[bool], cracked: set[int]
 ) -> None:
     # The kernel merges instead of sorting (no sort compiled on the paths that need none);
-    # the oracle: the union, sorted, of the candidates and the pending grains at threshold.
+    # the oracle: the union, sorted, of the candidates and the pending grains at threshold
+    # that are intact (a plain-Python crack() may have marked a pending grain cracked).
     n = 64
+    candidates = candidates - cracked
     stress = np.where(at_threshold, 1.0, 0.5)
     cand = np.zeros(n, dtype=np.int64)
     cand[: len(candidates)] = sorted(candidates)
     pend = np.zeros(n, dtype=np.int64)
     pend[: len(pending)] = sorted(pending)
     flag = np.zeros(n, dtype=np.uint8)
+    is_cracked = np.zeros(n, dtype=np.bool_)
+    is_cracked[list(cracked)] = True
     m = incremental.keep_pending(
-        cand, len(candidates), pend, len(pending), flag, stress, np.ones(n), 1.0, 1.0
+        cand, len(candidates), pend, len(pending), flag, stress, np.ones(n), is_cracked, 1.0, 1.0
     )
-    expected = sorted(candidates | {g for g in pending if at_threshold[g]})
+    expected = sorted(candidates | {g for g in pending if at_threshold[g] and g not in cracked})
     assert cand[:m].tolist() == expected
     assert not flag.any()
 

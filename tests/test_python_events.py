@@ -1139,3 +1139,129 @@ def test_a_threshold_written_out_of_range_fails_alike_on_every_backend(backend: 
         gc.simulate(gc.Scene(**base, loading=BadThresholdLoad(value=value)), backend=backend)
     with pytest.raises(ValueError, match=r"crack rule 'bad-threshold-crack': crack\(\) wrote threshold "):
         gc.simulate(gc.Scene(**base, crack=BadThresholdCrack(alpha=0.9, value=value)), backend=backend)
+
+
+@attrs.frozen
+class Healing(ThresholdCrackRule):
+    """``f -> alpha f`` only (no reroute: a cracked grain keeps its load); grains cracked in an
+    earlier avalanche heal (``cracked = False``) with probability 0.1 at each sweep."""
+
+    name = "healing"
+
+    def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        np.multiply.at(state.f, state.graph.column[grains], self.alpha)
+        t = int(state.crack_time[grains[0]])
+        old = np.flatnonzero(state.cracked & (state.crack_time < t))
+        if old.size:
+            state.cracked[old[stream.uniform(old.size) < 0.1]] = False
+
+
+@attrs.frozen
+class Domino(ThresholdCrackRule):
+    """The paper's rule, then one other intact grain at threshold, drawn at random, marked cracked."""
+
+    name = "domino"
+
+    def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        at = np.flatnonzero(super().at_threshold(state))
+        if at.size:
+            state.cracked[int(at[int(stream.uniform() * at.size)])] = True
+
+
+@pytest.mark.parametrize("lattice", ["rotated-square", "hard-walls"])
+@pytest.mark.parametrize(
+    ("rule", "schedule"),
+    [(Healing, "parallel"), (Domino, "sequential"), (Domino, "random"), (Domino, "parallel")],
+)
+def test_a_crack_that_writes_cracked_flags_gives_the_reference_run(
+    registry: Registry, lattice: str, rule: type, schedule: str
+) -> None:
+    """Before, a healed grain at threshold went untested on the compiled engine (55 cracks against
+    97), and a waiting grain that crack() had marked cracked was cracked again (sequential)."""
+    for seed in range(3):
+        scene = gc.Scene(width=10, height=8, alpha=0.7, beta=0.5, seed=seed, max_avalanches=40,
+                         lattice=lattice, crack=rule(alpha=0.7, schedule=schedule))  # fmt: skip
+        _same(*_runs(scene, registry))
+
+
+@attrs.frozen
+class ZeroColumn(ExtremalLoading):
+    """The extremal loading, after setting column 0's force to 0."""
+
+    name = "zero-column"
+
+    def load(self, state):  # type: ignore[no-untyped-def]
+        state.f[0] = 0.0
+        return super().load(state)
+
+
+@attrs.frozen
+class NeverLost(ThresholdCrackRule):
+    """The paper's rule, saying no force is ever lost to float64's range."""
+
+    name = "never-lost"
+
+    def load_lost(self, state):  # type: ignore[no-untyped-def]
+        return False
+
+
+@pytest.mark.parametrize(
+    ("crack", "reason"),
+    [
+        (ThresholdCrackRule(alpha=1.0), "no_load"),  # alpha 1: a zero force is the model's
+        (ThresholdCrackRule(alpha=0.7), "precision_limit"),
+        (NeverLost(alpha=0.7), "precision_limit"),  # a compiled crack: the kernels' test, with its alpha
+    ],
+)
+def test_both_backends_stop_alike_when_a_column_force_is_zero(crack: ThresholdCrackRule, reason: str) -> None:
+    """Before: alpha 1 stopped after 1 avalanche on one backend and 6 on the other."""
+    scene = gc.Scene(width=8, height=6, alpha=crack.alpha, beta=0.5, seed=1, max_avalanches=40,
+                     crack=crack, loading=ZeroColumn())  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        runs = [gc.simulate(scene, backend=b) for b in ("reference", "numba")]
+    assert runs[0].stop_reason == runs[1].stop_reason == reason
+    _same(*runs)
+
+
+@attrs.frozen
+class HealingLoad(ExtremalLoading):
+    """Before each avalanche one cracked grain, drawn at random, heals; then the extremal loading."""
+
+    name = "healing-load"
+
+    def load(self, state):  # type: ignore[no-untyped-def]
+        cracked = np.flatnonzero(state.cracked)
+        if cracked.size:
+            state.cracked[int(cracked[int(state.stream.uniform() * cracked.size)])] = False
+        return super().load(state)
+
+
+@pytest.mark.parametrize("max_avalanches", [8, 70, None])
+def test_a_run_of_more_avalanches_than_grains_records_them_all_alike(tmp_path, max_avalanches) -> None:  # type: ignore[no-untyped-def]
+    """A healing rule outlives the trace's first allocation (one row per grain). Before, the
+    reference backend raised IndexError and the compiled engine wrote past the end and hung."""
+
+    class P:
+        @gc.hookimpl
+        def register_loading_protocols(self) -> list:
+            return [HealingLoad]
+
+    reg = Registry()  # with the entry points: hard-walls is granular-crack-geometry's
+    reg.register(P(), name="healing")
+    scene = gc.Scene(width=3, height=2, alpha=0.7, beta=0.5, seed=3, max_avalanches=max_avalanches,
+                     lattice="hard-walls", loading="healing-load")  # fmt: skip
+    runs = [gc.simulate(scene, backend=b, registry=reg) for b in ("reference", "numba")]
+    _same(*runs)
+    assert runs[0].n_avalanches > 6  # more than the grains
+    if runs[0].stop_reason == "max_avalanches":
+        assert runs[0].n_avalanches == max_avalanches
+    # Checkpointed and resumed in chunks, across the trace's growth (checkpoint.py no longer
+    # refuses a pile with fewer cracked grains than its avalanches cracked).
+    run = Checkpointed(scene, registry=reg)
+    run.advance(5)
+    back = Checkpointed.restore(run.save(tmp_path / "c.h5"), scene, registry=reg)
+    while not back.done:
+        back.advance(3)
+    _same(back.result(), runs[1])

@@ -59,6 +59,7 @@ NEED_VARIATES = -1  # refill the variate buffer (state_i[I_NEED] of them) and ca
 NEED_LOAD = -4  # a plain-Python loading protocol's turn: set state_f[0], state_i[I_TRIGGER], the changes
 NEED_CRACK = -5  # a plain-Python crack() on candidates[:state_i[I_M]] (marked cracked); then the changes
 NEED_TEST = -7  # a plain-Python at_threshold() and select(): put the grains that crack in candidates
+NEED_TRACE = -8  # the record is full (a rule that heals grains): grow inputs.record and call again
 BAD_LOAD = -6  # a load hook returned a trigger that is not an intact grain (state_i[I_BAD]) or a bad scale
 CHECK_STRESS = -2  # debug check: stress of grain state_i[I_BAD] differs (state_f[1] kept, [2] fresh)
 CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (state_f[1], [2])
@@ -946,7 +947,7 @@ def set_pending(pending, candidates, lo, hi, m):
 
 
 @njit(cache=True, nogil=True)
-def keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale, limit_factor):
+def keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, cracked, scale, limit_factor):
     """Merge into the sorted ``candidates[:m]`` the grains of ``pending[:n_pend]`` still at threshold.
 
     Return the new count; ``candidates`` stays sorted (``pending`` is sorted
@@ -956,13 +957,14 @@ def keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale
     ``random`` schedules); it is overwritten. A recomputation finds only
     grains whose stress changed, so those that did not stay candidates
     through here; ``flag`` (``(N,)``, all 0, left so) skips those found twice.
+    A pending grain that a plain-Python ``crack()`` marked cracked is dropped.
     """
     for c in range(m):
         flag[candidates[c]] = 1
     k = 0
     for c in range(n_pend):
         g = pending[c]
-        if not flag[g] and scale * stress[g] >= thresholds[g] * limit_factor:
+        if not flag[g] and not cracked[g] and scale * stress[g] >= thresholds[g] * limit_factor:
             pending[k] = g
             k += 1
     for c in range(m):
@@ -1098,6 +1100,8 @@ def run(inputs):  # type: ignore[no-untyped-def]
             code = stop_code(state_i[I_CRACKED], n, t, max_fraction, max_avalanches, f, alpha)
             if code >= 0:
                 return code
+            if t >= out_force.shape[0]:  # more avalanches than grains (healing): no write past the end
+                return NEED_TRACE
             refresh_blocks(
                 stress, thresholds, cracked, bmax, smax, bstale, stale, state_i[I_NSTALE], sstale, inv,
                 stress_bits, peek, peek_bits, tmin, tmax, binexact, exact_blocks,
@@ -1256,9 +1260,12 @@ def run(inputs):  # type: ignore[no-untyped-def]
                             lim_u)  # fmt: skip
                 m = add_threshold_candidates(m, ch_grains, scale, limit_factor, stress, thresholds, cracked,
                                              candidates)  # fmt: skip
+                # A grain the component marked intact again (healed) may be at threshold unrecomputed.
+                m = add_threshold_candidates(m, ch_cracked, scale, limit_factor, stress, thresholds, cracked,
+                                             candidates)  # fmt: skip
                 if n_pend:
-                    m = keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale,
-                                     limit_factor)  # fmt: skip
+                    m = keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, cracked,
+                                     scale, limit_factor)  # fmt: skip
             state_i[I_M] = m
             state_i[I_PHASE] = PH_APPLY
             if check_every > 0 and state_i[I_ALL_SWEEPS] % check_every == 0:
@@ -1376,7 +1383,8 @@ def run(inputs):  # type: ignore[no-untyped-def]
                                          cracked, candidates)  # fmt: skip
         _clear_log(log)
         if n_pend:
-            m = keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, scale, limit_factor)
+            m = keep_pending(candidates, m, pending, n_pend, flag, stress, thresholds, cracked, scale,
+                             limit_factor)  # fmt: skip
         state_i[I_M] = m
         if EXTRAS and py_test:
             state_i[I_PHASE] = PH_APPLY  # the sweep is done: the next one asks for the test again
@@ -1632,8 +1640,8 @@ def full_update(parent_ptr, parent_idx, parent_edge, column, f, share, stress, t
 def add_threshold_candidates(m, ch_grains, scale, limit_factor, stress, thresholds, cracked, candidates):
     """Add to the sorted ``candidates[:m]`` the grains of ``ch_grains`` now at threshold.
 
-    ``ch_grains`` are those whose thresholds were written; return the new
-    count, the candidates sorted, without duplicates.
+    ``ch_grains`` are those whose thresholds (or cracked flags) were
+    written; return the new count, the candidates sorted, without duplicates.
     """
     for i in range(ch_grains.shape[0]):
         g = ch_grains[i]

@@ -169,8 +169,10 @@ class CrackRule(Configurable, ABC):
         ``f -> alpha f`` with ``alpha > 0``) says whether some column's force
         fell out of range (renormalisation sets such a force to 0, see
         docs/model.md, "Numerical representation"); the run then stops with
-        ``precision_limit``. A compiled rule is asked before every avalanche,
-        a rule with a plain-Python ``crack()`` when the loading finds no load.
+        ``precision_limit``. Both backends ask it when the loading finds no
+        load; before every avalanche a rule with a compiled crack gets the
+        kernels' test instead, with its ``alpha``
+        (:func:`~granular_crack.engine.state.forces_lost`).
 
         Parameters
         ----------

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from granular_crack.crack.base import CrackRule
+from granular_crack.engine.state import forces_lost
 from granular_crack.hooks import threshold_crack_hook
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.transfer.base import stick_breaking
@@ -156,13 +157,11 @@ class ThresholdCrackRule(CrackRule):
         Returns
         -------
         bool
-            True if ``alpha > 0`` and some ``f`` is below float64's smallest
-            normal number.
+            True if ``0 < alpha < 1`` and some ``f`` is below float64's
+            smallest normal number (:func:`~granular_crack.engine.state.forces_lost`,
+            the kernels' test).
         """
-        # With alpha > 0 no column force is 0 in exact arithmetic: a 0 is a force that
-        # fell below float64's range and was dropped (engine.state.renormalise); the
-        # kernels' stop rule (_kernels.full.stop_code) makes the same test.
-        return self.alpha > 0.0 and bool(np.any(state.f < np.finfo(np.float64).tiny))
+        return forces_lost(state.f, self.alpha)
 
     def hook_parameters(self) -> tuple[float, ...]:
         """What :func:`~granular_crack.hooks.threshold_crack_hook` reads.

@@ -295,9 +295,8 @@ def _read_checked(h5: Any, run: Checkpointed) -> dict[str, Any]:
     f = stored["state/f"]
     if not (np.isfinite(f).all() and (f >= 0).all()):
         raise CheckpointError("state/f holds values that are not finite and >= 0")
-    # A crack rule may mark more grains cracked than its avalanches count, never fewer.
-    if int(stored["state/cracked"].sum()) < int(stored["trace/sizes"].sum()):
-        raise CheckpointError("state/cracked holds fewer cracked grains than the avalanches cracked")
+    # No count of state/cracked is checked against the trace's sizes: a crack rule may mark more
+    # grains cracked than its avalanches count, and one that heals grains leaves fewer.
     return stored
 
 

@@ -509,9 +509,7 @@ def run(
         incremental.Field(state.f, share, stress, state.thresholds, state.cracked, state.crack_time),
         settings,
         incremental.Progress(stream.buffer, state_i, state_f),
-        incremental.Record(
-            trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction, trace.trigger
-        ),
+        _record(trace),
         work,
         incremental.Shares(q, in_share, edge_pos, edge_parent),
         changes.arrays,
@@ -542,6 +540,10 @@ def run(
         changes.clear()
         if code == incremental.NEED_VARIATES:
             stream.ensure(int(state_i[incremental.I_NEED]))
+            continue
+        if code == incremental.NEED_TRACE:
+            trace.grow(2 * trace.force.shape[0] + 16)
+            inputs = inputs._replace(record=_record(trace))
             continue
         if code == incremental.NEED_LOAD:
             assert view is not None
@@ -611,6 +613,13 @@ def _entry_point(dispatcher: Any, args: tuple[Any, ...]) -> Any:
     signature = tuple(dispatcher.typeof_pyval(a) for a in args)
     compiled = dispatcher.overloads.get(signature)
     return dispatcher if compiled is None else compiled.entry_point
+
+
+def _record(trace: Trace) -> incremental.Record:
+    """The trace's columns as the kernel writes them (the very arrays)."""
+    return incremental.Record(
+        trace.force, trace.force_after, trace.sizes, trace.sweeps, trace.cracked_fraction, trace.trigger
+    )
 
 
 _NONE = np.zeros(0, dtype=np.int64)

@@ -19,7 +19,14 @@ from granular_crack.crack.base import (
     checked_selection,
     checked_thresholds,
 )
-from granular_crack.engine.state import LOST_BELOW, RENORMALISE_BELOW, RENORMALISE_BY, PileState, renormalise
+from granular_crack.engine.state import (
+    LOST_BELOW,
+    RENORMALISE_BELOW,
+    RENORMALISE_BY,
+    PileState,
+    forces_lost,
+    renormalise,
+)
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
 from granular_crack.lattice.base import LatticeGraph
@@ -135,8 +142,9 @@ def run(
     t = start
     while True:
         reason = limits.reason(t, int(state.cracked.sum()), n)
-        # A compiled rule's range test runs here too, as in the kernels' stop rule (full.stop_code).
-        if not reason and crack.compiled_crack and crack.load_lost(state):
+        # A compiled rule's range test runs here too, the kernels' stop rule (full.stop_code) with
+        # the alpha they read: a load_lost() of its own is asked at the end, as on the compiled engine.
+        if not reason and crack.compiled_crack and forces_lost(state.f, float(getattr(crack, "alpha", 1.0))):
             reason = "precision_limit"
         if reason:
             break

@@ -34,6 +34,29 @@ RENORMALISE_BELOW = 2.0**-256
 LOST_BELOW = float(np.finfo(np.float64).tiny)  # 2**-1022
 
 
+def forces_lost(f: NDArray[np.float64], alpha: float) -> bool:
+    """Whether float64's range has taken a column force: the stop rule ``precision_limit``.
+
+    With ``0 < alpha < 1`` no column force is 0 in exact arithmetic, so one
+    below ``LOST_BELOW`` fell out of range and was dropped (:func:`renormalise`);
+    with ``alpha`` 0 or 1 a zero force is the model's. The kernels' stop rule
+    (``_kernels.full.stop_code``) makes this very test, so both backends stop alike.
+
+    Parameters
+    ----------
+    f : ndarray of float64, shape (L,)
+        The column forces.
+    alpha : float
+        The factor a crack multiplies its column's force by.
+
+    Returns
+    -------
+    bool
+        True if a force was lost.
+    """
+    return 0.0 < alpha < 1.0 and bool(np.any(f < LOST_BELOW))
+
+
 def renormalise(f: NDArray[np.float64], below: float, by: float, lost_below: float) -> bool:
     """Keep the piston ``f`` in range after an avalanche, in place.
 

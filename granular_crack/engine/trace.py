@@ -31,7 +31,10 @@ class Limits:
     max_cracked_fraction: float | None = None
 
     def capacity(self, n_grains: int) -> int:
-        """Avalanches a run can have: each cracks at least one grain.
+        """Avalanches a run's trace is allocated for: each cracks at least one grain.
+
+        A rule that heals grains (marks them intact again) can have more:
+        the trace then grows (:meth:`Trace.grow`).
 
         Parameters
         ----------
@@ -58,9 +61,10 @@ class Limits:
         Returns
         -------
         tuple of (int, float)
-            ``(max_avalanches, max_cracked_fraction)``; ``n_grains + 1`` and 2.0 for none.
+            ``(max_avalanches, max_cracked_fraction)``; ``2**62`` and 2.0 for none.
         """
-        max_av = self.capacity(n_grains) if self.max_avalanches is not None else n_grains + 1
+        # Not capped at n_grains: a healing rule can run more avalanches than there are grains.
+        max_av = self.max_avalanches if self.max_avalanches is not None else 2**62
         frac = self.max_cracked_fraction if self.max_cracked_fraction is not None else 2.0
         return max_av, float(frac)
 
@@ -140,6 +144,19 @@ class Trace:
         """
         return cls(**columns.empty(capacity))  # type: ignore[arg-type]
 
+    def grow(self, capacity: int) -> None:
+        """Reallocate every column for ``capacity`` avalanches, in place, keeping what it holds.
+
+        Parameters
+        ----------
+        capacity : int
+            Rows to allocate, at least the current number.
+        """
+        bigger = columns.empty(capacity)
+        for name, column in columns.of(self).items():
+            bigger[name][: column.shape[0]] = column
+            setattr(self, name, bigger[name])
+
     def record(self, t: int, **values: float) -> None:
         """Store avalanche ``t`` (numbered from 1).
 
@@ -152,6 +169,8 @@ class Trace:
         """
         if values.keys() != set(columns.NAMES):
             raise TypeError(f"Trace.record needs exactly the columns {columns.NAMES}, got {tuple(values)}")
+        if t > self.force.shape[0]:  # more avalanches than grains: a rule that heals grains
+            self.grow(max(2 * self.force.shape[0], t, 16))
         for name, value in values.items():
             getattr(self, name)[t - 1] = value
 
