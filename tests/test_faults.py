@@ -484,9 +484,11 @@ CKPT_DAMAGE = {
     "scalar f": (_replace("state/f", 1.0), "state/f has the shape ()"),
     "length-1 f": (_replace("state/f", np.ones(1)), "state/f has the shape (1,)"),
     "NaN f": (lambda h5: _replace("state/f", np.full(h5["state/f"].shape, np.nan))(h5), "not finite"),
+    # Fewer cracked grains than the avalanches cracked is no longer refused by itself (a rule may
+    # heal grains); the checksum still catches this file.
     "all-false cracked": (
         lambda h5: _replace("state/cracked", np.zeros(h5["state/cracked"].shape, dtype=bool))(h5),
-        "state/cracked",
+        "do not match its checksum",
     ),
     "empty variates": (_replace("state/variates", np.zeros(0)), "do not match its checksum"),
     "tampered stop_reason": (_attr("stop_reason", "all_cracked"), "do not match its checksum"),
