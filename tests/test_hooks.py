@@ -21,6 +21,7 @@ from granular_crack import hooks
 from granular_crack._kernels import incremental
 from granular_crack.crack import CrackRule, ThresholdCrackRule
 from granular_crack.engine.checkpoint import Checkpointed
+from granular_crack.errors import ComponentError
 from granular_crack.loading import ExtremalLoading, LoadingProtocol
 from granular_crack.registry import Registry
 from tests.test_python_events import NumpyExtremal, RandomWeakening
@@ -515,3 +516,19 @@ def test_bad_hooks_name_the_component(registry: Registry, parts: dict, error: ty
         gc.simulate(_scene(**parts), registry=registry)
     for word in words:
         assert word in str(info.value)
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+@pytest.mark.parametrize("rule", [Weakening, WeakeningHook])
+def test_a_threshold_weakened_out_of_range_fails_alike_in_python_and_in_a_hook(
+    backend: str, rule: type
+) -> None:
+    """A factor 0 sets neighbours' thresholds to 0: the kernel checks what a hook wrote as the
+    reference backend checks the pile after crack() (before, a 0 threshold ran on)."""
+    scene = gc.Scene(
+        width=8, height=8, alpha=0.8, beta=0.3, seed=1, max_avalanches=30, crack=rule(alpha=0.8, factor=0.0)
+    )
+    with pytest.raises(
+        ComponentError, match=rf"crack rule '{rule.name}': crack\(\) wrote threshold 0.0 at grain \d+"
+    ):
+        gc.simulate(scene, backend=backend)

@@ -399,3 +399,9 @@ def test_rotate_moves_the_second_run_before_the_first(values: list[int], i: int,
     a = np.array(values, dtype=np.int64)
     incremental.rotate(a, lo, mid, hi)
     assert a.tolist() == values[:lo] + values[mid:hi] + values[lo:mid] + values[hi:]
+
+
+def test_the_kernels_threshold_range_is_the_scenes() -> None:
+    from granular_crack.scene import THRESHOLD_RANGE
+
+    assert (incremental.THRESHOLD_LOW, incremental.THRESHOLD_HIGH) == THRESHOLD_RANGE

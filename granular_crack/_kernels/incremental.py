@@ -60,6 +60,9 @@ NEED_LOAD = -4  # a plain-Python loading protocol's turn: set state_f[0], state_
 NEED_CRACK = -5  # a plain-Python crack() on candidates[:state_i[I_M]] (marked cracked); then the changes
 NEED_TEST = -7  # a plain-Python at_threshold() and select(): put the grains that crack in candidates
 NEED_TRACE = -8  # the record is full (a rule that heals grains): grow inputs.record and call again
+BAD_THRESHOLD = -9  # a component wrote threshold state_i[I_BAD] outside the range below (or NaN)
+#: scene.THRESHOLD_RANGE (a test keeps them equal): beyond it float64 loads overflow or underflow.
+THRESHOLD_LOW, THRESHOLD_HIGH = 1e-300, 1e300
 BAD_LOAD = -6  # a load hook returned a trigger that is not an intact grain (state_i[I_BAD]) or a bad scale
 CHECK_STRESS = -2  # debug check: stress of grain state_i[I_BAD] differs (state_f[1] kept, [2] fresh)
 CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (state_f[1], [2])
@@ -88,8 +91,9 @@ CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (sta
     I_LO,
     I_HI,
     I_NO_INV,
-) = range(22)
-N_STATE_I = 22
+    I_THR_BAD,
+) = range(23)
+N_STATE_I = 23
 # Float state: scale, the two values a failed check reports, the scale the run resumed from,
 # and a lower bound of every ``thresholds[g] * limit_factor`` (0 until the first call sets it).
 N_STATE_F = 5
@@ -1123,6 +1127,8 @@ def run(inputs):  # type: ignore[no-untyped-def]
                     share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale,
                     state_i, inv, lim_u, thresholds, tmin, tmax, limit_factor, state_f,
                 )  # fmt: skip
+                if state_i[I_THR_BAD]:
+                    return BAD_THRESHOLD
                 _update(width, band or state_i[I_BAND] != 0, f, q, stress, thresholds, cracked, state_f[0],
                         limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, one,
                         reach, child_ptr, child_idx, parent_ptr, parent_idx, column, in_share, dirty,
@@ -1171,6 +1177,8 @@ def run(inputs):  # type: ignore[no-untyped-def]
             inv, lim_u = thresholds_written(
                 ch_grains, inv, lim_u, thresholds, tmin, tmax, limit_factor, state_i, state_f
             )
+            if state_i[I_THR_BAD]:
+                return BAD_THRESHOLD
             band_now = band or state_i[I_BAND] != 0
             if state_i[I_CH_STRESS]:
                 # The protocol wrote the field itself: the field is a function of f and the
@@ -1242,6 +1250,8 @@ def run(inputs):  # type: ignore[no-untyped-def]
             inv, lim_u = thresholds_written(
                 ch_grains, inv, lim_u, thresholds, tmin, tmax, limit_factor, state_i, state_f
             )
+            if state_i[I_THR_BAD]:
+                return BAD_THRESHOLD
             if state_i[I_CH_STRESS]:
                 # The field was written by a component: it is a function of f and the shares, so
                 # it is recomputed whole (as after load(), and in the reference backend), and
@@ -1356,6 +1366,8 @@ def run(inputs):  # type: ignore[no-untyped-def]
             share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i,
             inv, lim_u, thresholds, tmin, tmax, limit_factor, state_f,
         )  # fmt: skip
+        if state_i[I_THR_BAD]:
+            return BAD_THRESHOLD
         state_i[I_CRACKED] += hi - lo
         state_i[I_SIZE] += hi - lo
         state_i[I_SWEEPS] += 1
@@ -1504,12 +1516,18 @@ def thresholds_written(grains, inv, lim_u, thresholds, tmin, tmax, limit_factor,
     in ``state_f``); it is never raised: a threshold that grows leaves it
     valid, only looser. The written grains' blocks' threshold bounds
     ``tmin``, ``tmax`` widen to cover them (:func:`refresh_blocks`).
+    A threshold outside ``[THRESHOLD_LOW, THRESHOLD_HIGH]`` or NaN sets
+    ``state_i[I_THR_BAD]`` and ``state_i[I_BAD]`` (its grain, the first):
+    the caller returns ``BAD_THRESHOLD``.
     """
     if grains.shape[0] == 0:
         return inv, lim_u
     for i in range(grains.shape[0]):
         g = grains[i]
         t = thresholds[g]
+        if not (t >= THRESHOLD_LOW and t <= THRESHOLD_HIGH) and not state_i[I_THR_BAD]:
+            state_i[I_THR_BAD] = 1
+            state_i[I_BAD] = g
         v = t * limit_factor
         lim_u = v if v < lim_u else lim_u
         b = g >> BLOCK_SHIFT

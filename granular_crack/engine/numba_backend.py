@@ -557,7 +557,6 @@ def run(
             state_f[0] = last_scale
             state_i[incremental.I_TRIGGER] = int(trigger)
             changes.collect(state_i)
-            changes.check_thresholds(f"loading protocol {loading.name!r}: load()", state.thresholds)
             continue
         if code == incremental.NEED_CRACK:
             assert view is not None
@@ -566,7 +565,6 @@ def run(
             crack.crack(view, work.candidates[lo:hi].copy(), stream)
             checked_scale_kept(crack, "crack", scale, view.scale)
             changes.collect(state_i)
-            changes.check_thresholds(f"crack rule {crack.name!r}: crack()", state.thresholds)
             continue
         if code == incremental.NEED_TEST:
             assert view is not None
@@ -575,6 +573,14 @@ def run(
             continue
         if code in (incremental.CHECK_STRESS, incremental.CHECK_BLOCK):
             _check_failed(code, state_i, state_f)
+        if code == incremental.BAD_THRESHOLD:  # the kernel checked the entries written
+            by_load = state_i[incremental.I_PHASE] in (incremental.PH_LOAD, incremental.PH_PY_LOAD)
+            what = (
+                f"loading protocol {loading.name!r}: load()"
+                if by_load
+                else f"crack rule {crack.name!r}: crack()"
+            )
+            checked_thresholds(what, state.thresholds, np.array([state_i[incremental.I_BAD]]))
         if code == incremental.BAD_LOAD:
             raise hooks.bad_load(
                 f"loading protocol {loading.name!r}", float(state_f[1]), int(state_i[incremental.I_BAD]), n
@@ -718,11 +724,6 @@ class _Changes:
             if array.written():
                 return name
         return ""
-
-    def check_thresholds(self, what: str, thresholds: NDArray[np.float64]) -> None:
-        """Refuse thresholds out of range among those just written (:func:`checked_thresholds`)."""
-        if self.arrays.grains.size:
-            checked_thresholds(what, thresholds, self.arrays.grains)
 
     def collect(self, state_i: NDArray[np.int64]) -> None:
         # Once per event of a plain-Python component, right after its Python, whose caches the

@@ -149,8 +149,8 @@ def run(
         if reason:
             break
         trigger = checked_trigger(loading, loading.load(state), state.cracked)
-        if not loading.compiled_load:  # what the compiled engine checks of a Python load()'s writes
-            checked_thresholds(f"loading protocol {loading.name!r}: load()", state.thresholds, None)
+        # Every grain: this backend cannot see which were written (the kernels check those).
+        checked_thresholds(f"loading protocol {loading.name!r}: load()", state.thresholds, None)
         if trigger >= 0:
             state.scale = checked_scale(loading, state.scale)
         # The field is a function of f and the shares: a protocol that changed f (or wrote the
@@ -175,8 +175,7 @@ def run(
                 state.crack_time[grains] = t
             crack.crack(state, grains, stream)
             checked_scale_kept(crack, "crack", scale, state.scale)
-            if not crack.compiled_crack:
-                checked_thresholds(f"crack rule {crack.name!r}: crack()", state.thresholds, None)
+            checked_thresholds(f"crack rule {crack.name!r}: crack()", state.thresholds, None)
             size += len(grains)
             sweeps += 1
             state.stress = plan.propagate(state.f, state.share)
