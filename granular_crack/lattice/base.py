@@ -10,6 +10,7 @@ works with every backend.
 
 from __future__ import annotations
 
+import contextvars
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, ClassVar
 
@@ -30,20 +31,68 @@ IntArray = NDArray[np.int64]
 #: The arrays of a :class:`LatticeGraph`, each checked and stored as read-only int64.
 _ARRAYS = ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", "column", "level")
 
-_STRUCTURE = {
-    graph_kernels.BAD_CHILD_PTR: "child_ptr[{i}] = {v}: CSR offsets must rise from 0 to E = {e}",
-    graph_kernels.BAD_PARENT_PTR: "parent_ptr[{i}] = {v}: CSR offsets must rise from 0 to E = {e}",
-    graph_kernels.BAD_CHILD: "child_idx[{i}] = {v}: a child must be numbered above its parent "
-    "(topological order) and below N = {n}",
-    graph_kernels.BAD_PARENT: "parent_idx[{i}] = {v}: a parent must be numbered below its child and >= 0",
-    graph_kernels.BAD_PARENT_EDGE: "parent_edge[{i}] = {v}: edges are numbered 0 .. E-1 = {e1}",
-    graph_kernels.EDGE_TWICE: "parent_edge[{i}] = {v}: that edge is some other parent slot's already",
-    graph_kernels.EDGE_ENDS: "parent_edge[{i}] = {v}: that edge does not join parent_idx[{i}] to this "
-    "slot's grain",
-    graph_kernels.BAD_COLUMN: "column[{i}] = {v}: piston segments are 0 .. n_columns-1 = {c1}",
-    graph_kernels.BAD_LEVEL: "level[{i}] = {v}: a grain's level is 0 without parents, else one more "
-    "than its deepest parent's",
-}
+
+#: Set while from_rows / from_children build a graph whose structure their own code guarantees:
+#: the one-pass check below is then skipped (it is 3-4x the build on a 1000 x 1000 lattice).
+_BUILT_HERE: contextvars.ContextVar[bool] = contextvars.ContextVar("built_here", default=False)
+
+
+def _structure_error(g: LatticeGraph) -> str:
+    """The first rule of the graph's arrays that ``g`` breaks, as a message, or ``""``.
+
+    Vectorised NumPy, O(N + E), no compiled code: a plain run's start must
+    not wait for numba (the kernels it runs are compiled ahead of time). The
+    lengths are checked before.
+    """
+    n, e = g.n_grains, g.n_edges
+    for name in ("child_ptr", "parent_ptr"):
+        ptr = getattr(g, name)
+        bad = np.flatnonzero(np.diff(ptr) < 0)
+        if ptr[0] != 0 or ptr[-1] != e or bad.size:
+            i = 0 if ptr[0] != 0 else int(bad[0]) + 1 if bad.size else n
+            return f"{name}[{i}] = {int(ptr[i])}: CSR offsets must rise from 0 to E = {e}"
+    owner = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.child_ptr))  # each edge's parent
+    bad = np.flatnonzero((g.child_idx <= owner) | (g.child_idx >= n))
+    if bad.size:
+        i = int(bad[0])
+        return (
+            f"child_idx[{i}] = {int(g.child_idx[i])}: a child must be numbered above its parent "
+            f"(topological order) and below N = {n}"
+        )
+    child = np.repeat(np.arange(n, dtype=np.int64), np.diff(g.parent_ptr))  # each parent slot's grain
+    bad = np.flatnonzero((g.parent_idx < 0) | (g.parent_idx >= child))
+    if bad.size:
+        i = int(bad[0])
+        return f"parent_idx[{i}] = {int(g.parent_idx[i])}: a parent must be numbered below its child and >= 0"
+    edge = g.parent_edge
+    bad = np.flatnonzero((edge < 0) | (edge >= e))
+    if bad.size:
+        i = int(bad[0])
+        return f"parent_edge[{i}] = {int(edge[i])}: edges are numbered 0 .. E-1 = {e - 1}"
+    if e and not (np.bincount(edge, minlength=e) == 1).all():  # E slots: once each, or one twice
+        order = np.argsort(edge, kind="stable")  # only here: slots by edge, a repeat's later slots
+        i = int(order[1:][edge[order[1:]] == edge[order[:-1]]].min())
+        return f"parent_edge[{i}] = {int(edge[i])}: that edge is some other parent slot's already"
+    bad = np.flatnonzero((g.child_idx[edge] != child) | (owner[edge] != g.parent_idx))
+    if bad.size:
+        i = int(bad[0])
+        return (
+            f"parent_edge[{i}] = {int(edge[i])}: that edge does not join parent_idx[{i}] to this slot's grain"
+        )
+    # Level: 0 without parents, else one more than the deepest parent's (grain by grain, which
+    # by induction over the topological order is the whole definition).
+    expected = np.zeros(n, dtype=np.int64)
+    has = np.diff(g.parent_ptr) > 0
+    if e:
+        expected[has] = np.maximum.reduceat(g.level[g.parent_idx], g.parent_ptr[:-1][has]) + 1
+    bad = np.flatnonzero(g.level != expected)
+    if bad.size:
+        i = int(bad[0])
+        return (
+            f"level[{i}] = {int(g.level[i])}: a grain's level is 0 without parents, else one more "
+            "than its deepest parent's"
+        )
+    return ""
 
 
 def _integers(name: str, value: object) -> IntArray:
@@ -212,7 +261,8 @@ class LatticeGraph:
         for name in _ARRAYS:
             object.__setattr__(self, name, _integers(name, getattr(self, name)))
         self._check_sizes()
-        self._check_structure()
+        if not _BUILT_HERE.get():
+            self._check_structure()
         if self.stencil is not None:
             self._check_stencil(self.stencil)
 
@@ -246,22 +296,19 @@ class LatticeGraph:
                 f"product is the number of grains N = {n}"
             )
         object.__setattr__(self, "shape", tuple(int(x) for x in shape))
+        bad = np.flatnonzero((self.column < 0) | (self.column >= nc))
+        if bad.size:  # the user's numbers even where the builders made the rest (from_children)
+            i = int(bad[0])
+            raise ValueError(
+                f"LatticeGraph column[{i}] = {int(self.column[i])}: piston segments are 0 .. "
+                f"n_columns-1 = {nc - 1}"
+            )
 
     def _check_structure(self) -> None:
         """Refuse arrays that are not one consistent DAG: the kernels index with them unchecked."""
-        code, i = graph_kernels.structure_error(
-            self.child_ptr, self.child_idx, self.parent_ptr, self.parent_idx, self.parent_edge,
-            self.column, self.level, self.n_columns, np.zeros(self.n_edges, dtype=np.uint8),
-        )  # fmt: skip
-        if code:
-            name = _STRUCTURE[code].split("[", 1)[0]
-            value = int(getattr(self, name)[i])
-            raise ValueError(
-                "LatticeGraph "
-                + _STRUCTURE[code].format(
-                    i=i, v=value, n=self.n_grains, e=self.n_edges, e1=self.n_edges - 1, c1=self.n_columns - 1
-                )
-            )
+        error = _structure_error(self)
+        if error:
+            raise ValueError(f"LatticeGraph {error}")
 
     def _check_stencil(self, stencil: RowStencil) -> None:
         """Refuse a declared stencil that the arrays do not follow (a lie would corrupt the field)."""
@@ -317,7 +364,11 @@ class LatticeGraph:
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ValueError(f"{name}={value!r} is not allowed: {name} must be an integer >= 1")
         arrays = stencil.arrays(int(height), int(width))
-        return cls(shape=(int(height), int(width)), n_columns=int(width), stencil=stencil, **arrays)
+        token = _BUILT_HERE.set(True)  # the stencil's arrays are a DAG by construction
+        try:
+            return cls(shape=(int(height), int(width)), n_columns=int(width), stencil=stencil, **arrays)
+        finally:
+            _BUILT_HERE.reset(token)
 
     @property
     def n_grains(self) -> int:
@@ -413,17 +464,23 @@ class LatticeGraph:
         parent_edge = by_child.astype(np.int64)
         level = np.zeros(n, dtype=np.int64)
         graph_kernels.levels(parent_ptr, parent_idx, level)
-        return cls(
-            shape=shape or (n,),
-            n_columns=n_columns,
-            child_ptr=child_ptr,
-            child_idx=child_idx,
-            parent_ptr=parent_ptr,
-            parent_idx=parent_idx,
-            parent_edge=parent_edge,
-            column=np.asarray(column),  # checked by the constructor: integers, in range
-            level=level,
-        )
+        # The edges and levels are consistent by construction (the children were checked above);
+        # the constructor still checks column, n_columns and shape, the caller's own.
+        token = _BUILT_HERE.set(True)
+        try:
+            return cls(
+                shape=shape or (n,),
+                n_columns=n_columns,
+                child_ptr=child_ptr,
+                child_idx=child_idx,
+                parent_ptr=parent_ptr,
+                parent_idx=parent_idx,
+                parent_edge=parent_edge,
+                column=np.asarray(column),
+                level=level,
+            )
+        finally:
+            _BUILT_HERE.reset(token)
 
 
 class Lattice(Configurable, ABC):
