@@ -83,8 +83,10 @@ def main() -> None:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             kernels = {"old": module_at(args.rev, KERNEL, Path(tmp)), "new": this_kernel}
-            for name in dir(this_kernel):  # a return code added since (NEED_TRACE): the old never gives it
-                if name.startswith("NEED_") and not hasattr(kernels["old"], name):
+            # A constant added since (a return code the old kernel never gives, such as NEED_TRACE
+            # or BAD_THRESHOLD), which this checkout's driver reads.
+            for name in dir(this_kernel):
+                if name.isupper() and not hasattr(kernels["old"], name):
                     setattr(kernels["old"], name, getattr(this_kernel, name))
             small = attrs.evolve(scene, width=20, height=20, max_avalanches=20)
             for kernel in kernels.values():  # compile both before the clock runs

@@ -76,7 +76,8 @@ def lattice_path(lattice_class: type) -> str:
     str
         ``"square rows update"``, ``"band rows update"``, ``"graph update"``,
         what decides it, or ``"broken: ..."`` for an 8 x 8 lattice whose
-        ``graph()`` raises or returns no ``LatticeGraph``.
+        ``graph()`` raises anything but a ``ValueError`` (a parameter it
+        needs) or returns no ``LatticeGraph``.
     """
     from granular_crack.engine.numba_backend import UPDATE_WORDS, lattice_update
     from granular_crack.lattice import LatticeGraph
@@ -87,6 +88,8 @@ def lattice_path(lattice_class: type) -> str:
         return "update decided by its graph: scene check names it"
     try:
         graph = lattice.graph()
+    except ValueError:  # it needs a parameter of its own (a file to read): a scene's graph decides
+        return "update decided by its graph: scene check names it"
     except Exception as err:
         why = str(err).splitlines()[0] if str(err) else ""
         why = why if len(why) <= 70 else why[:67] + "..."

@@ -112,7 +112,7 @@ def scene_attrs(result: Result) -> dict[str, Any]:
     dict of str to Any
         Attribute name -> str, int or float.
     """
-    from granular_crack.scenefile import scene_to_toml
+    from granular_crack.scenefile import COMPONENT_FIELDS, scene_to_toml
 
     out: dict[str, Any] = {}
     for field in attrs.fields(type(result.scene)):
@@ -128,10 +128,11 @@ def scene_attrs(result: Result) -> dict[str, Any]:
         version=result.version,
         n_avalanches=result.n_avalanches,
     )
-    try:
+    objects = (getattr(result.scene, name) for name in COMPONENT_FIELDS)
+    if any(value is not None and not isinstance(value, str) for value in objects):
+        out["scene_repr"] = repr(result.scene)  # component objects, which no scene file can name
+    else:
         out["scene_toml"] = scene_to_toml(result.scene)
-    except ValueError:  # component objects, which no scene file can name: their repr, to read
-        out["scene_repr"] = repr(result.scene)
     return out
 
 

@@ -532,3 +532,33 @@ def test_a_threshold_weakened_out_of_range_fails_alike_in_python_and_in_a_hook(
         ComponentError, match=rf"crack rule '{rule.name}': crack\(\) wrote threshold 0.0 at grain \d+"
     ):
         gc.simulate(scene, backend=backend)
+
+
+@numba.njit(cache=True)
+def nan_and_no_scale(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    hooks.set_threshold(pile, log, 0, np.nan)
+    _, trigger = hooks.most_loaded(pile)
+    return 0.0 * params[0], trigger
+
+
+@attrs.frozen
+class NanAndNoScaleHook(LoadingProtocol):
+    """A load hook that writes a NaN threshold and returns a scale of 0: two faults at once."""
+
+    name = "t-nan-and-no-scale"
+    load_hook = nan_and_no_scale
+
+    def hook_parameters(self) -> tuple[float, ...]:
+        return (1.0,)
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+def test_a_load_hook_with_two_faults_is_named_for_the_same_one_on_every_backend(backend: str) -> None:
+    """The hook's (scale, trigger) first, then what it wrote, as the reference backend checks them."""
+    scene = gc.Scene(
+        width=8, height=8, alpha=0.8, beta=0.3, seed=1, max_avalanches=5, loading=NanAndNoScaleHook()
+    )
+    with pytest.raises(
+        ComponentError, match=r"'t-nan-and-no-scale': load_hook returned scale 0.0 and trigger"
+    ):
+        gc.simulate(scene, backend=backend)

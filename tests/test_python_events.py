@@ -1084,23 +1084,26 @@ class WholeArrays(ThresholdCrackRule):
             "list": current.tolist(),
             "scalar": 1.5,
             "short": current[:-1].copy(),
+            "none": None,
+            "copy": np.array(current),
         }[self.how]
         setattr(state, self.what, value)
+        if self.how == "copy":  # written after the assignment: the pile took a copy, on both backends
+            value *= 0.9
 
 
 @pytest.mark.parametrize("what", ["f", "thresholds"])
 def test_a_whole_array_assignment_is_taken_alike_on_every_backend(what: str) -> None:
     """Before: a list ran on the compiled engine and was a TypeError on the reference backend."""
     base = {"width": 8, "height": 10, "alpha": 0.9, "beta": 0.3, "seed": 2, "max_avalanches": 30}
-    for how in ("list", "scalar"):
+    for how in ("list", "scalar", "copy"):
         scene = gc.Scene(**base, crack=WholeArrays(alpha=0.9, what=what, how=how))
         _same(*(gc.simulate(scene, backend=b) for b in ("reference", "numba")))
-    scene = gc.Scene(**base, crack=WholeArrays(alpha=0.9, what=what, how="short"))
-    for backend in ("reference", "numba"):
-        with pytest.raises(
-            ValueError, match=rf"state.{what} = an array of shape \(\d+,\): it must be numbers of"
-        ):
-            gc.simulate(scene, backend=backend)
+    for how, shown in (("short", r"an array of shape \(\d+,\)"), ("none", r"a NoneType of shape \(\)")):
+        scene = gc.Scene(**base, crack=WholeArrays(alpha=0.9, what=what, how=how))
+        for backend in ("reference", "numba"):
+            with pytest.raises(ValueError, match=rf"state.{what} = {shown}: it must be numbers of"):
+                gc.simulate(scene, backend=backend)
 
 
 @attrs.frozen
@@ -1259,9 +1262,10 @@ def test_a_run_of_more_avalanches_than_grains_records_them_all_alike(tmp_path, m
         assert runs[0].n_avalanches == max_avalanches
     # Checkpointed and resumed in chunks, across the trace's growth (checkpoint.py no longer
     # refuses a pile with fewer cracked grains than its avalanches cracked).
-    run = Checkpointed(scene, registry=reg)
-    run.advance(5)
-    back = Checkpointed.restore(run.save(tmp_path / "c.h5"), scene, registry=reg)
-    while not back.done:
-        back.advance(3)
-    _same(back.result(), runs[1])
+    for saved_after in (5, 7):  # before and after the trace's first allocation, 6 rows
+        run = Checkpointed(scene, registry=reg)
+        run.advance(saved_after)
+        back = Checkpointed.restore(run.save(tmp_path / f"c{saved_after}.h5"), scene, registry=reg)
+        while not back.done:
+            back.advance(3)
+        _same(back.result(), runs[1])

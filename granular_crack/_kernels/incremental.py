@@ -1127,8 +1127,6 @@ def run(inputs):  # type: ignore[no-untyped-def]
                     share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale,
                     state_i, inv, lim_u, thresholds, tmin, tmax, limit_factor, state_f,
                 )  # fmt: skip
-                if state_i[I_THR_BAD]:
-                    return BAD_THRESHOLD
                 _update(width, band or state_i[I_BAND] != 0, f, q, stress, thresholds, cracked, state_f[0],
                         limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp, one,
                         reach, child_ptr, child_idx, parent_ptr, parent_idx, column, in_share, dirty,
@@ -1139,12 +1137,17 @@ def run(inputs):  # type: ignore[no-untyped-def]
                     stress_bits, peek, peek_bits, tmin, tmax, binexact, exact_blocks,
                 )  # fmt: skip
                 state_i[I_NSTALE] = 0
-            if trigger < 0:
-                return 3
-            if trigger >= n or cracked[trigger] or not (scale > 0.0 and np.isfinite(scale)):
+            # In the reference backend's order: the hook's (scale, trigger), then what it wrote.
+            if trigger >= 0 and (
+                trigger >= n or cracked[trigger] or not (scale > 0.0 and np.isfinite(scale))
+            ):
                 state_i[I_BAD] = trigger
                 state_f[1] = scale
                 return BAD_LOAD
+            if state_i[I_THR_BAD]:
+                return BAD_THRESHOLD
+            if trigger < 0:
+                return 3
             if force_step > 0.0 and state_f[0] > 0.0:
                 # Finite force steps: the piston goes up from where it is in steps of
                 # (1 + force_step) until it reaches the scale the protocol asks for.

@@ -197,6 +197,8 @@ class Checkpointed(Run):
         t = int(stored["avalanches"])
         for name in _STATE:
             getattr(run.state, name)[...] = stored[f"state/{name}"]
+        if t > run.trace.force.shape[0]:  # more avalanches than grains (healing)
+            run.trace.grow(t)
         for name in columns.NAMES:
             getattr(run.trace, name)[:t] = stored[f"trace/{name}"]
         if "snapshots/avalanche" in stored:
@@ -257,10 +259,13 @@ def _read_checked(h5: Any, run: Checkpointed) -> dict[str, Any]:
             raise CheckpointError(f"{key} has the shape {found}, this run's is {shape}")
         return np.asarray(ds[()], dtype=dtype)
 
-    capacity = run.trace.force.shape[0]
+    # At most the scene's max_avalanches; without one, any number (a rule that heals grains runs
+    # more avalanches than there are grains): the trace datasets must then hold that many.
+    limit = run.scene.max_avalanches
     t = number(h5.attrs["avalanches"])
-    if not isinstance(t, int) or not 0 <= t <= capacity:
-        raise CheckpointError(f"avalanches={t!r} is not an integer in [0, {capacity}]")
+    if not isinstance(t, int) or t < 0 or (limit is not None and t > limit):
+        allowed = f"[0, {limit}]" if limit is not None else ">= 0"
+        raise CheckpointError(f"avalanches={t!r} is not an integer in {allowed}")
     stop_reason = h5.attrs["stop_reason"]
     stop_reason = stop_reason.decode() if isinstance(stop_reason, bytes) else stop_reason
     if stop_reason not in ("", *STOP_REASONS):

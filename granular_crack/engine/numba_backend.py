@@ -580,7 +580,7 @@ def run(
                 if by_load
                 else f"crack rule {crack.name!r}: crack()"
             )
-            checked_thresholds(what, state.thresholds, np.array([state_i[incremental.I_BAD]]))
+            checked_thresholds(what, state.thresholds, None)  # names the lowest, as the reference does
         if code == incremental.BAD_LOAD:
             raise hooks.bad_load(
                 f"loading protocol {loading.name!r}", float(state_f[1]), int(state_i[incremental.I_BAD]), n

@@ -138,7 +138,7 @@ def run(
     plan = LevelPlan(state.graph)
     n = state.graph.n_grains
     trace = Trace.empty(limits.capacity(n)) if trace is None else trace
-    state.stress = plan.propagate(state.f, state.share)
+    _set_stress(state, plan.propagate(state.f, state.share))
     t = start
     while True:
         reason = limits.reason(t, int(state.cracked.sum()), n)
@@ -149,13 +149,13 @@ def run(
         if reason:
             break
         trigger = checked_trigger(loading, loading.load(state), state.cracked)
-        # Every grain: this backend cannot see which were written (the kernels check those).
-        checked_thresholds(f"loading protocol {loading.name!r}: load()", state.thresholds, None)
         if trigger >= 0:
             state.scale = checked_scale(loading, state.scale)
+        # Then what it wrote, as the kernels check it; every grain: this backend cannot see which.
+        checked_thresholds(f"loading protocol {loading.name!r}: load()", state.thresholds, None)
         # The field is a function of f and the shares: a protocol that changed f (or wrote the
         # field itself) gets it recomputed, so every sweep reads the field of the state it left.
-        state.stress = plan.propagate(state.f, state.share)
+        _set_stress(state, plan.propagate(state.f, state.share))
         if trigger < 0:
             reason = "no_load"
             break
@@ -178,7 +178,7 @@ def run(
             checked_thresholds(f"crack rule {crack.name!r}: crack()", state.thresholds, None)
             size += len(grains)
             sweeps += 1
-            state.stress = plan.propagate(state.f, state.share)
+            _set_stress(state, plan.propagate(state.f, state.share))
             at = checked_mask(crack, crack.at_threshold(state), n)
             checked_scale_kept(crack, "at_threshold", scale, state.scale)
             at_threshold = checked_grains(crack, at, state.cracked)
@@ -188,8 +188,13 @@ def run(
             cracked_fraction=state.cracked.sum() / n, trigger=trigger,
         )  # fmt: skip
         if renormalise(state.f, RENORMALISE_BELOW, RENORMALISE_BY, LOST_BELOW):
-            state.stress = plan.propagate(state.f, state.share)
+            _set_stress(state, plan.propagate(state.f, state.share))
     return trace.finish(t, reason)
+
+
+def _set_stress(state: PileState, stress: NDArray[np.float64]) -> None:
+    """Replace the state's field by the one just recomputed (no copy, unlike a component's assignment)."""
+    object.__setattr__(state, "stress", stress)
 
 
 def stress_field(

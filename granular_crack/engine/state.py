@@ -94,15 +94,20 @@ def renormalise(f: NDArray[np.float64], below: float, by: float, lost_below: flo
 def _assigned(state: Any, name: str, value: Any) -> Any:
     """What ``state.<name> = value`` stores: an array of the field's dtype and shape, or a ValueError.
 
-    Both backends take a whole-array assignment alike: a value that NumPy
-    broadcasts to the array's shape, as the array's dtype (a list or a scalar
-    works; another shape is refused, naming the field).
+    Both backends take a whole-array assignment alike: a copy of a value that
+    NumPy broadcasts to the array's shape, as the array's dtype (a list or a
+    scalar works; another shape, or values that are not numbers of that kind
+    -- None, strings, floats for the cracked flags or crack times -- are
+    refused, naming the field). A copy: the caller's array, written later,
+    is not the pile's (on the compiled engine it never was).
     """
     current = getattr(state, name)
-    if type(value) is np.ndarray and value.dtype == current.dtype and value.shape == current.shape:
-        return value  # the engine's own replacements (the reference's recomputed field): no copy
+    kinds = {"b": "b", "i": "biu", "u": "biu", "f": "biuf"}[current.dtype.kind]
     try:
-        return np.array(np.broadcast_to(np.asarray(value, dtype=current.dtype), current.shape))
+        given = np.asarray(value)
+        if given.dtype.kind not in kinds:
+            raise TypeError(given.dtype)
+        return np.array(np.broadcast_to(given.astype(current.dtype), current.shape))
     except (ValueError, TypeError):
         raise ValueError(
             f"state.{name} = {'an array' if isinstance(value, np.ndarray) else 'a ' + type(value).__name__}"

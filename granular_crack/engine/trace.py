@@ -64,7 +64,8 @@ class Limits:
             ``(max_avalanches, max_cracked_fraction)``; ``2**62`` and 2.0 for none.
         """
         # Not capped at n_grains: a healing rule can run more avalanches than there are grains.
-        max_av = self.max_avalanches if self.max_avalanches is not None else 2**62
+        # 2**62 at most: the kernels take an int64 (a larger limit is none, in practice).
+        max_av = min(self.max_avalanches, 2**62) if self.max_avalanches is not None else 2**62
         frac = self.max_cracked_fraction if self.max_cracked_fraction is not None else 2.0
         return max_av, float(frac)
 
