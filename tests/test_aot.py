@@ -372,3 +372,25 @@ def test_a_folder_without_locks_still_cleans(
     monkeypatch.setattr(fcntl, "flock", no_locks)
     assert aot.clean(folder) == 2
     assert not list(folder.glob("granular_crack_kernels_*"))
+
+
+def test_a_plain_run_served_by_the_module_compiles_nothing_just_in_time(built: Path) -> None:
+    """In a fresh process: no jitted function runs, so numba's compiler is never set up (a jitted
+    check of the lattice's arrays once cost 0.2-0.8 s of a 0.04 s run)."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import gc, granular_crack as g\n"
+        "from numba.core.registry import CPUDispatcher\n"
+        "r = g.simulate(g.Scene(width=20, height=20, alpha=0.9, beta=0.25, seed=1, max_avalanches=100))\n"
+        "jitted = (d for d in gc.get_objects() if isinstance(d, CPUDispatcher) and d.signatures)\n"
+        "used = sorted({d.py_func.__name__ for d in jitted})\n"
+        "print(r.update, used)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], env={**os.environ, aot.ENV: str(built)}, capture_output=True, text=True,
+        check=True, timeout=300,
+    )  # fmt: skip
+    assert out.stdout.strip() == "square []", out.stdout + out.stderr
