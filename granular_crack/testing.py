@@ -425,8 +425,14 @@ def _same(a: Result, b: Result) -> str:
         return f"avalanche sizes differ ({a.sizes[:8]} ... and {b.sizes[:8]} ...)"
     if not np.array_equal(a.crack_time, b.crack_time):
         return "crack times differ"
-    if not np.allclose(a.force, b.force, rtol=1e-9, atol=0.0):
-        return "forces differ"
+    for name in ("trigger", "sweeps"):
+        if not np.array_equal(getattr(a, name), getattr(b, name)):
+            return f"{name} differ"
+    # The backends' forces agree to a few ulps (the kernels sum in another order): 1e-12 is the
+    # promise, and a component whose two paths differ by more is caught (1e-9 let 5e-11 pass).
+    for name in ("force", "force_after", "cracked_fraction"):
+        if not np.allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=0.0):
+            return f"{name.replace('_', ' ')} differ"
     return ""
 
 

@@ -15,7 +15,7 @@ from granular_crack import hooks
 from granular_crack.crack import ThresholdCrackRule
 from granular_crack.crack.threshold import reroute
 from granular_crack.lattice import Lattice, LatticeGraph
-from granular_crack.loading import LoadingProtocol
+from granular_crack.loading import ExtremalLoading, LoadingProtocol
 from granular_crack.registry import Registry
 from granular_crack.testing import (
     ConformanceError,
@@ -532,3 +532,37 @@ def test_a_registered_broken_hook_is_blamed_by_its_registered_name() -> None:
         + r"after crack\(\) in avalanche 1, sweep 1: grain \d+ has threshold 0.0",
     ):
         check_scene(scene, registry=registry)
+
+
+@numba.njit(cache=True)
+def last_tie_hook(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    """The most loaded intact grain, the highest on a tie (the extremal loading takes the lowest)."""
+    best, g = 0.0, -1
+    for i in range(pile.stress.shape[0]):
+        if not pile.cracked[i]:
+            r = pile.stress[i] / pile.thresholds[i]
+            if r >= best and r > 0.0:
+                best, g = r, i
+    return (0.0, -1) if g < 0 else (1.0 / best, g)
+
+
+@attrs.frozen
+class LastTie(ExtremalLoading):
+    """A load hook whose Python twin, the extremal load(), breaks ties the other way."""
+
+    name = "last-tie"
+    load_hook = last_tie_hook
+    reads_block_max = False
+
+    def load(self, state):  # type: ignore[no-untyped-def]
+        return ExtremalLoading.load(self, state)
+
+
+def test_a_hook_whose_python_twin_differs_in_the_triggers_alone_is_blamed() -> None:
+    """Same sizes and crack times, other triggers (beta 0 makes ties): the kit compared neither
+    triggers nor sweeps, and forces to 1e-9 only, and passed it."""
+    scene = gc.Scene(width=8, height=6, alpha=0.7, beta=0.0, seed=3, max_avalanches=40,
+                     lattice="hard-walls", loading=LastTie())  # fmt: skip
+    blamed = r"'python and compiled paths agree' failed for loading='last-tie'.*trigger differ"
+    with pytest.raises(ConformanceError, match=blamed):
+        check_scene(scene)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import warnings
 from decimal import Context, Decimal, localcontext
 
+import attrs
 import numpy as np
 import pytest
 from numpy.typing import NDArray
@@ -127,3 +128,14 @@ def test_precision_limit_survives_save_and_load(tmp_path) -> None:  # type: igno
     path = tmp_path / "r.h5"
     gc.save(r, path)
     assert gc.load(path).stop_reason == "precision_limit"
+
+
+def test_float32_refuses_a_lattice_whose_grains_have_three_parents() -> None:
+    """Measured: on three-children the float32 field drifts from its full recomputation after the
+    first sweep, so check_every failed and a resumed run differed from the whole one."""
+    pytest.importorskip("granular_crack_geometry")
+    scene = gc.Scene(width=10, height=8, alpha=0.9, beta=0.3, seed=2, max_avalanches=20,
+                     lattice="three-children", precision="float32")  # fmt: skip
+    with pytest.raises(ValueError, match=r"precision='float32' runs lattices whose grains have at most two"):
+        gc.simulate(scene)
+    assert gc.simulate(attrs.evolve(scene, lattice="hard-walls")).n_avalanches == 20
