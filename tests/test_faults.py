@@ -1014,3 +1014,33 @@ def test_the_summary_does_not_claim_a_cache_that_was_not_written(monkeypatch) ->
     assert "cached for later runs" in cli._kernel_note(clock)
     monkeypatch.setattr(compilation, "_warned", ["run"])
     assert "not cached" in cli._kernel_note(clock)
+
+
+def test_a_checkpoint_does_not_resume_onto_a_changed_graph_file(tmp_path: Path) -> None:
+    """The scene names only the file: restore compared the scene text and resumed onto other edges."""
+    pytest.importorskip("granular_crack_geometry")
+    import networkx as nx
+
+    from granular_crack.engine.checkpoint import Checkpointed, CheckpointError
+
+    def layered(shift: int) -> nx.DiGraph:
+        g = nx.DiGraph()
+        for level in range(5):
+            for k in range(12):
+                g.add_node(f"{level}_{k}")
+                if level:
+                    g.add_edge(f"{level - 1}_{k}", f"{level}_{k}")
+                    g.add_edge(f"{level - 1}_{(k + shift) % 12}", f"{level}_{k}")
+        return g
+
+    graph = tmp_path / "pile.graphml"
+    nx.write_graphml(layered(1), graph)
+    scene = gc.Scene(width=3, height=1, alpha=0.8, beta=0.4, seed=2, max_avalanches=40, lattice="dag",
+                     lattice_params={"path": str(graph)})  # fmt: skip
+    run = Checkpointed(scene)
+    run.advance(2)
+    saved = run.save(tmp_path / "c.h5")
+    assert Checkpointed.restore(saved, scene).t == 2  # the same file: it resumes
+    nx.write_graphml(layered(7), graph)  # same nodes, other edges
+    with pytest.raises(CheckpointError, match=r"c.h5: the checkpoint was written on another lattice"):
+        Checkpointed.restore(saved, scene)

@@ -104,6 +104,8 @@ class Checkpointed(Run):
             h5.attrs["format_version"] = FORMAT_VERSION
             h5.attrs["version"] = __version__
             h5.attrs["scene_toml"] = scene_to_toml(self.scene)
+            # The lattice itself: a scene may name only a file its graph is read from.
+            h5.attrs["lattice_digest"] = _lattice_digest(self.state.graph)
             h5.attrs["backend"] = self.backend
             # A checksum of everything the rest of the run depends on: a damaged file
             # must not resume silently into another run.
@@ -182,6 +184,12 @@ class Checkpointed(Run):
                 raise CheckpointError(
                     f"{path}: the checkpoint belongs to another scene; remove it to start afresh"
                 )
+            digest = h5.attrs.get("lattice_digest")  # absent from checkpoints written before it
+            if digest is not None and digest != _lattice_digest(run.state.graph):
+                raise CheckpointError(
+                    f"{path}: the checkpoint was written on another lattice than this scene's (was the "
+                    "graph file it reads changed?); remove it to start afresh"
+                )
             try:
                 stored = _read_checked(h5, run)
             except CheckpointError as exc:
@@ -226,6 +234,14 @@ class Checkpointed(Run):
         run.stream.buffer = np.asarray(stored["state/variates"], dtype=np.float64)
         run.stream.pos = 0
         return run
+
+
+def _lattice_digest(graph: Any) -> str:
+    """SHA-256 of a lattice's graph: its shape, column count and arrays."""
+    digest = hashlib.sha256(f"{graph.shape}{graph.n_columns}".encode())
+    for name in ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", "column"):
+        digest.update(np.ascontiguousarray(getattr(graph, name)).tobytes())
+    return digest.hexdigest()
 
 
 def _checksum(stored: dict[str, Any]) -> str:
