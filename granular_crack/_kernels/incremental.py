@@ -60,7 +60,7 @@ NEED_LOAD = -4  # a plain-Python loading protocol's turn: set state_f[0], state_
 NEED_CRACK = -5  # a plain-Python crack() on candidates[:state_i[I_M]] (marked cracked); then the changes
 NEED_TEST = -7  # a plain-Python at_threshold() and select(): put the grains that crack in candidates
 NEED_TRACE = -8  # the record is full (a rule that heals grains): grow inputs.record and call again
-BAD_THRESHOLD = -9  # a component wrote threshold state_i[I_BAD] outside the range below (or NaN)
+BAD_THRESHOLD = -9  # a component wrote a threshold outside the range below (or NaN)
 #: scene.THRESHOLD_RANGE (a test keeps them equal): beyond it float64 loads overflow or underflow.
 THRESHOLD_LOW, THRESHOLD_HIGH = 1e-300, 1e300
 BAD_LOAD = -6  # a load hook returned a trigger that is not an intact grain (state_i[I_BAD]) or a bad scale
@@ -1520,17 +1520,16 @@ def thresholds_written(grains, inv, lim_u, thresholds, tmin, tmax, limit_factor,
     valid, only looser. The written grains' blocks' threshold bounds
     ``tmin``, ``tmax`` widen to cover them (:func:`refresh_blocks`).
     A threshold outside ``[THRESHOLD_LOW, THRESHOLD_HIGH]`` or NaN sets
-    ``state_i[I_THR_BAD]`` and ``state_i[I_BAD]`` (its grain, the first):
-    the caller returns ``BAD_THRESHOLD``.
+    ``state_i[I_THR_BAD]``: the caller returns ``BAD_THRESHOLD`` (the driver
+    names the lowest such grain, as the reference backend does).
     """
     if grains.shape[0] == 0:
         return inv, lim_u
     for i in range(grains.shape[0]):
         g = grains[i]
         t = thresholds[g]
-        if not (t >= THRESHOLD_LOW and t <= THRESHOLD_HIGH) and not state_i[I_THR_BAD]:
+        if not (t >= THRESHOLD_LOW and t <= THRESHOLD_HIGH):
             state_i[I_THR_BAD] = 1
-            state_i[I_BAD] = g
         v = t * limit_factor
         lim_u = v if v < lim_u else lim_u
         b = g >> BLOCK_SHIFT

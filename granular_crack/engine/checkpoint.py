@@ -237,11 +237,11 @@ class Checkpointed(Run):
 
 
 def _lattice_digest(graph: Any) -> str:
-    """SHA-256 of a lattice's graph: its shape, column count and arrays."""
-    digest = hashlib.sha256(f"{graph.shape}{graph.n_columns}".encode())
-    for name in ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", "column"):
-        digest.update(np.ascontiguousarray(getattr(graph, name)).tobytes())
-    return digest.hexdigest()
+    """SHA-256 of a lattice's graph: its shape, column count and arrays (as :func:`_checksum`)."""
+    arrays = ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", "column")
+    return _checksum(
+        {"shape": graph.shape, "n_columns": graph.n_columns, **{a: getattr(graph, a) for a in arrays}}
+    )
 
 
 def _checksum(stored: dict[str, Any]) -> str:

@@ -422,13 +422,14 @@ def run(
     g = state.graph
     n = g.n_grains
     dtype = np.float32 if precision == "float32" else np.float64
-    if dtype is np.float32 and g.n_edges and int(np.diff(g.parent_ptr).max()) > 2:
+    most_parents = int(np.diff(g.parent_ptr).max()) if dtype is np.float32 else 0
+    if most_parents > 2:
         # Measured: on three-children the float32 field drifts from its full recomputation after
         # the first sweep (check_every fails, a resumed run differs); two parents sum alike.
         raise ValueError(
             "precision='float32' runs lattices whose grains have at most two parents; this one has "
-            f"{int(np.diff(g.parent_ptr).max())} (its float32 field would not stay equal to a full "
-            "recomputation); use precision='float64'"
+            f"{most_parents} (its float32 field would not stay equal to a full recomputation); use "
+            "precision='float64'"
         )
     has = np.diff(g.child_ptr) > 0
     left_edge = g.child_ptr[:-1][has]
@@ -550,7 +551,7 @@ def run(
             stream.ensure(int(state_i[incremental.I_NEED]))
             continue
         if code == incremental.NEED_TRACE:
-            trace.grow(2 * trace.force.shape[0] + 16)
+            trace.grow(trace.force.shape[0] + 1)
             inputs = inputs._replace(record=_record(trace))
             continue
         if code == incremental.NEED_LOAD:

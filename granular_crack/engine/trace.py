@@ -145,15 +145,18 @@ class Trace:
         """
         return cls(**columns.empty(capacity))  # type: ignore[arg-type]
 
-    def grow(self, capacity: int) -> None:
-        """Reallocate every column for ``capacity`` avalanches, in place, keeping what it holds.
+    def grow(self, at_least: int) -> None:
+        """Reallocate every column for ``at_least`` avalanches or more, in place, keeping what it holds.
+
+        The capacity at least doubles (16 rows at the least), so that a run that
+        outgrows it, one avalanche at a time, reallocates O(log T) times.
 
         Parameters
         ----------
-        capacity : int
-            Rows to allocate, at least the current number.
+        at_least : int
+            Rows needed.
         """
-        bigger = columns.empty(capacity)
+        bigger = columns.empty(max(at_least, 2 * self.force.shape[0], 16))
         for name, column in columns.of(self).items():
             bigger[name][: column.shape[0]] = column
             setattr(self, name, bigger[name])
@@ -171,7 +174,7 @@ class Trace:
         if values.keys() != set(columns.NAMES):
             raise TypeError(f"Trace.record needs exactly the columns {columns.NAMES}, got {tuple(values)}")
         if t > self.force.shape[0]:  # more avalanches than grains: a rule that heals grains
-            self.grow(max(2 * self.force.shape[0], t, 16))
+            self.grow(t)
         for name, value in values.items():
             getattr(self, name)[t - 1] = value
 

@@ -10,8 +10,10 @@ works with every backend.
 
 from __future__ import annotations
 
+import contextlib
 import contextvars
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, ClassVar
 
 import attrs
@@ -35,6 +37,16 @@ _ARRAYS = ("child_ptr", "child_idx", "parent_ptr", "parent_idx", "parent_edge", 
 #: Set while from_rows / from_children build a graph whose structure their own code guarantees:
 #: the one-pass check below is then skipped (it is 3-4x the build on a 1000 x 1000 lattice).
 _BUILT_HERE: contextvars.ContextVar[bool] = contextvars.ContextVar("built_here", default=False)
+
+
+@contextlib.contextmanager
+def _built_here() -> Iterator[None]:
+    """While it lasts, graphs are built by this module's own code (see ``_BUILT_HERE``)."""
+    token = _BUILT_HERE.set(True)
+    try:
+        yield
+    finally:
+        _BUILT_HERE.reset(token)
 
 
 def _structure_error(g: LatticeGraph) -> str:
@@ -364,11 +376,8 @@ class LatticeGraph:
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ValueError(f"{name}={value!r} is not allowed: {name} must be an integer >= 1")
         arrays = stencil.arrays(int(height), int(width))
-        token = _BUILT_HERE.set(True)  # the stencil's arrays are a DAG by construction
-        try:
+        with _built_here():  # the stencil's arrays are a DAG by construction
             return cls(shape=(int(height), int(width)), n_columns=int(width), stencil=stencil, **arrays)
-        finally:
-            _BUILT_HERE.reset(token)
 
     @property
     def n_grains(self) -> int:
@@ -466,8 +475,7 @@ class LatticeGraph:
         graph_kernels.levels(parent_ptr, parent_idx, level)
         # The edges and levels are consistent by construction (the children were checked above);
         # the constructor still checks column, n_columns and shape, the caller's own.
-        token = _BUILT_HERE.set(True)
-        try:
+        with _built_here():
             return cls(
                 shape=shape or (n,),
                 n_columns=n_columns,
@@ -479,8 +487,6 @@ class LatticeGraph:
                 column=np.asarray(column),
                 level=level,
             )
-        finally:
-            _BUILT_HERE.reset(token)
 
 
 class Lattice(Configurable, ABC):
