@@ -71,13 +71,19 @@ def main() -> None:
             "rotated-square/graph": (Scene(**base), "graph"),
         }
         if args.only:
-            variants = {name: variants[name] for name in args.only.split(",")}
-            assert "rotated-square" in variants, "the ratios need rotated-square"
-        for scene, update in variants.values():  # compile or load the kernels
+            asked = args.only.split(",")
+            unknown = [name for name in asked if name not in variants]
+            if unknown or "rotated-square" not in asked:
+                parser.error(f"--only={args.only!r}: variants are {', '.join(variants)}, and the ratios "
+                             "need rotated-square")  # fmt: skip
+            variants = {name: variants[name] for name in asked}
+        small_path = Path(tmp) / "small.graphml"
+        nx.write_graphml(RotatedSquareLattice(width=20, height=20).to_networkx(), small_path)
+        for scene, update in variants.values():  # compile or load the kernels (dag: its graph kernel)
+            params = {"path": str(small_path)} if scene.lattice == "dag" else {}
             small = Scene(width=20, height=20, alpha=0.9, beta=0.25, seed=1, max_avalanches=20,
-                          lattice=scene.lattice)  # fmt: skip
-            if scene.lattice != "dag":
-                once(small, update)
+                          lattice=scene.lattice, lattice_params=params)  # fmt: skip
+            once(small, update)
         times: dict[str, list[float]] = {name: [] for name in variants}
         work: dict[str, int] = {}
         for _ in range(args.repeats):

@@ -333,6 +333,33 @@ def _random_dag(draw: st.DrawFn) -> LatticeGraph:
     return LatticeGraph.from_children(children, column=column, n_columns=n_columns)
 
 
+_OFFSETS = st.lists(st.integers(-2, 2), min_size=1, max_size=4, unique=True).map(sorted)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    even=_OFFSETS, odd=_OFFSETS, periodic=st.booleans(), width=st.integers(5, 12),
+    height=st.integers(2, 10), seed=st.integers(0, 2**31),
+)  # fmt: skip
+def test_float32_fields_stay_their_own_full_recomputation(
+    even: list[int], odd: list[int], periodic: bool, width: int, height: int, seed: int
+) -> None:
+    """Rows of up to four parents a cell: every kernel sums a grain's parents in the field's
+    precision and in parent-list order, so check_every (a float32 full recomputation) never
+    differs. Before, the full recomputation summed in float64 and the band rows' vectorised passes
+    in float32: three parents or more drifted (three-children)."""
+    stencil = RowStencil(even=tuple(even), odd=tuple(odd), periodic=periodic)
+    graph = LatticeGraph.from_rows(height, width, stencil)
+    scene = Scene(width=3, height=1, alpha=0.9, beta=0.25, seed=seed, max_avalanches=60)
+    components = attrs.evolve(build(scene), lattice=_GivenGraph(graph))
+    for update in ("band", "graph"):
+        state, stream = initial_state(scene, components)
+        trace = numba_backend.run(state, stream, components.crack, components.loading, Limits(60, None),
+                                  update=update, check_every=1, precision="float32")  # fmt: skip
+        assert trace.stop_reason
+        assert np.isfinite(state.stress).all()
+
+
 @settings(max_examples=40, deadline=None)
 @given(
     graph=_random_dag(),

@@ -130,12 +130,25 @@ def test_precision_limit_survives_save_and_load(tmp_path) -> None:  # type: igno
     assert gc.load(path).stop_reason == "precision_limit"
 
 
-def test_float32_refuses_a_lattice_whose_grains_have_three_parents() -> None:
-    """Measured: on three-children the float32 field drifts from its full recomputation after the
-    first sweep, so check_every failed and a resumed run differed from the whole one."""
+def test_float32_on_three_parents_stays_exact_and_resumes(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """On three-children the float32 field had drifted from its full recomputation after the first
+    sweep (the recomputation summed three parents in float64, the band rows in float32): check_every
+    failed and a resumed run differed. Now every kernel sums in the field's precision."""
     pytest.importorskip("granular_crack_geometry")
-    scene = gc.Scene(width=10, height=8, alpha=0.9, beta=0.3, seed=2, max_avalanches=20,
-                     lattice="three-children", precision="float32")  # fmt: skip
-    with pytest.raises(ValueError, match=r"precision='float32' runs lattices whose grains have at most two"):
-        gc.simulate(scene)
-    assert gc.simulate(attrs.evolve(scene, lattice="hard-walls")).n_avalanches == 20
+    from granular_crack.engine.checkpoint import Checkpointed
+
+    scene = gc.Scene(width=30, height=30, alpha=0.9, beta=0.3, seed=2, lattice="three-children",
+                     precision="float32")  # fmt: skip
+    whole = gc.simulate(attrs.evolve(scene, check_every=1))
+    assert whole.stop_reason == "all_cracked" and whole.n_avalanches > 20
+    run = Checkpointed(scene)
+    while not run.done:
+        run.advance(7)
+        run = Checkpointed.restore(run.save(tmp_path / "c.ckpt"), scene)
+    resumed = run.result()
+    np.testing.assert_array_equal(resumed.crack_time, whole.crack_time)
+    np.testing.assert_array_equal(resumed.force, whole.force)
+    # float32 is its own model, near the float64 one: here the same avalanches
+    exact = gc.simulate(attrs.evolve(scene, precision="float64"))
+    np.testing.assert_array_equal(whole.sizes, exact.sizes)
+    np.testing.assert_allclose(whole.force, exact.force, rtol=1e-5)

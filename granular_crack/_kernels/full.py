@@ -62,8 +62,11 @@ def propagate(parent_ptr, parent_idx, parent_edge, column, f, share, stress):
         if a == b:
             stress[g] = f[column[g]]
         else:
-            total = 0.0
-            for j in range(a, b):
+            # From the first term, not from 0.0 (a float64 literal): the sum is then kept in the
+            # field's precision, as the band rows' vectorised passes keep it, so that a float32
+            # field of three or more parents is the same however it was computed.
+            total = share[parent_edge[a]] * stress[parent_idx[a]]
+            for j in range(a + 1, b):
                 total = total + share[parent_edge[j]] * stress[parent_idx[j]]
             stress[g] = total
 

@@ -608,8 +608,9 @@ def recompute(
                 if a == b:
                     new = f[np.uint64(column[u])]
                 else:
-                    total = 0.0
-                    for j in range(a, b):
+                    # From the first term, in the field's precision (see full.propagate).
+                    total = in_share[a] * stress[np.uint64(parent_idx[a])]
+                    for j in range(a + np.uint64(1), b):
                         total = total + in_share[j] * stress[np.uint64(parent_idx[j])]
                     new = total
                 count += 1
@@ -804,8 +805,9 @@ def recompute_rows(
                             if pa == pb:
                                 tmp[k] = f[np.uint64(column[g])]
                             else:
-                                total = 0.0
-                                for j in range(pb - pa):
+                                # From the first term, in the field's precision (full.propagate).
+                                total = in_share[g] * stress[np.uint64(parent_idx[pa])]
+                                for j in range(np.uint64(1), pb - pa):
                                     p = np.uint64(parent_idx[pa + j])
                                     total = total + in_share[j * n_all + g] * stress[p]
                                 tmp[k] = total

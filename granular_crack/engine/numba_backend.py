@@ -422,15 +422,6 @@ def run(
     g = state.graph
     n = g.n_grains
     dtype = np.float32 if precision == "float32" else np.float64
-    most_parents = int(np.diff(g.parent_ptr).max()) if dtype is np.float32 else 0
-    if most_parents > 2:
-        # Measured: on three-children the float32 field drifts from its full recomputation after
-        # the first sweep (check_every fails, a resumed run differs); two parents sum alike.
-        raise ValueError(
-            "precision='float32' runs lattices whose grains have at most two parents; this one has "
-            f"{most_parents} (its float32 field would not stay equal to a full recomputation); use "
-            "precision='float64'"
-        )
     has = np.diff(g.child_ptr) > 0
     left_edge = g.child_ptr[:-1][has]
     share = state.share
