@@ -84,7 +84,7 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             kernels = {"old": module_at(args.rev, KERNEL, Path(tmp)), "new": this_kernel}
             # A constant added since (a return code the old kernel never gives, such as NEED_TRACE
-            # or BAD_THRESHOLD), which this checkout's driver reads.
+            # or BAD_WRITE), which this checkout's driver reads.
             for name in dir(this_kernel):
                 if name.isupper() and not hasattr(kernels["old"], name):
                     setattr(kernels["old"], name, getattr(this_kernel, name))

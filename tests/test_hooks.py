@@ -535,6 +535,35 @@ def test_a_threshold_weakened_out_of_range_fails_alike_in_python_and_in_a_hook(
 
 
 @numba.njit(cache=True)
+def set_column_one(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    hooks.threshold_crack(grains, params[0], pile, log)
+    hooks.set_f(pile, log, 1, params[1])
+
+
+@attrs.frozen
+class ColumnOneHook(ThresholdCrackRule):
+    """The paper's rule, then column 1's force set to ``value``, as a compiled hook only."""
+
+    name = "t-column-one"
+    value: float = -1.0
+    crack_hook = set_column_one
+
+    def hook_parameters(self) -> tuple[float, ...]:
+        return (self.alpha, self.value)
+
+
+@pytest.mark.parametrize("value", [-1.0, np.nan, np.inf])
+def test_a_hook_that_writes_a_bad_column_force_names_its_rule(value: float) -> None:
+    """The kernel checks the columns a hook wrote, as it checks a plain-Python crack()'s
+    (tests/test_python_events.py); before, -1 stopped the run as precision_limit."""
+    scene = gc.Scene(width=8, height=8, alpha=0.8, beta=0.3, seed=1, max_avalanches=30,
+                     crack=ColumnOneHook(alpha=0.8, value=value))  # fmt: skip
+    with pytest.raises(ComponentError, match=rf"crack rule 't-column-one': crack\(\) wrote the piston force "
+                       rf"f\[1\] = {value!r}; column forces must be finite and >= 0"):  # fmt: skip
+        gc.simulate(scene, backend="numba")
+
+
+@numba.njit(cache=True)
 def nan_and_no_scale(scale, params, pile, log):  # type: ignore[no-untyped-def]
     hooks.set_threshold(pile, log, 0, np.nan)
     _, trigger = hooks.most_loaded(pile)

@@ -10,6 +10,7 @@ write any of the state's arrays, and a checkpointed run must resume exactly.
 
 from __future__ import annotations
 
+import re
 import warnings
 from types import SimpleNamespace
 
@@ -24,6 +25,7 @@ from granular_crack.crack import ThresholdCrackRule
 from granular_crack.engine import BackendFallbackError, BackendFallbackWarning
 from granular_crack.engine.checkpoint import Checkpointed
 from granular_crack.engine.state import PileState, Recorded
+from granular_crack.errors import ComponentError
 from granular_crack.lattice import RotatedSquareLattice
 from granular_crack.loading import ExtremalLoading, LoadingProtocol
 from granular_crack.registry import Registry
@@ -1142,6 +1144,56 @@ def test_a_threshold_written_out_of_range_fails_alike_on_every_backend(backend: 
         gc.simulate(gc.Scene(**base, loading=BadThresholdLoad(value=value)), backend=backend)
     with pytest.raises(ValueError, match=r"crack rule 'bad-threshold-crack': crack\(\) wrote threshold "):
         gc.simulate(gc.Scene(**base, crack=BadThresholdCrack(alpha=0.9, value=value)), backend=backend)
+
+
+@attrs.frozen
+class BadForceLoad(ExtremalLoading):
+    """The extremal loading, then ``state.f[2] = value`` (and a NaN threshold, if asked) once ten
+    grains have cracked."""
+
+    name = "bad-force-load"
+    value: float = -1.0
+    bad_threshold_too: bool = False
+
+    def load(self, state):  # type: ignore[no-untyped-def]
+        trigger = super().load(state)
+        if state.cracked.sum() >= 10:
+            state.f[2] = self.value
+            if self.bad_threshold_too:
+                state.thresholds[0] = np.nan
+        return trigger
+
+
+@attrs.frozen
+class BadForceCrack(ThresholdCrackRule):
+    """The paper's crack, then ``state.f[1] = value``."""
+
+    name = "bad-force-crack"
+    value: float = -1.0
+
+    def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        state.f[1] = self.value
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+@pytest.mark.parametrize("value", [-1.0, -5e-324, float("nan"), float("inf")])
+def test_a_column_force_written_negative_or_not_finite_fails_alike(backend: str, value: float) -> None:
+    """Before, both backends ran on: a negative force stopped as precision_limit (a misleading
+    reason), NaN as no_load with a NaN force, infinity recorded infinite forces."""
+    base = {"width": 8, "height": 10, "alpha": 0.9, "beta": 0.3, "seed": 1, "max_avalanches": 40}
+    shown = re.escape(repr(value))
+    load = rf"loading protocol 'bad-force-load': load\(\) wrote the piston force f\[2\] = {shown}; column"
+    with pytest.raises(ComponentError, match=load + " forces must be finite and >= 0"):
+        gc.simulate(gc.Scene(**base, loading=BadForceLoad(value=value)), backend=backend)
+    crack = rf"crack rule 'bad-force-crack': crack\(\) wrote the piston force f\[1\] = {shown}; "
+    with pytest.raises(ComponentError, match=crack):
+        gc.simulate(gc.Scene(**base, crack=BadForceCrack(alpha=0.9, value=value)), backend=backend)
+    # A bad force and a bad threshold in one load(): both backends name the force. (A force of 0
+    # is a force: test_both_backends_stop_alike_when_a_column_force_is_zero.)
+    both = gc.Scene(**base, loading=BadForceLoad(value=value, bad_threshold_too=True))
+    with pytest.raises(ComponentError, match=r"wrote the piston force f\[2\]"):
+        gc.simulate(both, backend=backend)
 
 
 @attrs.frozen

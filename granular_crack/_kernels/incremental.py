@@ -60,9 +60,11 @@ NEED_LOAD = -4  # a plain-Python loading protocol's turn: set state_f[0], state_
 NEED_CRACK = -5  # a plain-Python crack() on candidates[:state_i[I_M]] (marked cracked); then the changes
 NEED_TEST = -7  # a plain-Python at_threshold() and select(): put the grains that crack in candidates
 NEED_TRACE = -8  # the record is full (a rule that heals grains): grow inputs.record and call again
-BAD_THRESHOLD = -9  # a component wrote a threshold outside the range below (or NaN)
+BAD_WRITE = -9  # a component wrote a threshold outside the range below, or a bad column force
 #: scene.THRESHOLD_RANGE (a test keeps them equal): beyond it float64 loads overflow or underflow.
 THRESHOLD_LOW, THRESHOLD_HIGH = 1e-300, 1e300
+#: A column force must be in [0, F_HIGH]: finite and not negative (NaN fails both tests).
+F_HIGH = float(np.finfo(np.float64).max)
 BAD_LOAD = -6  # a load hook returned a trigger that is not an intact grain (state_i[I_BAD]) or a bad scale
 CHECK_STRESS = -2  # debug check: stress of grain state_i[I_BAD] differs (state_f[1] kept, [2] fresh)
 CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (state_f[1], [2])
@@ -91,7 +93,7 @@ CHECK_BLOCK = -3  # debug check: block max of block state_i[I_BAD] is wrong (sta
     I_LO,
     I_HI,
     I_NO_INV,
-    I_THR_BAD,
+    I_BAD_WRITE,
 ) = range(23)
 N_STATE_I = 23
 # Float state: scale, the two values a failed check reports, the scale the run resumed from,
@@ -1126,7 +1128,7 @@ def run(inputs):  # type: ignore[no-untyped-def]
                 # The protocol wrote f, shares or thresholds: bring the field up to them.
                 inv, lim_u = _apply_log(
                     log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
-                    share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale,
+                    f, share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale,
                     state_i, inv, lim_u, thresholds, tmin, tmax, limit_factor, state_f,
                 )  # fmt: skip
                 _update(width, band or state_i[I_BAND] != 0, f, q, stress, thresholds, cracked, state_f[0],
@@ -1146,8 +1148,8 @@ def run(inputs):  # type: ignore[no-untyped-def]
                 state_i[I_BAD] = trigger
                 state_f[1] = scale
                 return BAD_LOAD
-            if state_i[I_THR_BAD]:
-                return BAD_THRESHOLD
+            if state_i[I_BAD_WRITE]:
+                return BAD_WRITE
             if trigger < 0:
                 return 3
             if force_step > 0.0 and state_f[0] > 0.0:
@@ -1176,14 +1178,14 @@ def run(inputs):  # type: ignore[no-untyped-def]
             trigger = state_i[I_TRIGGER]
             apply_changes(
                 ch_cols, ch_edges, ch_grains, ch_cracked, width, q, in_share, edge_pos, edge_parent,
-                child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty, seg_lo, seg_hi, bounds,
-                row_lo, row_n, bstale, stale, state_i,
+                child_ptr, child_idx, top_ptr, top_idx, f, share, cracked, one, dirty, seg_lo, seg_hi,
+                bounds, row_lo, row_n, bstale, stale, state_i,
             )  # fmt: skip
             inv, lim_u = thresholds_written(
                 ch_grains, inv, lim_u, thresholds, tmin, tmax, limit_factor, state_i, state_f
             )
-            if state_i[I_THR_BAD]:
-                return BAD_THRESHOLD
+            if state_i[I_BAD_WRITE]:
+                return BAD_WRITE
             band_now = band or state_i[I_BAND] != 0
             if state_i[I_CH_STRESS]:
                 # The protocol wrote the field itself: the field is a function of f and the
@@ -1246,8 +1248,8 @@ def run(inputs):  # type: ignore[no-untyped-def]
                 set_pending(pending, candidates, lo, hi, m)
             apply_changes(
                 ch_cols, ch_edges, ch_grains, ch_cracked, width, q, in_share, edge_pos, edge_parent,
-                child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty, seg_lo, seg_hi, bounds,
-                row_lo, row_n, bstale, stale, state_i,
+                child_ptr, child_idx, top_ptr, top_idx, f, share, cracked, one, dirty, seg_lo, seg_hi,
+                bounds, row_lo, row_n, bstale, stale, state_i,
             )  # fmt: skip
             if state_i[I_CH_CRACKED]:
                 state_i[I_CRACKED] = count_cracked(cracked)
@@ -1255,8 +1257,8 @@ def run(inputs):  # type: ignore[no-untyped-def]
             inv, lim_u = thresholds_written(
                 ch_grains, inv, lim_u, thresholds, tmin, tmax, limit_factor, state_i, state_f
             )
-            if state_i[I_THR_BAD]:
-                return BAD_THRESHOLD
+            if state_i[I_BAD_WRITE]:
+                return BAD_WRITE
             if state_i[I_CH_STRESS]:
                 # The field was written by a component: it is a function of f and the shares, so
                 # it is recomputed whole (as after load(), and in the reference backend), and
@@ -1368,11 +1370,11 @@ def run(inputs):  # type: ignore[no-untyped-def]
         state_i[I_POS] = log.n[3]
         inv, lim_u = _apply_log(
             log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
-            share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i,
+            f, share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i,
             inv, lim_u, thresholds, tmin, tmax, limit_factor, state_f,
         )  # fmt: skip
-        if state_i[I_THR_BAD]:
-            return BAD_THRESHOLD
+        if state_i[I_BAD_WRITE]:
+            return BAD_WRITE
         state_i[I_CRACKED] += hi - lo
         state_i[I_SIZE] += hi - lo
         state_i[I_SWEEPS] += 1
@@ -1440,7 +1442,7 @@ def insert_sorted(candidates, m, g):
 @njit(cache=True, nogil=True)
 def _apply_log(
     log, width, q, in_share, edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx,
-    share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i, inv, lim_u,
+    f, share, cracked, one, dirty, seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i, inv, lim_u,
     thresholds, tmin, tmax, limit_factor, state_f,
 ):  # fmt: skip
     """Mark what a hook noted in ``log`` (:func:`apply_changes`); return ``(inv, lim_u)``.
@@ -1450,7 +1452,7 @@ def _apply_log(
     ng = log.n[2]
     apply_changes(
         log.cols[: log.n[0]], log.edges[: log.n[1]], log.grains[:ng], log.grains[:0], width, q, in_share,
-        edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty,
+        edge_pos, edge_parent, child_ptr, child_idx, top_ptr, top_idx, f, share, cracked, one, dirty,
         seg_lo, seg_hi, bounds, row_lo, row_n, bstale, stale, state_i,
     )  # fmt: skip
     return thresholds_written(
@@ -1522,7 +1524,7 @@ def thresholds_written(grains, inv, lim_u, thresholds, tmin, tmax, limit_factor,
     valid, only looser. The written grains' blocks' threshold bounds
     ``tmin``, ``tmax`` widen to cover them (:func:`refresh_blocks`).
     A threshold outside ``[THRESHOLD_LOW, THRESHOLD_HIGH]`` or NaN sets
-    ``state_i[I_THR_BAD]``: the caller returns ``BAD_THRESHOLD`` (the driver
+    ``state_i[I_BAD_WRITE]``: the caller returns ``BAD_WRITE`` (the driver
     names the lowest such grain, as the reference backend does).
     """
     if grains.shape[0] == 0:
@@ -1531,7 +1533,7 @@ def thresholds_written(grains, inv, lim_u, thresholds, tmin, tmax, limit_factor,
         g = grains[i]
         t = thresholds[g]
         if not (t >= THRESHOLD_LOW and t <= THRESHOLD_HIGH):
-            state_i[I_THR_BAD] = 1
+            state_i[I_BAD_WRITE] = 1
         v = t * limit_factor
         lim_u = v if v < lim_u else lim_u
         b = g >> BLOCK_SHIFT
@@ -1564,12 +1566,14 @@ def _stale(g, bstale, stale, state_i):
 @njit(cache=True, nogil=True)
 def apply_changes(
     ch_cols, ch_edges, ch_grains, ch_cracked, width, q, in_share, edge_pos, edge_parent,
-    child_ptr, child_idx, top_ptr, top_idx, share, cracked, one, dirty, seg_lo, seg_hi, bounds,
+    child_ptr, child_idx, top_ptr, top_idx, f, share, cracked, one, dirty, seg_lo, seg_hi, bounds,
     row_lo, row_n, bstale, stale, state_i,
 ):  # fmt: skip
     """Mark what a plain-Python component wrote for the next update.
 
-    A written column of ``f`` dirties its top grains; a written edge ``e``
+    A written column of ``f`` dirties its top grains (a force that is negative,
+    infinite or NaN sets ``state_i[I_BAD_WRITE]``: the caller returns
+    ``BAD_WRITE``, and the driver names the column); a written edge ``e``
     its child (and refreshes the kernels' copies ``q``, ``in_share`` of the
     share); a written threshold or cracked flag makes the grain's block
     stale. On square rows a two-child split that is not ``(q, 1 - q)`` bit
@@ -1577,6 +1581,8 @@ def apply_changes(
     """
     for i in range(ch_cols.shape[0]):
         k = ch_cols[i]
+        if not (f[k] >= 0.0 and f[k] <= F_HIGH):
+            state_i[I_BAD_WRITE] = 1
         for j in range(top_ptr[k], top_ptr[k + 1]):
             if width > 0:
                 mark_row(top_idx[j], width, row_lo, row_n, bounds)

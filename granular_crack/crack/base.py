@@ -250,6 +250,35 @@ def checked_thresholds(what: str, thresholds: NDArray[np.float64], grains: NDArr
         )
 
 
+def checked_forces(what: str, f: NDArray[np.float64]) -> None:
+    """Raise a :class:`~granular_crack.errors.ComponentError` where a column force is not finite and >= 0.
+
+    Both backends check the piston forces after a plain-Python ``crack()`` or
+    ``load()`` and after a compiled hook (the compiled engine the columns
+    written, this every column: those not written were checked before). A
+    negative force stopped a run as ``precision_limit``, NaN as ``no_load``
+    with NaN forces, and an infinite one recorded infinite forces.
+
+    Parameters
+    ----------
+    what : str
+        The method, with its component ("loading protocol 'x': load()").
+    f : ndarray of float64, shape (L,)
+        The piston force per column, reduced units.
+
+    Raises
+    ------
+    ComponentError
+        A force that is not finite and ``>= 0``; the lowest such column is named.
+    """
+    ok = (f >= 0.0) & (f <= np.finfo(np.float64).max)
+    if not ok.all():
+        k = int(np.flatnonzero(~ok)[0])
+        raise ComponentError(
+            f"{what} wrote the piston force f[{k}] = {float(f[k])!r}; column forces must be finite and >= 0"
+        )
+
+
 def checked_scale_kept(rule: CrackRule, method: str, before: float, after: Any) -> None:
     """Raise a :class:`~granular_crack.errors.ComponentError` where a rule's ``method`` changed the scale.
 

@@ -19,6 +19,7 @@ from granular_crack import hooks
 from granular_crack._kernels import aot, full, incremental
 from granular_crack.crack.base import (
     CrackRule,
+    checked_forces,
     checked_grains,
     checked_mask,
     checked_scale_kept,
@@ -573,14 +574,16 @@ def run(
             continue
         if code in (incremental.CHECK_STRESS, incremental.CHECK_BLOCK):
             _check_failed(code, state_i, state_f)
-        if code == incremental.BAD_THRESHOLD:  # the kernel checked the entries written
+        if code == incremental.BAD_WRITE:  # the kernel checked the entries written
             by_load = state_i[incremental.I_PHASE] in (incremental.PH_LOAD, incremental.PH_PY_LOAD)
             what = (
                 f"loading protocol {loading.name!r}: load()"
                 if by_load
                 else f"crack rule {crack.name!r}: crack()"
             )
-            checked_thresholds(what, state.thresholds, None)  # names the lowest, as the reference does
+            # These name the lowest bad column, then grain, as the reference backend does.
+            checked_forces(what, state.f)
+            checked_thresholds(what, state.thresholds, None)
         if code == incremental.BAD_LOAD:
             raise hooks.bad_load(
                 f"loading protocol {loading.name!r}", float(state_f[1]), int(state_i[incremental.I_BAD]), n
