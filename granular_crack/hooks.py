@@ -87,9 +87,9 @@ class Pile(NamedTuple):
     thresholds : ndarray of float64, shape (N,)
         Crack thresholds.
     cracked : ndarray of bool, shape (N,)
-        Read only.
+        Read only (a read-only view: a hook that writes it does not compile).
     stress : ndarray, shape (N,)
-        Reduced stress (the true stress is ``scale * stress``); read only.
+        Reduced stress (the true stress is ``scale * stress``); read only, likewise.
     variates : ndarray of float64, shape (B,)
         The transfer rule's variates (taken by :func:`threshold_crack`).
     block_max, super_max : ndarray of float64
@@ -583,6 +583,29 @@ def _plain(array: NDArray[Any]) -> NDArray[Any]:
     return array.view(np.ndarray) if type(array) is not np.ndarray else array
 
 
+def read_only(array: NDArray[Any]) -> NDArray[Any]:
+    """A read-only view of ``array`` (plain ndarray, no copy): a :class:`Pile`'s ``cracked`` and ``stress``.
+
+    numba types it as a read-only array, so a hook that writes one does not
+    compile ("Cannot modify readonly array"): the kernel would not see the
+    write (a grain healed in a hook kept its block's maximum stale), and
+    the reference backend would.
+
+    Parameters
+    ----------
+    array : ndarray
+        The array.
+
+    Returns
+    -------
+    ndarray
+        The view.
+    """
+    view = _plain(array).view()
+    view.flags.writeable = False
+    return view
+
+
 def state_pile(state: Any, variates: NDArray[np.float64], blocks: bool, stream: Any = None) -> Pile:
     """A :class:`Pile` of a ``PileState``'s arrays (no copies), for a hook called from Python.
 
@@ -613,7 +636,8 @@ def state_pile(state: Any, variates: NDArray[np.float64], blocks: bool, stream: 
         bmax, smax, _ = incremental.blocks(stress, thresholds, cracked, 0.0)
     return Pile(
         g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
-        _plain(state.f), _plain(state.share), thresholds, cracked, stress, variates, bmax, smax,
+        _plain(state.f), _plain(state.share), thresholds, read_only(cracked), read_only(stress), variates,
+        bmax, smax,
         uniform_source(None if stream is None else stream.uniform_rng),
     )  # fmt: skip
 

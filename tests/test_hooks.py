@@ -564,6 +564,45 @@ def test_a_hook_that_writes_a_bad_column_force_names_its_rule(value: float) -> N
 
 
 @numba.njit(cache=True)
+def heal_parents(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    hooks.threshold_crack(grains, params[0], pile, log)
+    for g in grains:
+        for j in range(pile.parent_ptr[g], pile.parent_ptr[g + 1]):
+            pile.cracked[pile.parent_idx[j]] = False  # not allowed: the kernel would not see it
+
+
+@numba.njit(cache=True)
+def write_stress(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    hooks.threshold_crack(grains, params[0], pile, log)
+    pile.stress[grains[0]] = 0.0
+
+
+@attrs.frozen
+class HealingHook(ThresholdCrackRule):
+    name = "t-healing-hook"
+    crack_hook = heal_parents
+
+
+@attrs.frozen
+class StressHook(ThresholdCrackRule):
+    name = "t-stress-hook"
+    crack_hook = write_stress
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+@pytest.mark.parametrize("rule", [HealingHook, StressHook])
+def test_a_hook_that_writes_cracked_or_stress_does_not_compile(backend: str, rule: type) -> None:
+    """The pile's cracked and stress are read-only views. Before, a hook that healed grains ran, and
+    the compiled engine, which does not see such a write, gave another run: 19 avalanches against
+    the reference backend's 27 (this scene)."""
+    scene = gc.Scene(width=8, height=8, alpha=0.8, beta=0.3, seed=1, max_avalanches=30, crack=rule(alpha=0.8))
+    with pytest.raises(
+        TypeError, match=rf"crack rule '{rule.name}': crack_hook .* does not compile .*readonly"
+    ):
+        gc.simulate(scene, backend=backend)
+
+
+@numba.njit(cache=True)
 def nan_and_no_scale(scale, params, pile, log):  # type: ignore[no-untyped-def]
     hooks.set_threshold(pile, log, 0, np.nan)
     _, trigger = hooks.most_loaded(pile)

@@ -643,7 +643,8 @@ def _pile(
     """The kernel's arrays as the :class:`~granular_crack.hooks.Pile` its hooks get (no copies)."""
     return hooks.Pile(
         g.child_ptr, g.child_idx, g.parent_ptr, g.parent_idx, g.parent_edge, g.column,
-        state.f, share, state.thresholds, state.cracked, stress, stream.buffer, work.bmax, work.smax,
+        state.f, share, state.thresholds, hooks.read_only(state.cracked), hooks.read_only(stress),
+        stream.buffer, work.bmax, work.smax,
         hooks.uniform_source(stream.uniform_rng),
     )  # fmt: skip
 
