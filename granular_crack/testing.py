@@ -428,8 +428,9 @@ def _same(a: Result, b: Result) -> str:
     for name in ("trigger", "sweeps"):
         if not np.array_equal(getattr(a, name), getattr(b, name)):
             return f"{name} differ"
-    # The backends' forces agree to a few ulps (the kernels sum in another order): 1e-12 is the
-    # promise, and a component whose two paths differ by more is caught (1e-9 let 5e-11 pass).
+    # The backends record the same forces bit for bit for one component; a component's own two
+    # paths (a Python crack() and its hook) may round differently, as NumPy and a loop do: 1e-12
+    # is the promise, and two paths that differ by more are caught (1e-9 let 5e-11 pass).
     for name in ("force", "force_after", "cracked_fraction"):
         if not np.allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=0.0):
             return f"{name.replace('_', ' ')} differ"

@@ -59,7 +59,7 @@ def test_reference_and_numba_agree(scene: gc.Scene) -> None:
     np.testing.assert_array_equal(fast.sweeps, ref.sweeps)
     np.testing.assert_array_equal(fast.trigger, ref.trigger)
     for name in ("force", "force_after", "cracked_fraction"):
-        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=1e-12, err_msg=name)
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
 
 
 @pytest.mark.parametrize("backend", ["reference", "numba"])

@@ -36,8 +36,8 @@ def _assert_same(scene: Scene, a: tuple, b: tuple) -> None:
     np.testing.assert_array_equal(ta.sweeps, tb.sweeps, err_msg=where)
     np.testing.assert_array_equal(ta.trigger, tb.trigger, err_msg=where)
     np.testing.assert_array_equal(ca, cb, err_msg=where)
-    np.testing.assert_allclose(ta.force, tb.force, rtol=1e-12, atol=0, err_msg=where)
-    np.testing.assert_allclose(ta.force_after, tb.force_after, rtol=1e-12, atol=0, err_msg=where)
+    np.testing.assert_array_equal(ta.force, tb.force, err_msg=where)
+    np.testing.assert_array_equal(ta.force_after, tb.force_after, err_msg=where)
     # Stronger than required: the kept field is the full recomputation, bit for bit.
     np.testing.assert_array_equal(sa, sb, err_msg=where)
 

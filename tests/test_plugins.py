@@ -256,7 +256,7 @@ def test_a_python_crack_rule_gives_the_same_run_as_the_compiled_one(registry: Re
     compiled = gc.simulate(scene, registry=registry)
     assert compiled.backend == "numba"
     np.testing.assert_array_equal(python.crack_time, compiled.crack_time)
-    np.testing.assert_allclose(python.force, compiled.force, rtol=1e-12)
+    np.testing.assert_array_equal(python.force, compiled.force)
 
 
 def test_builtin_recorders(registry: Registry) -> None:

@@ -284,7 +284,7 @@ def _same(a: gc.Result, b: gc.Result) -> None:
     assert a.stop_reason == b.stop_reason
     for name in ("crack_time", "sizes", "sweeps", "trigger"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    np.testing.assert_allclose(a.force, b.force, rtol=1e-12)
+    np.testing.assert_array_equal(a.force, b.force)
 
 
 LATTICES = [

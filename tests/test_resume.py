@@ -215,10 +215,10 @@ def test_a_plain_python_component_checkpoints_on_the_compiled_engine(tmp_path: P
     want = gc.simulate(scene, strict=True)
     assert got.backend == want.backend == "numba"
     assert_same_run(got, want)
-    # and the avalanches of the reference backend (forces there are summed by NumPy: to rounding)
+    # and the run of the reference backend, forces bit for bit too
     oracle = gc.simulate(scene, backend="reference")
     np.testing.assert_array_equal(got.crack_time, oracle.crack_time)
-    np.testing.assert_allclose(got.force, oracle.force, rtol=1e-12)
+    np.testing.assert_array_equal(got.force, oracle.force)
 
 
 @pytest.mark.parametrize("attr", ["format_version", "backend", "stop_reason", "wall_time", "version"])

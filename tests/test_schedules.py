@@ -176,8 +176,8 @@ def test_every_backend_and_update_mode_equals_the_reference(scene: gc.Scene) -> 
         assert ta.stop_reason == tb.stop_reason, where
         for name in ("sizes", "sweeps", "trigger"):
             np.testing.assert_array_equal(getattr(ta, name), getattr(tb, name), err_msg=where)
-        for name in ("force", "force_after"):  # means of f: NumPy's pairwise sum against a loop
-            np.testing.assert_allclose(getattr(ta, name), getattr(tb, name), rtol=1e-12, err_msg=where)
+        for name in ("force", "force_after"):  # bit for bit: both sum f from the left (column_mean)
+            np.testing.assert_array_equal(getattr(ta, name), getattr(tb, name), err_msg=where)
         np.testing.assert_array_equal(ca, cb, err_msg=where)
         np.testing.assert_array_equal(sa, sb, err_msg=where)
 

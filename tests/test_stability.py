@@ -73,7 +73,7 @@ def test_extreme_parameters_on_a_square_pile(alpha: float, beta: float) -> None:
     a, _ = _run(scene, "numba")
     b, _ = _run(scene, "reference")
     np.testing.assert_array_equal(a.sizes, b.sizes)
-    np.testing.assert_allclose(a.force, b.force, rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(a.force, b.force)
 
 
 def test_tall_thin_pile() -> None:

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from granular_crack.components import Components, build
 from granular_crack.engine import numba_backend, reference
 from granular_crack.engine.memory import check_memory
-from granular_crack.engine.state import PileState
+from granular_crack.engine.state import PileState, column_mean
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
 from granular_crack.errors import ComponentError
@@ -352,7 +352,7 @@ class Run:
 
     def snapshot(self) -> None:
         """Keep the true stress field now (after avalanche ``t``) for ``Result.snapshots``."""
-        mean_f = float(self.state.f.mean())
+        mean_f = column_mean(self.state.f)
         # The true scale after the last avalanche, robust to a renormalised f.
         scale = float(self.trace.force_after[self.t - 1]) / mean_f if self.t and mean_f > 0 else 0.0
         stress = scale * self.state.stress.astype(np.float64)

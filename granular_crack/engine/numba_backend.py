@@ -318,8 +318,9 @@ def run(
         which bounds the drift ``tolerance`` lets accumulate.
     precision : str, optional
         ``"float64"`` (default, exact) or ``"float32"``: the field
-        and the shares are stored in single precision (each grain is
-        computed from them in double and rounded once); the state keeps
+        and the shares are stored, and each grain summed over its
+        parents in parent-list order, in single precision (with two
+        parents the same as summing in double and rounding once); the state keeps
         float64 copies. A float32 run is its own, self-consistent model:
         ``check_every`` compares with a float32 full recomputation.
     force_step : float, optional

@@ -25,6 +25,7 @@ from granular_crack.engine.state import (
     RENORMALISE_BELOW,
     RENORMALISE_BY,
     PileState,
+    column_mean,
     forces_lost,
     renormalise,
 )
@@ -162,7 +163,7 @@ def run(
             reason = "no_load"
             break
         t += 1
-        force = state.scale * float(np.mean(state.f))
+        force = state.scale * column_mean(state.f)
         scale = state.scale
         at = checked_mask(crack, crack.at_threshold(state), n)
         checked_scale_kept(crack, "at_threshold", scale, state.scale)
@@ -185,7 +186,7 @@ def run(
             at = checked_mask(crack, crack.at_threshold(state), n)
             checked_scale_kept(crack, "at_threshold", scale, state.scale)
             at_threshold = checked_grains(crack, at, state.cracked)
-        force_after = state.scale * float(np.mean(state.f))
+        force_after = state.scale * column_mean(state.f)
         trace.record(
             t, force=force, force_after=force_after, sizes=size, sweeps=sweeps,
             cracked_fraction=state.cracked.sum() / n, trigger=trigger,

@@ -34,6 +34,28 @@ RENORMALISE_BELOW = 2.0**-256
 LOST_BELOW = float(np.finfo(np.float64).tiny)  # 2**-1022
 
 
+def column_mean(f: NDArray[np.float64]) -> float:
+    """The mean piston force, summed column by column from the left as the kernels sum it.
+
+    ``force = scale * column_mean(f)`` is what both backends record, bit for
+    bit (``_kernels.full.column_mean``). NumPy's ``mean`` sums pairwise, in
+    another order: the two backends' forces differed in the last bit on
+    most avalanches of a pile 8 or more columns wide. ``cumsum`` adds in
+    order.
+
+    Parameters
+    ----------
+    f : ndarray of float64, shape (L,)
+        Piston force per column, reduced units.
+
+    Returns
+    -------
+    float
+        Their mean, reduced units.
+    """
+    return float(np.cumsum(f)[-1]) / f.shape[0]
+
+
 def forces_lost(f: NDArray[np.float64], alpha: float) -> bool:
     """Whether float64's range has taken a column force: the stop rule ``precision_limit``.
 
