@@ -537,7 +537,10 @@ def test_a_threshold_weakened_out_of_range_fails_alike_in_python_and_in_a_hook(
 @numba.njit(cache=True)
 def set_column_one(grains, params, pile, log):  # type: ignore[no-untyped-def]
     hooks.threshold_crack(grains, params[0], pile, log)
-    hooks.set_f(pile, log, 1, params[1])
+    if params[2] == 0.0:
+        hooks.set_f(pile, log, 1, params[1])
+    else:  # edge 5's share instead
+        hooks.set_share(pile, log, 5, params[1])
 
 
 @attrs.frozen
@@ -546,10 +549,11 @@ class ColumnOneHook(ThresholdCrackRule):
 
     name = "t-column-one"
     value: float = -1.0
+    share: bool = False  # set edge 5's share instead
     crack_hook = set_column_one
 
     def hook_parameters(self) -> tuple[float, ...]:
-        return (self.alpha, self.value)
+        return (self.alpha, self.value, float(self.share))
 
 
 @pytest.mark.parametrize("value", [-1.0, np.nan, np.inf])
@@ -561,6 +565,13 @@ def test_a_hook_that_writes_a_bad_column_force_names_its_rule(value: float) -> N
     with pytest.raises(ComponentError, match=rf"crack rule 't-column-one': crack\(\) wrote the piston force "
                        rf"f\[1\] = {value!r}; column forces must be finite and >= 0"):  # fmt: skip
         gc.simulate(scene, backend="numba")
+    # A share, in float64 and in float32 (the kernel's own float32 shares are what is named)
+    for precision in ("float64", "float32"):
+        bad_share = attrs.evolve(
+            scene, crack=ColumnOneHook(alpha=0.8, value=value, share=True), precision=precision
+        )
+        with pytest.raises(ComponentError, match=rf"crack\(\) wrote share\[5\] = {value!r}; shares must be"):
+            gc.simulate(bad_share, backend="numba")
 
 
 @numba.njit(cache=True)

@@ -1176,11 +1176,24 @@ class BadForceCrack(ThresholdCrackRule):
         state.f[1] = self.value
 
 
+@attrs.frozen
+class BadShareCrack(ThresholdCrackRule):
+    """The paper's crack, then ``state.share[5] = value``."""
+
+    name = "bad-share-crack"
+    value: float = -1.0
+
+    def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        state.share[5] = self.value
+
+
 @pytest.mark.parametrize("backend", ["reference", "numba"])
 @pytest.mark.parametrize("value", [-1.0, -5e-324, float("nan"), float("inf")])
-def test_a_column_force_written_negative_or_not_finite_fails_alike(backend: str, value: float) -> None:
+def test_a_force_or_share_written_negative_or_not_finite_fails_alike(backend: str, value: float) -> None:
     """Before, both backends ran on: a negative force stopped as precision_limit (a misleading
-    reason), NaN as no_load with a NaN force, infinity recorded infinite forces."""
+    reason), NaN as no_load with a NaN force, infinity recorded infinite forces; a bad share ran on
+    (-1: 20 avalanches, then no_load)."""
     base = {"width": 8, "height": 10, "alpha": 0.9, "beta": 0.3, "seed": 1, "max_avalanches": 40}
     shown = re.escape(repr(value))
     load = rf"loading protocol 'bad-force-load': load\(\) wrote the piston force f\[2\] = {shown}; column"
@@ -1189,6 +1202,8 @@ def test_a_column_force_written_negative_or_not_finite_fails_alike(backend: str,
     crack = rf"crack rule 'bad-force-crack': crack\(\) wrote the piston force f\[1\] = {shown}; "
     with pytest.raises(ComponentError, match=crack):
         gc.simulate(gc.Scene(**base, crack=BadForceCrack(alpha=0.9, value=value)), backend=backend)
+    with pytest.raises(ComponentError, match=rf"crack\(\) wrote share\[5\] = {shown}; shares must be finite"):
+        gc.simulate(gc.Scene(**base, crack=BadShareCrack(alpha=0.9, value=value)), backend=backend)
     # A bad force and a bad threshold in one load(): both backends name the force. (A force of 0
     # is a force: test_both_backends_stop_alike_when_a_column_force_is_zero.)
     both = gc.Scene(**base, loading=BadForceLoad(value=value, bad_threshold_too=True))

@@ -60,10 +60,10 @@ NEED_LOAD = -4  # a plain-Python loading protocol's turn: set state_f[0], state_
 NEED_CRACK = -5  # a plain-Python crack() on candidates[:state_i[I_M]] (marked cracked); then the changes
 NEED_TEST = -7  # a plain-Python at_threshold() and select(): put the grains that crack in candidates
 NEED_TRACE = -8  # the record is full (a rule that heals grains): grow inputs.record and call again
-BAD_WRITE = -9  # a component wrote a threshold outside the range below, or a bad column force
+BAD_WRITE = -9  # a component wrote a threshold outside the range below, or a bad force or share
 #: scene.THRESHOLD_RANGE (a test keeps them equal): beyond it float64 loads overflow or underflow.
 THRESHOLD_LOW, THRESHOLD_HIGH = 1e-300, 1e300
-#: A column force must be in [0, F_HIGH]: finite and not negative (NaN fails both tests).
+#: A column force or a share must be in [0, F_HIGH]: finite and not negative (NaN fails both tests).
 F_HIGH = float(np.finfo(np.float64).max)
 BAD_LOAD = -6  # a load hook returned a trigger that is not an intact grain (state_i[I_BAD]) or a bad scale
 CHECK_STRESS = -2  # debug check: stress of grain state_i[I_BAD] differs (state_f[1] kept, [2] fresh)
@@ -1571,13 +1571,14 @@ def apply_changes(
 ):  # fmt: skip
     """Mark what a plain-Python component wrote for the next update.
 
-    A written column of ``f`` dirties its top grains (a force that is negative,
-    infinite or NaN sets ``state_i[I_BAD_WRITE]``: the caller returns
-    ``BAD_WRITE``, and the driver names the column); a written edge ``e``
+    A written column of ``f`` dirties its top grains; a written edge ``e``
     its child (and refreshes the kernels' copies ``q``, ``in_share`` of the
     share); a written threshold or cracked flag makes the grain's block
     stale. On square rows a two-child split that is not ``(q, 1 - q)`` bit
     for bit sets ``state_i[I_BAND]``: the rows run as band rows from then on.
+    A written force or share that is negative, infinite or NaN sets
+    ``state_i[I_BAD_WRITE]``: the caller returns ``BAD_WRITE``, and the
+    driver names the entry.
     """
     for i in range(ch_cols.shape[0]):
         k = ch_cols[i]
@@ -1590,6 +1591,8 @@ def apply_changes(
                 _mark(top_idx[j], dirty, seg_lo, seg_hi, bounds)
     for i in range(ch_edges.shape[0]):
         e = ch_edges[i]
+        if not (share[e] >= 0.0 and share[e] <= F_HIGH):
+            state_i[I_BAD_WRITE] = 1
         p = edge_parent[e]
         a = child_ptr[p]
         if q.shape[0] > 0:

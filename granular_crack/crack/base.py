@@ -250,14 +250,17 @@ def checked_thresholds(what: str, thresholds: NDArray[np.float64], grains: NDArr
         )
 
 
-def checked_forces(what: str, f: NDArray[np.float64]) -> None:
-    """Raise a :class:`~granular_crack.errors.ComponentError` where a column force is not finite and >= 0.
+def checked_forces_and_shares(what: str, f: NDArray[np.float64], share: NDArray[np.floating]) -> None:
+    """Raise a :class:`~granular_crack.errors.ComponentError` where a force or share is not finite and >= 0.
 
-    Both backends check the piston forces after a plain-Python ``crack()`` or
-    ``load()`` and after a compiled hook (the compiled engine the columns
-    written, this every column: those not written were checked before). A
-    negative force stopped a run as ``precision_limit``, NaN as ``no_load``
-    with NaN forces, and an infinite one recorded infinite forces.
+    Both backends check the piston forces and the shares after a
+    plain-Python ``crack()`` or ``load()`` and after a compiled hook (the
+    compiled engine the entries written, this every entry: those not
+    written were checked before). Before, a negative force stopped a run as
+    ``precision_limit``, NaN as ``no_load`` with NaN forces, an infinite one
+    recorded infinite forces, and a negative or NaN share ran on with a
+    field that meant nothing. (That each parent's shares sum to one is the
+    conformance kit's check: a model may lose load on purpose.)
 
     Parameters
     ----------
@@ -265,18 +268,21 @@ def checked_forces(what: str, f: NDArray[np.float64]) -> None:
         The method, with its component ("loading protocol 'x': load()").
     f : ndarray of float64, shape (L,)
         The piston force per column, reduced units.
+    share : ndarray of float64 or float32, shape (E,)
+        Share of its parent's load per edge.
 
     Raises
     ------
     ComponentError
-        A force that is not finite and ``>= 0``; the lowest such column is named.
+        A force, then a share, that is not finite and ``>= 0``; the lowest such entry is named.
     """
-    ok = (f >= 0.0) & (f <= np.finfo(np.float64).max)
-    if not ok.all():
-        k = int(np.flatnonzero(~ok)[0])
-        raise ComponentError(
-            f"{what} wrote the piston force f[{k}] = {float(f[k])!r}; column forces must be finite and >= 0"
-        )
+    for name, values, rule in (("the piston force f", f, "column forces"), ("share", share, "shares")):
+        ok = (values >= 0.0) & (values <= np.finfo(np.float64).max)
+        if not ok.all():
+            k = int(np.flatnonzero(~ok)[0])
+            raise ComponentError(
+                f"{what} wrote {name}[{k}] = {float(values[k])!r}; {rule} must be finite and >= 0"
+            )
 
 
 def checked_scale_kept(rule: CrackRule, method: str, before: float, after: Any) -> None:

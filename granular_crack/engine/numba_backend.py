@@ -19,7 +19,7 @@ from granular_crack import hooks
 from granular_crack._kernels import aot, full, incremental
 from granular_crack.crack.base import (
     CrackRule,
-    checked_forces,
+    checked_forces_and_shares,
     checked_grains,
     checked_mask,
     checked_scale_kept,
@@ -583,7 +583,7 @@ def run(
                 else f"crack rule {crack.name!r}: crack()"
             )
             # These name the lowest bad column, then grain, as the reference backend does.
-            checked_forces(what, state.f)
+            checked_forces_and_shares(what, state.f, share)  # the kernel's shares (float32 ones too)
             checked_thresholds(what, state.thresholds, None)
         if code == incremental.BAD_LOAD:
             raise hooks.bad_load(

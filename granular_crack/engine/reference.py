@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from granular_crack.crack.base import (
     CrackRule,
-    checked_forces,
+    checked_forces_and_shares,
     checked_grains,
     checked_mask,
     checked_scale_kept,
@@ -154,7 +154,7 @@ def run(
         if trigger >= 0:
             state.scale = checked_scale(loading, state.scale)
         # Then what it wrote, as the kernels check it; every entry: this backend cannot see which.
-        checked_forces(f"loading protocol {loading.name!r}: load()", state.f)
+        checked_forces_and_shares(f"loading protocol {loading.name!r}: load()", state.f, state.share)
         checked_thresholds(f"loading protocol {loading.name!r}: load()", state.thresholds, None)
         # The field is a function of f and the shares: a protocol that changed f (or wrote the
         # field itself) gets it recomputed, so every sweep reads the field of the state it left.
@@ -178,7 +178,7 @@ def run(
                 state.crack_time[grains] = t
             crack.crack(state, grains, stream)
             checked_scale_kept(crack, "crack", scale, state.scale)
-            checked_forces(f"crack rule {crack.name!r}: crack()", state.f)
+            checked_forces_and_shares(f"crack rule {crack.name!r}: crack()", state.f, state.share)
             checked_thresholds(f"crack rule {crack.name!r}: crack()", state.thresholds, None)
             size += len(grains)
             sweeps += 1
