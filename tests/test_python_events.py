@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 import granular_crack as gc
 from granular_crack.crack import ThresholdCrackRule
-from granular_crack.engine import BackendFallbackError, BackendFallbackWarning
+from granular_crack.engine import BackendFallbackError, BackendFallbackWarning, PrecisionLimitWarning
 from granular_crack.engine.checkpoint import Checkpointed
 from granular_crack.engine.state import PileState, Recorded
 from granular_crack.errors import ComponentError
@@ -1288,11 +1288,15 @@ def test_both_backends_stop_alike_when_a_column_force_is_zero(crack: ThresholdCr
     """Before: alpha 1 stopped after 1 avalanche on one backend and 6 on the other."""
     scene = gc.Scene(width=8, height=6, alpha=crack.alpha, beta=0.5, seed=1, max_avalanches=40,
                      crack=crack, loading=ZeroColumn())  # fmt: skip
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
         runs = [gc.simulate(scene, backend=b) for b in ("reference", "numba")]
     assert runs[0].stop_reason == runs[1].stop_reason == reason
     _same(*runs)
+    # The warning says that a component's zero stops the run as a lost force does.
+    said = [str(w.message) for w in seen if issubclass(w.category, PrecisionLimitWarning)]
+    assert len(said) == (2 if reason == "precision_limit" else 0)
+    assert all("a rule or protocol that sets one to 0 stops here too" in text for text in said)
 
 
 @attrs.frozen

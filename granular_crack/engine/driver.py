@@ -45,7 +45,9 @@ class PrecisionLimitWarning(RuntimeWarning):
 PRECISION_LIMIT = (
     "stopped with precision_limit at nu={nu:.4g}: a column force fell out of float64's range beside "
     "the others (alpha^k below about 1e-230 for a column cracked k times more than another); the "
-    "avalanches so far are the model's, the ones after would not be; a larger alpha goes further"
+    "avalanches so far are the model's, the ones after would not be; a larger alpha goes further "
+    "(with 0 < alpha < 1 a zero column force can only be a lost one: a rule or protocol that sets "
+    "one to 0 stops here too)"
 )
 
 
