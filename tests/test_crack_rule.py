@@ -151,3 +151,22 @@ def test_ties_crack_together(run) -> None:  # type: ignore[no-untyped-def]
     np.testing.assert_array_equal(trace.sizes, [12])
     np.testing.assert_array_equal(trace.sweeps, [1])
     np.testing.assert_allclose(trace.force_after, [0.125])  # three cracks per column
+
+
+def test_the_reroute_never_leaves_a_negative_share() -> None:
+    """Three children and a q law near 0 and 1: the last intact child's ``1 - rest`` rounded to
+    -2.2e-16 (float64), and in float32 a stick-broken share rounded above what was left (-1.5e-8).
+    Both backends now keep every share >= 0, and the check on written shares refused these runs
+    of the built-in rule before."""
+    pytest.importorskip("granular_crack_geometry")
+    import granular_crack as gc
+
+    base = {"width": 24, "height": 24, "alpha": 0.5, "beta": 1.0, "lattice": "three-children",
+            "q_distribution": "beta", "max_avalanches": 400}  # fmt: skip
+    scene = gc.Scene(**base, seed=1, q_params={"a": 0.01})
+    runs = [gc.simulate(scene, backend=b) for b in ("reference", "numba")]
+    np.testing.assert_array_equal(runs[0].crack_time, runs[1].crack_time)
+    np.testing.assert_array_equal(runs[0].force, runs[1].force)
+    for seed in (1, 2, 3):  # refused on 9 seeds of 10 before
+        single = gc.Scene(**base, seed=seed, q_params={"a": 0.2}, precision="float32", check_every=1)
+        assert gc.simulate(single).stop_reason == "all_cracked"

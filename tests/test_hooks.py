@@ -614,6 +614,33 @@ def test_a_hook_that_writes_cracked_or_stress_does_not_compile(backend: str, rul
 
 
 @numba.njit(cache=True)
+def zero_share(grains, params, pile, log):  # type: ignore[no-untyped-def]
+    hooks.threshold_crack(grains, params[0], pile, log)
+    hooks.set_share(pile, log, 5, 0.0)  # a split that is not (q, 1 - q)
+
+
+@attrs.frozen
+class ZeroShareHook(ThresholdCrackRule):
+    name = "t-zero-share"
+    crack_hook = zero_share
+
+
+@pytest.mark.parametrize("lattice", ["rotated-square", "hard-walls"])
+def test_a_hook_that_writes_any_split_runs_right_on_square_rows(lattice: str) -> None:
+    """On the paper's lattice a hook's split that is not (q, 1 - q) switched the rows to band rows
+    that the run had no shares for (the square-only kernel, an empty in_share): the field was
+    wrong (check_every read a stress of 3e-307) and the run differed from the reference's."""
+    if lattice != "rotated-square":
+        pytest.importorskip("granular_crack_geometry")
+    scene = gc.Scene(width=8, height=10, alpha=0.9, beta=0.3, seed=1, max_avalanches=40, lattice=lattice,
+                     crack=ZeroShareHook(alpha=0.9))  # fmt: skip
+    fast, oracle = gc.simulate(scene, backend="numba"), gc.simulate(scene, backend="reference")
+    np.testing.assert_array_equal(fast.crack_time, oracle.crack_time)
+    np.testing.assert_array_equal(fast.force, oracle.force)
+    assert gc.simulate(attrs.evolve(scene, check_every=1)).n_avalanches == fast.n_avalanches
+
+
+@numba.njit(cache=True)
 def nan_and_no_scale(scale, params, pile, log):  # type: ignore[no-untyped-def]
     hooks.set_threshold(pile, log, 0, np.nan)
     _, trigger = hooks.most_loaded(pile)

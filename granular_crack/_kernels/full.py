@@ -175,7 +175,9 @@ def reroute(parent, edge, grain, child_ptr, child_idx, share, cracked, variates,
         rem = 1.0
         for e in range(a, b - 1):
             share[e] = rem * variates[pos]
-            rem = rem - share[e]
+            # A float32 share can round above rem (a variate within 2**-24 of 1): rem stays >= 0,
+            # so no later share is negative. In float64 rem * v <= rem, and this never acts.
+            rem = max(rem - share[e], 0.0)
             pos += 1
         share[b - 1] = rem
         return pos
@@ -192,7 +194,10 @@ def reroute(parent, edge, grain, child_ptr, child_idx, share, cracked, variates,
     for e in range(a, b):
         if e != last:
             rest += share[e]
-    share[last] = 1.0 - rest
+    # Rounding can make the others sum past 1 by an ulp (three or more children): a share is
+    # never negative (the check on written shares refuses one), so the last then takes 0.
+    last_share = 1.0 - rest
+    share[last] = last_share if last_share > 0.0 else 0.0
     return pos
 
 

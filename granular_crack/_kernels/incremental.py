@@ -112,7 +112,7 @@ assert (I_T, I_PHASE, I_TRIGGER, I_CRACKED, I_SIZE, I_SWEEPS, PH_LOAD) == (
 # Which paths a copy of the kernels compiles (see :func:`_copy`): numba drops a branch on a
 # global constant before typing, so a copy without a path never compiles its code. This
 # module's own ``run`` and ``recompute_rows`` compile every path; the copies ``RUNS[...]``
-# one row update each and no plain-Python events.
+# one row update each (``RUNS["switch"]`` both) and no plain-Python events.
 ROWS = "both"  # the row update compiled: "square", "band", "both" (chosen per call) or "none"
 EXTRAS = True  # plain-Python loading and crack events, and the check_every debug check
 
@@ -1782,6 +1782,9 @@ RUNS = {
         ("graph", "none", {}),
     )
 }
+#: Square rows that may switch to band rows (a component's own hook can write any split):
+#: both row updates, still no plain-Python events nor the check.
+RUNS["switch"] = _copy(run, "run_switch", EXTRAS=False)
 
 # A first run on a full disk compiles the kernels in memory instead of failing (compilation.py).
 tolerate_cache_failures(globals())

@@ -239,7 +239,8 @@ def reroute(state: PileState, parent: int, edge: int, grain: int, stream: Variat
     """Move ``grain``'s share of ``parent`` (edge ``edge``) to its other intact children.
 
     The last intact child takes ``1 - (sum of the other shares)`` so that a
-    two-child split becomes exactly ``(1, 0)`` or ``(0, 1)``.
+    two-child split becomes exactly ``(1, 0)`` or ``(0, 1)`` (0 where rounding
+    makes the others sum past 1).
 
     Parameters
     ----------
@@ -271,4 +272,6 @@ def reroute(state: PileState, parent: int, edge: int, grain: int, stream: Variat
     for e in range(a, b):
         if e != last:
             rest += share[e]
-    share[last] = 1.0 - rest
+    # Rounding can make the others sum past 1 by an ulp (three or more children): 0, as in
+    # _kernels.full.reroute, never a negative share.
+    share[last] = max(1.0 - rest, 0.0)

@@ -456,7 +456,12 @@ def run(
     # Band and graph kernels: each parent's share in parent-list order (one indirection less).
     # Square rows with a plain-Python component keep the band rows' shares too, for a switch to
     # band rows should it write a split that is not (q, 1 - q) (see incremental.apply_changes).
-    graph_kernels = not width or band or py_crack or py_load or py_test
+    # So do the component's own hooks (not the built-in rule's and loading's): one may write any
+    # split with hooks.set_share, which the square rows alone would read as (q, 1 - q).
+    own_hooks = (
+        not py_crack and hooks.declared_hook(crack, "crack_hook") is not hooks.threshold_crack_hook
+    ) or (not py_load and hooks.declared_hook(loading, "load_hook") is not hooks.extremal_load_hook)
+    graph_kernels = not width or band or py_crack or py_load or py_test or own_hooks
     # The band rows keep them by parent slot (band_shares), the graph kernel in parent-list order.
     if width and graph_kernels:
         in_share, edge_pos = band_shares(g, share)
@@ -480,7 +485,9 @@ def run(
     thr_ref = float(state.thresholds.max()) if n else 1.0
     # The kernel compiled for this path alone, unless plain-Python events or the check need it all.
     path = "graph" if not width else "band" if band else "square"
-    kernel_run = incremental.run if events or check_every else incremental.RUNS[path]
+    # Own hooks on square rows: the kernel that can switch to band rows (incremental.ROWS "both").
+    runs = "switch" if own_hooks and path == "square" else path
+    kernel_run = incremental.run if events or check_every else incremental.RUNS[runs]
     # A plain run on square rows with the built-in hooks may run the kernel compiled ahead of time
     # (_kernels/aot.py), which calls those hooks itself: their addresses are not needed then.
     ahead = (
