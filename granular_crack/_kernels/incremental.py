@@ -113,7 +113,8 @@ assert (I_T, I_PHASE, I_TRIGGER, I_CRACKED, I_SIZE, I_SWEEPS, PH_LOAD) == (
 # global constant before typing, so a copy without a path never compiles its code. This
 # module's own ``run`` and ``recompute_rows`` compile every path; the copies ``RUNS[...]``
 # one row update each (``RUNS["switch"]`` both) and no plain-Python events.
-ROWS = "both"  # the row update compiled: "square", "band", "both" (chosen per call) or "none"
+ROWS = "both"  # the row update compiled: "square", "band", "both" (chosen per call), "none", or
+# "switch" (the square and band copies, recompute_rows_square and recompute_rows_band, chosen per call)
 EXTRAS = True  # plain-Python loading and crack events, and the check_every debug check
 
 SEG_SHIFT = 6
@@ -1383,7 +1384,13 @@ def run(inputs):  # type: ignore[no-untyped-def]
             set_pending(pending, candidates, lo, hi, m)
         state_i[I_ALL_SWEEPS] += 1
         drop = tolerance * thr_ref / scale if tolerance > 0.0 else 0.0
-        if ROWS != "none" and (ROWS != "both" or width > 0):
+        if ROWS == "switch" and state_i[I_BAND] != 0:  # square rows switched: the band copy
+            m = recompute_rows_band(
+                width, f, q, stress, thresholds, cracked,
+                scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
+                lim_u, drop, one, True, reach, parent_ptr, parent_idx, column, in_share,
+            )  # fmt: skip
+        elif ROWS != "none" and (ROWS != "both" or width > 0):
             m = recompute_rows(
                 width, f, q, stress, thresholds, cracked,
                 scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
@@ -1628,6 +1635,12 @@ def _update(width, band, f, q, stress, thresholds, cracked, scale, limit_factor,
             scale, limit_factor, dirty, seg_lo, seg_hi, bounds, bstale, stale, state_i, candidates, 0.0,
             lim_u,
         )  # fmt: skip
+    if ROWS == "switch" and band:
+        return recompute_rows_band(
+            width, f, q, stress, thresholds, cracked,
+            scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
+            lim_u, 0.0, one, True, reach, parent_ptr, parent_idx, column, in_share,
+        )  # fmt: skip
     return recompute_rows(
         width, f, q, stress, thresholds, cracked,
         scale, limit_factor, row_lo, row_n, bounds, bstale, stale, state_i, candidates, tmp,
@@ -1782,9 +1795,18 @@ RUNS = {
         ("graph", "none", {}),
     )
 }
-#: Square rows that may switch to band rows (a component's own hook can write any split):
-#: both row updates, still no plain-Python events nor the check.
-RUNS["switch"] = _copy(run, "run_switch", EXTRAS=False)
+#: Square rows that may switch to band rows (a component's own hook can write any split): the
+#: square copy of the row update until a split is not (q, 1 - q), the band copy after (two
+#: functions, each compiled as in its own path's copy), no plain-Python events nor the check.
+_UPDATES["switch"] = _copy(_update, "_update_switch", ROWS="switch", recompute_rows=recompute_rows_square)
+RUNS["switch"] = _copy(
+    run,
+    "run_switch",
+    ROWS="switch",
+    EXTRAS=False,
+    _update=_UPDATES["switch"],
+    recompute_rows=recompute_rows_square,
+)
 
 # A first run on a full disk compiles the kernels in memory instead of failing (compilation.py).
 tolerate_cache_failures(globals())
