@@ -1165,27 +1165,17 @@ class BadForceLoad(ExtremalLoading):
 
 
 @attrs.frozen
-class BadForceCrack(ThresholdCrackRule):
-    """The paper's crack, then ``state.f[1] = value``."""
+class BadWriteCrack(ThresholdCrackRule):
+    """The paper's crack, then ``state.<array>[index] = value``."""
 
-    name = "bad-force-crack"
+    name = "bad-write-crack"
+    array: str = "f"
+    index: int = 1
     value: float = -1.0
 
     def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
         super().crack(state, grains, stream)
-        state.f[1] = self.value
-
-
-@attrs.frozen
-class BadShareCrack(ThresholdCrackRule):
-    """The paper's crack, then ``state.share[5] = value``."""
-
-    name = "bad-share-crack"
-    value: float = -1.0
-
-    def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
-        super().crack(state, grains, stream)
-        state.share[5] = self.value
+        getattr(state, self.array)[self.index] = self.value
 
 
 @pytest.mark.parametrize("backend", ["reference", "numba"])
@@ -1199,11 +1189,14 @@ def test_a_force_or_share_written_negative_or_not_finite_fails_alike(backend: st
     load = rf"loading protocol 'bad-force-load': load\(\) wrote the piston force f\[2\] = {shown}; column"
     with pytest.raises(ComponentError, match=load + " forces must be finite and >= 0"):
         gc.simulate(gc.Scene(**base, loading=BadForceLoad(value=value)), backend=backend)
-    crack = rf"crack rule 'bad-force-crack': crack\(\) wrote the piston force f\[1\] = {shown}; "
+    crack = rf"crack rule 'bad-write-crack': crack\(\) wrote the piston force f\[1\] = {shown}; "
     with pytest.raises(ComponentError, match=crack):
-        gc.simulate(gc.Scene(**base, crack=BadForceCrack(alpha=0.9, value=value)), backend=backend)
+        gc.simulate(gc.Scene(**base, crack=BadWriteCrack(alpha=0.9, value=value)), backend=backend)
     with pytest.raises(ComponentError, match=rf"crack\(\) wrote share\[5\] = {shown}; shares must be finite"):
-        gc.simulate(gc.Scene(**base, crack=BadShareCrack(alpha=0.9, value=value)), backend=backend)
+        gc.simulate(
+            gc.Scene(**base, crack=BadWriteCrack(alpha=0.9, array="share", index=5, value=value)),
+            backend=backend,
+        )
     # A bad force and a bad threshold in one load(): both backends name the force. (A force of 0
     # is a force: test_both_backends_stop_alike_when_a_column_force_is_zero.)
     both = gc.Scene(**base, loading=BadForceLoad(value=value, bad_threshold_too=True))
