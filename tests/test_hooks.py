@@ -640,6 +640,25 @@ def test_a_hook_that_writes_any_split_runs_right_on_square_rows(lattice: str) ->
     assert gc.simulate(attrs.evolve(scene, check_every=1)).n_avalanches == fast.n_avalanches
 
 
+@pytest.mark.parametrize("lattice", ["rotated-square", "hard-walls"])
+def test_a_split_a_hook_wrote_survives_a_chunked_float32_run(lattice: str) -> None:
+    """A float32 run set every two-way split to (q, 1 - q) in float32 each time it was entered, a
+    chunked or resumed one too (each chunk starts from the state the last left, as a restored
+    checkpoint does): the split the hook had written was lost, and the run differed from the
+    whole one in every column."""
+    if lattice != "rotated-square":
+        pytest.importorskip("granular_crack_geometry")
+    scene = gc.Scene(width=8, height=10, alpha=0.9, beta=0.3, seed=1, max_avalanches=40, lattice=lattice,
+                     crack=ZeroShareHook(alpha=0.9), precision="float32")  # fmt: skip
+    whole = gc.simulate(scene)
+    run = Checkpointed(scene)
+    while not run.done:
+        run.advance(5)
+    chunked = run.result()
+    for name in ("crack_time", "sizes", "sweeps", "trigger", "force", "force_after"):
+        np.testing.assert_array_equal(getattr(chunked, name), getattr(whole, name), err_msg=name)
+
+
 @numba.njit(cache=True)
 def nan_and_no_scale(scale, params, pile, log):  # type: ignore[no-untyped-def]
     hooks.set_threshold(pile, log, 0, np.nan)

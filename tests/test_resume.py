@@ -188,6 +188,17 @@ def test_damaged_and_newer_run_files_name_the_file(tmp_path: Path) -> None:
         load(good)
 
 
+def test_a_finished_run_restored_names_its_update(tmp_path: Path) -> None:
+    """A finished run, saved and restored, reported update "" (only a run that advanced set it)."""
+    scene = gc.Scene(width=10, height=10, alpha=0.9, beta=0.3, seed=1)
+    run = Checkpointed(scene)
+    run.advance()
+    assert run.done and run.result().update == "square"
+    restored = Checkpointed.restore(run.save(tmp_path / "c.ckpt"), scene)
+    assert restored.result().update == "square"
+    assert_same_run(restored.result(), run.result())
+
+
 @pytest.mark.parametrize("options", [{"precision": "float32"}, {"recompute_every": 5}], ids=str)
 def test_resume_is_exact_with_the_scene_options(tmp_path: Path, options: dict) -> None:
     scene = gc.Scene(width=40, height=40, alpha=0.9, beta=0.3, seed=4, **options)

@@ -107,6 +107,9 @@ class Checkpointed(Run):
             # The lattice itself: a scene may name only a file its graph is read from.
             h5.attrs["lattice_digest"] = _lattice_digest(self.state.graph)
             h5.attrs["backend"] = self.backend
+            # What the run's result names as its update (metadata, outside the checksum): a
+            # finished run restored and not advanced again would report none.
+            h5.attrs["update"] = self.info.get("update", "")
             # A checksum of everything the rest of the run depends on: a damaged file
             # must not resume silently into another run.
             h5.attrs["checksum"] = _checksum(stored)
@@ -197,6 +200,9 @@ class Checkpointed(Run):
             except (KeyError, ValueError, TypeError, OSError, RuntimeError, AttributeError) as exc:
                 raise CheckpointError(f"{path}: damaged checkpoint: {exc!r}") from None
             checksum = stored.pop("checksum")
+            update = h5.attrs.get("update")  # absent from checkpoints written before it
+            if isinstance(update, str | bytes) and update:
+                run.info["update"] = update.decode() if isinstance(update, bytes) else update
             if version >= 2 and checksum != _checksum(stored):
                 raise CheckpointError(
                     f"{path}: damaged checkpoint: its contents do not match its checksum; "

@@ -430,9 +430,12 @@ def run(
     stress = state.stress
     if dtype is np.float32:
         share = state.share.astype(np.float32)
-        two = np.diff(g.child_ptr)[has] == 2
-        # Two-way splits stay (q, 1 - q) in float32, as the row kernel needs.
-        share[left_edge[two] + 1] = np.float32(1.0) - share[left_edge[two]]
+        left = left_edge[np.diff(g.child_ptr)[has] == 2]
+        # Two-way splits that are (q, 1 - q) in float64 stay so in float32, as the row kernel
+        # needs. Only those: a split a component wrote otherwise, kept in the state a resumed or
+        # chunked run starts from, is the model's (rewriting it gave another run than the whole).
+        split = left[state.share[left + 1] == 1.0 - state.share[left]]
+        share[split + 1] = np.float32(1.0) - share[split]
         stress = np.empty(n, dtype=np.float32)
     one = dtype(1.0)
     renormalise = (
