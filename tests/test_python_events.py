@@ -1147,6 +1147,35 @@ def test_a_threshold_written_out_of_range_fails_alike_on_every_backend(backend: 
 
 
 @attrs.frozen
+class WritingTest(ThresholdCrackRule):
+    """The paper's rule, whose threshold test writes the pile: in place, or a whole array."""
+
+    name = "writing-test"
+    how: str = "in place"
+
+    def at_threshold(self, state):  # type: ignore[no-untyped-def]
+        if self.how == "in place":
+            state.thresholds[0] *= 0.5
+        return super().at_threshold(state)
+
+    def select(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        if self.how == "whole":
+            state.f = state.f * 1.0
+        return super().select(state, grains, stream)
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+@pytest.mark.parametrize("how", ["in place", "whole"])
+def test_a_threshold_test_that_writes_the_pile_fails_alike(backend: str, how: str) -> None:
+    """The compiled engine refused it; the reference backend let the test write (and ran on)."""
+    scene = gc.Scene(width=8, height=10, alpha=0.9, beta=0.3, seed=1, max_avalanches=40,
+                     crack=WritingTest(alpha=0.9, how=how))  # fmt: skip
+    wrote = r"crack rule 'writing-test': at_threshold\(\) or select\(\) wrote the pile"
+    with pytest.raises(ComponentError, match=wrote + r".*; the threshold test only reads the pile"):
+        gc.simulate(scene, backend=backend)
+
+
+@attrs.frozen
 class BadForceLoad(ExtremalLoading):
     """The extremal loading, then ``state.f[2] = value`` (and a NaN threshold, if asked) once ten
     grains have cracked."""

@@ -6,7 +6,9 @@ It runs any components, compiled or not, through their Python methods.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+from collections.abc import Iterator
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +33,7 @@ from granular_crack.engine.state import (
 )
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
+from granular_crack.errors import ComponentError
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.loading.base import LoadingProtocol, checked_scale, checked_trigger
 
@@ -165,13 +168,15 @@ def run(
         t += 1
         force = state.scale * column_mean(state.f)
         scale = state.scale
-        at = checked_mask(crack, crack.at_threshold(state), n)
+        with _reading_only(crack, state):
+            at = checked_mask(crack, crack.at_threshold(state), n)
         checked_scale_kept(crack, "at_threshold", scale, state.scale)
         size = sweeps = 0
         # The trigger is at threshold by construction, rounding aside: it cracks in the first sweep.
         at_threshold = checked_grains(crack, at, state.cracked, trigger)
         while at_threshold.size:
-            grains = checked_selection(crack, crack.select(state, at_threshold, stream), at_threshold)
+            with _reading_only(crack, state):
+                grains = checked_selection(crack, crack.select(state, at_threshold, stream), at_threshold)
             checked_scale_kept(crack, "select", scale, state.scale)
             state.cracked[grains] = True
             if state.crack_time.size:  # empty: the scene keeps no crack map
@@ -183,7 +188,8 @@ def run(
             size += len(grains)
             sweeps += 1
             _set_stress(state, plan.propagate(state.f, state.share))
-            at = checked_mask(crack, crack.at_threshold(state), n)
+            with _reading_only(crack, state):
+                at = checked_mask(crack, crack.at_threshold(state), n)
             checked_scale_kept(crack, "at_threshold", scale, state.scale)
             at_threshold = checked_grains(crack, at, state.cracked)
         force_after = state.scale * column_mean(state.f)
@@ -221,3 +227,36 @@ def stress_field(
         The stress of every grain.
     """
     return LevelPlan(graph).propagate(f, share)
+
+
+#: The pile's arrays a threshold test only reads (the compiled engine refuses a write to any).
+_PILE_ARRAYS = ("f", "share", "thresholds", "cracked", "stress")
+
+
+@contextlib.contextmanager
+def _reading_only(crack: CrackRule, state: PileState) -> Iterator[None]:
+    """Run a rule's ``at_threshold()`` or ``select()`` with the pile read-only, as the compiled engine does.
+
+    The arrays are made read-only for the call (an in-place write raises
+    NumPy's ``ValueError``), and one assigned whole is seen by identity; either
+    is the compiled engine's ``ComponentError``, which sees the same writes
+    through its recorded arrays. Before, this backend let the test write.
+    """
+    arrays = {name: getattr(state, name) for name in _PILE_ARRAYS}
+    writeable = {name: array.flags.writeable for name, array in arrays.items()}
+    for array in arrays.values():
+        array.flags.writeable = False
+    what = f"crack rule {crack.name!r}: at_threshold() or select() wrote the pile"
+    rule = "the threshold test only reads the pile (write in crack())"
+    try:
+        yield
+    except ValueError as error:
+        if "read-only" not in str(error):
+            raise
+        raise ComponentError(f"{what} ({error}); {rule}") from None
+    finally:
+        for name, array in arrays.items():
+            array.flags.writeable = writeable[name]
+    replaced = [name for name, array in arrays.items() if getattr(state, name) is not array]
+    if replaced:
+        raise ComponentError(f"{what}'s {replaced[0]}; {rule}")
