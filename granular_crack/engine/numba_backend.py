@@ -488,7 +488,7 @@ def run(
     thr_ref = float(state.thresholds.max()) if n else 1.0
     # The kernel compiled for this path alone, unless plain-Python events or the check need it all.
     path = "graph" if not width else "band" if band else "square"
-    # Own hooks on square rows: the kernel that can switch to band rows (incremental.ROWS "both").
+    # Own hooks on square rows: the kernel that can switch to band rows (incremental.RUNS["switch"]).
     runs = "switch" if own_hooks and path == "square" else path
     kernel_run = incremental.run if events or check_every else incremental.RUNS[runs]
     # A plain run on square rows with the built-in hooks may run the kernel compiled ahead of time
