@@ -394,3 +394,36 @@ def test_a_plain_run_served_by_the_module_compiles_nothing_just_in_time(built: P
         check=True, timeout=300,
     )  # fmt: skip
     assert out.stdout.strip() == "square []", out.stdout + out.stderr
+
+
+def test_the_kernels_cache_is_stale_when_any_kernel_source_changes(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """numba's cache checks only a function's own file: a kernel that inlined a function of another
+    file loaded the old machine code after that file changed (an editable install after a pull).
+    The package's kernels carry a digest of all the kernel sources in their cache stamp."""
+    import shutil
+
+    import numba
+
+    from granular_crack import hooks
+    from granular_crack._kernels import compilation, full, incremental
+
+    for kernel in (full.propagate, incremental.RUNS["square"], hooks.threshold_crack):
+        locator = kernel._cache._impl.locator
+        assert isinstance(locator, compilation.KernelCacheLocator)
+        assert locator.get_source_stamp()[1] == compilation.sources_digest()
+    # A change in any of the sources changes the digest.
+    for name in compilation.KERNEL_SOURCES:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(compilation.PACKAGE / name, tmp_path / name)
+    before = compilation.sources_digest(tmp_path)
+    assert before == compilation.sources_digest()
+    with open(tmp_path / "_kernels/full.py", "a") as edited:
+        edited.write("\n# edited\n")
+    assert compilation.sources_digest(tmp_path) != before
+
+    # A function outside the package keeps numba's own locator.
+    @numba.njit(cache=True)
+    def outside(x):  # type: ignore[no-untyped-def]
+        return x + 1
+
+    assert not isinstance(outside._cache._impl.locator, compilation.KernelCacheLocator)

@@ -13,13 +13,15 @@ that it is compiling.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import time
 import warnings
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import attrs
-from numba.core import event
+from numba.core import caching, event
 from numba.core.dispatcher import Dispatcher
 
 
@@ -157,3 +159,96 @@ def tolerate_cache_failures(namespace: dict[str, Any]) -> None:
         for item in value.values() if isinstance(value, dict) else (value,):
             if isinstance(item, Dispatcher):
                 _tolerant_save(item)
+
+
+PACKAGE = Path(__file__).resolve().parent.parent
+#: The package's files whose jitted functions call one another, or whose constants they compile
+#: in. numba's cache checks only a function's own file, so a kernel loaded from the cache after
+#: a change in a function it calls from another file ran the old code (an editable install after
+#: ``git pull``): :class:`KernelCacheLocator` adds a digest of all of them to every stamp.
+KERNEL_SOURCES = (
+    "_kernels/compilation.py", "_kernels/full.py", "_kernels/graph.py", "_kernels/hookcall.py",
+    "_kernels/incremental.py", "hooks.py", "engine/state.py",
+)  # fmt: skip
+
+
+def sources_digest(package: Path = PACKAGE, names: tuple[str, ...] = KERNEL_SOURCES) -> str:
+    """SHA-256 of the named files' contents, in order (a missing file counts as empty).
+
+    Parameters
+    ----------
+    package : Path
+        The folder the names are relative to.
+    names : tuple of str
+        The files.
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
+    digest = hashlib.sha256()
+    for name in names:
+        digest.update(name.encode() + b"\0")
+        with contextlib.suppress(OSError):
+            digest.update((package / name).read_bytes())
+        digest.update(b"\0")
+    return digest.hexdigest()
+
+
+class KernelCacheLocator(caching._CacheLocator):
+    """numba's cache locator for this package's jitted functions: its own, plus the kernels' digest.
+
+    It keeps the cache where numba's own locator for the file would
+    (``NUMBA_CACHE_DIR`` or ``__pycache__``), and adds :func:`sources_digest`
+    to the stamp that numba compares with the one in the cache's index: a
+    change in any of :data:`KERNEL_SOURCES` recompiles every kernel once,
+    instead of loading machine code that inlined the old version of a function
+    from another file.
+
+    Parameters
+    ----------
+    inner : numba.core.caching._CacheLocator
+        The locator numba would use for the function.
+    """
+
+    _digest: str | None = None
+
+    def __init__(self, inner: Any) -> None:
+        self._inner = inner
+
+    def ensure_cache_path(self) -> None:
+        self._inner.ensure_cache_path()
+
+    def get_cache_path(self) -> Any:
+        return self._inner.get_cache_path()
+
+    def get_source_stamp(self) -> Any:
+        if KernelCacheLocator._digest is None:  # once a process: the files do not change under it
+            KernelCacheLocator._digest = sources_digest()
+        return (self._inner.get_source_stamp(), KernelCacheLocator._digest)
+
+    def get_disambiguator(self) -> Any:
+        return self._inner.get_disambiguator()
+
+    @classmethod
+    def from_function(cls, py_func: Any, py_file: str) -> KernelCacheLocator | None:
+        try:
+            ours = Path(py_file).resolve().is_relative_to(PACKAGE)
+        except (OSError, ValueError):
+            return None
+        if not ours:
+            return None
+        others: list[Any] = caching.CacheImpl._locator_classes
+        for other in others:
+            if other is not cls:
+                inner = other.from_function(py_func, py_file)
+                if inner is not None:
+                    return cls(inner)
+        return None
+
+
+# Before any of the package's kernels is decorated: each kernel module imports this one first.
+_locators: list[Any] = caching.CacheImpl._locator_classes
+if KernelCacheLocator not in _locators:
+    _locators.insert(0, KernelCacheLocator)
