@@ -390,12 +390,13 @@ def run(
             f"check_every={check_every!r} with tolerance={tolerance!r}: the check compares with an exact "
             "recomputation, so it needs tolerance=0"
         )
+    # The built-in rule's and loading's hooks (the full kernel and the ahead-of-time module call
+    # them inline; they never write a split the square rows cannot read).
+    builtin_crack = hooks.declared_hook(crack, "crack_hook") is hooks.threshold_crack_hook
+    builtin_load = hooks.declared_hook(loading, "load_hook") is hooks.extremal_load_hook
     if kernel == "full":
         # The full kernel is the baseline of the paper's model: these two hooks, written inline.
-        paper = (
-            hooks.declared_hook(crack, "crack_hook") is hooks.threshold_crack_hook
-            and hooks.declared_hook(loading, "load_hook") is hooks.extremal_load_hook
-        )
+        paper = builtin_crack and builtin_load
         if not (crack.compiled_crack and loading.compiled_load and paper) or python:
             raise ValueError(
                 "kernel='full' runs the paper's threshold rule and extremal loading only: use "
@@ -461,9 +462,7 @@ def run(
     # band rows should it write a split that is not (q, 1 - q) (see incremental.apply_changes).
     # So do the component's own hooks (not the built-in rule's and loading's): one may write any
     # split with hooks.set_share, which the square rows alone would read as (q, 1 - q).
-    own_hooks = (
-        not py_crack and hooks.declared_hook(crack, "crack_hook") is not hooks.threshold_crack_hook
-    ) or (not py_load and hooks.declared_hook(loading, "load_hook") is not hooks.extremal_load_hook)
+    own_hooks = (not py_crack and not builtin_crack) or (not py_load and not builtin_load)
     graph_kernels = not width or band or py_crack or py_load or py_test or own_hooks
     # The band rows keep them by parent slot (band_shares), the graph kernel in parent-list order.
     if width and graph_kernels:
@@ -495,10 +494,10 @@ def run(
     # (_kernels/aot.py), which calls those hooks itself: their addresses are not needed then.
     ahead = (
         kernel_run is incremental.RUNS["square"]
-        and hooks.declared_hook(crack, "crack_hook") is hooks.threshold_crack_hook
-        and hooks.declared_hook(loading, "load_hook") is hooks.extremal_load_hook
+        and builtin_crack
+        and builtin_load
         and aot.usable() is not None
-    )  # fmt: skip
+    )
     stream.ensure(1)
     log = hooks.new_log(g.n_columns, g.parent_idx.shape[0], n)
     pile = _pile(g, state, share, stress, stream, work)
@@ -595,6 +594,8 @@ def run(
             # These name the lowest bad column, then grain, as the reference backend does.
             checked_forces_and_shares(what, state.f, share)  # the kernel's shares (float32 ones too)
             checked_thresholds(what, state.thresholds, None)
+            # Both use the kernel's ranges: reaching here would record a stop reason of -9.
+            raise RuntimeError(f"the kernel found a value {what} wrote out of range, and the driver none")
         if code == incremental.BAD_LOAD:
             raise hooks.bad_load(
                 f"loading protocol {loading.name!r}", float(state_f[1]), int(state_i[incremental.I_BAD]), n
