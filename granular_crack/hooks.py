@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit, types
 from numpy.typing import NDArray
 
-from granular_crack._kernels.compilation import tolerate_cache_failures
+from granular_crack._kernels.compilation import stamp_user_cache, tolerate_cache_failures
 from granular_crack._kernels.full import BLOCK_SHIFT, reroute, top_block
 from granular_crack._kernels.hookcall import call_next_double
 from granular_crack.errors import ComponentError
@@ -546,6 +546,7 @@ def hook_address(hook: Any, signature: Any, what: str) -> int:
         raise TypeError(f"{what} must be a numba.njit function {form}; got {hook!r}, which is not jitted")
     name = getattr(hook, "__name__", repr(hook))
     tolerate_cache_failures({"hook": hook})  # a user's cache=True hook on a full disk, too
+    stamp_user_cache(hook)  # a user's cache=True hook recompiles when the helpers it inlines change
     try:
         result = hook.get_compile_result(signature)
     except Exception as err:  # numba's typing errors are long: keep their first lines

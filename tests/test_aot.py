@@ -427,3 +427,50 @@ def test_the_kernels_cache_is_stale_when_any_kernel_source_changes(tmp_path) -> 
         return x + 1
 
     assert not isinstance(outside._cache._impl.locator, compilation.KernelCacheLocator)
+
+
+def test_a_users_cached_hook_recompiles_when_the_kernel_sources_change(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A user's cache=True hook inlines the hooks helpers it calls, and numba's cache checks only
+    the hook's own file: after an upgrade it loaded machine code with the old helpers. The engine
+    adds the kernels' digest to the hook's stamp (compilation.stamp_user_cache)."""
+    import subprocess
+    import sys
+
+    (tmp_path / "user_hook.py").write_text(
+        "import numba\n"
+        "from granular_crack import hooks\n\n\n"
+        "@numba.njit(cache=True)\n"
+        "def hook(grains, params, pile, log):\n"
+        "    hooks.threshold_crack(grains, params[0], pile, log)\n"
+    )
+    code = (
+        "import sys\n"
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "import attrs, granular_crack as g\n"
+        "from granular_crack._kernels import compilation\n"
+        "from granular_crack.crack import ThresholdCrackRule\n"
+        "if sys.argv[1] == 'upgraded':  # what another version of the kernel sources gives\n"
+        "    compilation.kernels_digest = lambda: 'another version'\n"
+        "import user_hook\n"
+        "@attrs.frozen\n"
+        "class Rule(ThresholdCrackRule):\n"
+        "    name = 'user-hook'\n"
+        "    crack_hook = user_hook.hook\n"
+        "    def hook_parameters(self):\n"
+        "        return (self.alpha,)\n"
+        "g.simulate(g.Scene(width=8, height=8, alpha=0.9, beta=0.25, seed=1, max_avalanches=20,\n"
+        "                   crack=Rule(alpha=0.9)), strict=True)\n"
+        "stats = user_hook.hook.stats\n"
+        "print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))\n"
+    )
+
+    def hits_and_misses(version: str) -> str:
+        out = subprocess.run(
+            [sys.executable, "-c", code, version], capture_output=True, text=True, check=True, timeout=300
+        )
+        return out.stdout.strip()
+
+    assert hits_and_misses("installed") == "0 1"  # compiled, and written to the hook's cache
+    assert hits_and_misses("installed") == "1 0"  # loaded from it
+    assert hits_and_misses("upgraded") == "0 1"  # the old machine code is not loaded
+    assert hits_and_misses("upgraded") == "1 0"

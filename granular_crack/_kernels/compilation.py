@@ -224,9 +224,14 @@ class KernelCacheLocator(caching._CacheLocator):
         return self._inner.get_cache_path()
 
     def get_source_stamp(self) -> Any:
-        if KernelCacheLocator._digest is None:  # once a process: the files do not change under it
-            KernelCacheLocator._digest = sources_digest()
-        return (self._inner.get_source_stamp(), KernelCacheLocator._digest)
+        return (self._inner.get_source_stamp(), KernelCacheLocator.digest())
+
+    @classmethod
+    def digest(cls) -> str:
+        """:func:`sources_digest` of the installed package, computed once a process."""
+        if cls._digest is None:  # the files do not change under a running process
+            cls._digest = sources_digest()
+        return cls._digest
 
     def get_disambiguator(self) -> Any:
         return self._inner.get_disambiguator()
@@ -252,3 +257,44 @@ class KernelCacheLocator(caching._CacheLocator):
 _locators: list[Any] = caching.CacheImpl._locator_classes
 if KernelCacheLocator not in _locators:
     _locators.insert(0, KernelCacheLocator)
+
+
+def kernels_digest() -> str:
+    """The digest :func:`stamp_user_cache` adds to a user's stamp (:meth:`KernelCacheLocator.digest`).
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
+    return KernelCacheLocator.digest()
+
+
+def stamp_user_cache(dispatcher: Any) -> None:
+    """Key a user's ``cache=True`` function's numba cache on this package's kernel sources too.
+
+    A user's hook inlines the ``hooks`` helpers it calls, and numba's cache
+    checks only the hook's own file: after an upgrade of granular-crack the
+    hook would load machine code with the old helpers. This adds
+    :func:`kernels_digest` to the stamp numba compares with its cache's
+    index, as :class:`KernelCacheLocator` does for the package's kernels, so
+    the hook compiles once again after the kernel sources change. Call it
+    before the hook's first compilation in the process (the engine does, in
+    ``hooks.hook_address``); a function without an on-disk cache, or of this
+    package, is left as it is. It reads numba's private cache objects and
+    does nothing where they are not there.
+
+    Parameters
+    ----------
+    dispatcher : numba.core.dispatcher.Dispatcher
+        The user's jitted function.
+    """
+    cache = getattr(dispatcher, "_cache", None)
+    cache_file: Any = getattr(cache, "_cache_file", None)
+    stamp = getattr(cache_file, "_source_stamp", None)
+    if stamp is None or getattr(dispatcher, "_stamped_with_kernels", False):
+        return
+    if isinstance(getattr(getattr(cache, "_impl", None), "locator", None), KernelCacheLocator):
+        return  # the package's own (the built-in hooks): stamped by their locator
+    cache_file._source_stamp = (stamp, kernels_digest())
+    dispatcher._stamped_with_kernels = True
