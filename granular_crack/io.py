@@ -491,20 +491,24 @@ def _read(h5: Any, path: Path) -> Result:
         for name, dtype in COLUMNS.items()
     }
     shape = lattice_shape(scene)
+    # The package's rule and loading crack grains only: the cracked count then rises, by at
+    # least each avalanche's size. A component of a user's may heal grains (the count falls)
+    # or crack some its avalanches do not count: such a run is checked against the ranges only.
+    once = _cracks_once(scene)
     if shape is not None:
-        # cracked_fraction is at least the running total of the sizes over the grains (more
-        # where a crack rule cracks grains its avalanches do not count, a contagious rule),
-        # rising and at most 1: a cheap check of the columns against the scene before the
-        # (possibly large) map is read.
+        # cracked_fraction is a number of grains over the stored scene's, at most all (and, where
+        # grains crack once, the rising count above): a cheap check of the columns against the
+        # scene before the (possibly large) map is read.
         n_grains = math.prod(shape)
         nu = table["cracked_fraction"]
         counted = np.cumsum(table["sizes"]) / n_grains
         whole = np.abs(nu * n_grains - np.round(nu * n_grains)) <= 1e-6  # a number of grains
-        rising = (np.diff(nu) >= 0).all() and (nu <= 1).all()
-        if not (whole.all() and rising and (nu >= counted * (1 - 1e-12)).all()):
+        rising = not once or ((np.diff(nu) >= 0).all() and (nu >= counted * (1 - 1e-12)).all())
+        if not (whole.all() and (nu <= 1).all() and rising):
             raise RunFileError(
-                "avalanches/cracked_fraction is not a rising count, at least the running total of "
-                f"avalanches/sizes, over the {n_grains} grains of the stored scene"
+                "avalanches/cracked_fraction is not "
+                + ("a rising count, at least the running total of avalanches/sizes, " if once else "a count ")
+                + f"over the {n_grains} grains of the stored scene"
             )
     check_memory(scene)  # the map is as large as the scene's lattice: refuse one that cannot fit
     ds = h5["crack_time"]
@@ -515,8 +519,8 @@ def _read(h5: Any, path: Path) -> Result:
     else:  # a lattice whose size the scene does not give: any 1-D or 2-D map
         expected = ds.shape if len(ds.shape) in (1, 2) else (-1,)
     crack_time = np.asarray(_dataset(h5, "crack_time", expected or (), "i"), dtype=np.int64)
-    _check_columns(table, n, crack_time, scene)
-    if scene.crack_map:
+    _check_columns(table, n, crack_time, scene, once)
+    if scene.crack_map and once:
         # The grains the avalanches count have crack times; a rule's extra cracks may (up to nu).
         marked = np.count_nonzero(crack_time)
         most = round(float(table["cracked_fraction"][-1]) * crack_time.size) if n else 0
@@ -551,15 +555,30 @@ def _read(h5: Any, path: Path) -> Result:
     )
 
 
-def _check_columns(table: Mapping[str, np.ndarray], n: int, crack_time: np.ndarray, scene: Scene) -> None:
-    """The ranges every run obeys (docs/model.md): damage, not physics, where they fail."""
+def _cracks_once(scene: Scene) -> bool:
+    """Whether the scene's crack rule and loading are the package's own, which never heal a grain."""
+    from granular_crack import builtins
+
+    rules = {cls.name for cls in builtins.register_crack_rules()}
+    protocols = {cls.name for cls in builtins.register_loading_protocols()}
+    return scene.crack in rules and scene.loading in protocols
+
+
+def _check_columns(
+    table: Mapping[str, np.ndarray], n: int, crack_time: np.ndarray, scene: Scene, once: bool
+) -> None:
+    """The ranges every run obeys (docs/model.md): damage, not physics, where they fail.
+
+    ``once``: the grains crack once (:func:`_cracks_once`), so the cracked fraction does not fall.
+    """
     for name in ("force", "force_after"):
         col = table[name]
         if not (np.isfinite(col).all() and (col >= 0).all()):
             raise RunFileError(f"avalanches/{name} holds values that are not finite and >= 0")
     nu = table["cracked_fraction"]
-    if not ((nu >= 0).all() and (nu <= 1).all() and (np.diff(nu) >= 0).all()):
-        raise RunFileError("avalanches/cracked_fraction is not a non-decreasing fraction in [0, 1]")
+    if not ((nu >= 0).all() and (nu <= 1).all() and (not once or (np.diff(nu) >= 0).all())):
+        kind = "a non-decreasing fraction" if once else "a fraction"
+        raise RunFileError(f"avalanches/cracked_fraction is not {kind} in [0, 1]")
     if (table["sizes"] < 1).any() or (table["sweeps"] < 1).any():
         raise RunFileError("avalanches/sizes and avalanches/sweeps must be >= 1")
     trigger = table["trigger"]

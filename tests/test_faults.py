@@ -392,6 +392,11 @@ DAMAGE = {
         lambda h5: _attr("scene_toml", h5.attrs["scene_toml"].replace("width = 60", "width = 30"))(h5),
         "over the 1800 grains of the stored scene",
     ),
+    # The built-in rule and loading never heal a grain (a user's components may: not damage).
+    "cracked fraction falls": (
+        lambda h5: _replace("avalanches/cracked_fraction", h5["avalanches/cracked_fraction"][()][::-1])(h5),
+        "is not a rising count",
+    ),
     "negative crack times": (lambda h5: _replace("crack_time", -_crack_time(h5))(h5), "crack_time"),
     "NaN force": (lambda h5: _replace("avalanches/force", np.full(80, np.nan))(h5), "avalanches/force"),
     "2-D force": (

@@ -21,6 +21,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import granular_crack as gc
+from granular_crack import io
 from granular_crack.crack import ThresholdCrackRule
 from granular_crack.engine import BackendFallbackError, BackendFallbackWarning, PrecisionLimitWarning
 from granular_crack.engine.checkpoint import Checkpointed
@@ -1351,6 +1352,11 @@ def test_a_run_of_more_avalanches_than_grains_records_them_all_alike(tmp_path, m
     runs = [gc.simulate(scene, backend=b, registry=reg) for b in ("reference", "numba")]
     _same(*runs)
     assert runs[0].n_avalanches > 6  # more than the grains
+    # Its run file reads back: the reader's count checks assumed that every grain cracks once
+    # (more cracks than grains were "damage").
+    back = io.load(io.save(runs[1], tmp_path / "healing.h5"))
+    np.testing.assert_array_equal(back.cracked_fraction, runs[1].cracked_fraction)
+    np.testing.assert_array_equal(back.sizes, runs[1].sizes)
     if runs[0].stop_reason == "max_avalanches":
         assert runs[0].n_avalanches == max_avalanches
     # Checkpointed and resumed in chunks, across the trace's growth (checkpoint.py no longer
