@@ -13,6 +13,7 @@ from granular_crack.loading import LoadingProtocol
 from granular_crack.registry import INTERFACES, Registry, get_registry
 from granular_crack.scene import Scene
 from granular_crack.transfer import TransferRule
+from granular_crack.transfer.q_model import QDistribution
 
 __all__ = ["Components", "build"]
 
@@ -63,6 +64,18 @@ def _check_object(key: str, component: Any, scene: Scene) -> None:
                 f"{name}={theirs!r} is not allowed with {key}={component!r}, whose {name} is {ours!r}: "
                 f"the object's {name} runs and the scene's is recorded, so they must agree"
             )
+    law = getattr(component, "distribution", None)
+    if key == "transfer" and isinstance(law, QDistribution):
+        # A q-model object carries its q law: the scene's q_distribution and q_params, recorded
+        # with the run, must say the same (else the recorded law is not the one that ran).
+        named = scene.q_distribution
+        if named != law and named != getattr(type(law), "name", None):
+            raise ValueError(
+                f"q_distribution={named!r} is not allowed with transfer={component!r}, whose q law is "
+                f"{law!r}: the object's law runs and the scene's is recorded, so give q_distribution="
+                f"{getattr(type(law), 'name', law)!r} (or the same object)"
+            )
+        _check_object("q_distribution", law, scene)
 
 
 def _make(registry: Registry, key: str, scene: Scene) -> Any:

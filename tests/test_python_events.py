@@ -829,6 +829,34 @@ def test_a_component_object_refuses_scene_values_it_would_override() -> None:
     assert agreed.crack_time.shape == (10, 8)
 
 
+def test_a_q_law_object_refuses_scene_values_it_would_override() -> None:
+    """Before, a q law object (or the law inside a q-model object) ran while the scene's beta,
+    q_distribution and q_params were recorded, or silently ignored."""
+    from granular_crack.transfer.q_model import QModel, UniformQ
+
+    base = {"width": 8, "height": 10, "alpha": 0.9, "beta": 0.25, "max_avalanches": 5}
+    with pytest.raises(
+        ValueError, match=r"beta=0.25 is not allowed with q_distribution=UniformQ\(beta=1.0\)"
+    ):
+        gc.simulate(gc.Scene(**base, q_distribution=UniformQ(beta=1.0)))
+    with pytest.raises(ValueError, match=r"q_params=\{'a': 1\} is not allowed with q_distribution="):
+        gc.simulate(gc.Scene(**base, q_distribution=UniformQ(beta=0.25), q_params={"a": 1}))
+    model = QModel(distribution=UniformQ(beta=1.0))
+    with pytest.raises(
+        ValueError, match=r"beta=0.25 is not allowed with q_distribution=UniformQ\(beta=1.0\)"
+    ):
+        gc.simulate(gc.Scene(**base, transfer=model))
+    with pytest.raises(ValueError, match=r"q_distribution='beta' is not allowed with transfer=QModel\("):
+        gc.simulate(gc.Scene(**base, transfer=model, q_distribution="beta", q_params={"a": 3.0}))
+    # Agreeing values run, the law's own beta (the same run as by names).
+    by_name = gc.simulate(gc.Scene(**{**base, "beta": 1.0}))
+    for scene in (
+        gc.Scene(**{**base, "beta": 1.0}, q_distribution=UniformQ(beta=1.0)),
+        gc.Scene(**{**base, "beta": 1.0}, transfer=model),
+    ):
+        np.testing.assert_array_equal(gc.simulate(scene).crack_time, by_name.crack_time)
+
+
 def test_a_class_defined_again_and_registered_again_replaces_the_first() -> None:
     """A notebook cell run twice: the same qualified name, registered again, is no duplicate."""
     reg = Registry(load_entry_points=False)

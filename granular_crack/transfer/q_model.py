@@ -127,6 +127,9 @@ class QModel(TransferRule):
             )
         value: object = scene.q_distribution
         if isinstance(value, QDistribution):  # a q law object given in Python
+            from granular_crack.components import _check_object  # components imports this module
+
+            _check_object("q_distribution", value, scene)  # no q_params, and the scene's beta
             law_object = value
         else:
             law_object = registry.get("q_distribution", scene.q_distribution).from_scene(scene, registry)
