@@ -494,7 +494,7 @@ def _read(h5: Any, path: Path) -> Result:
     # The package's rule and loading crack grains only: the cracked count then rises, by at
     # least each avalanche's size. A component of a user's may heal grains (the count falls)
     # or crack some its avalanches do not count: such a run is checked against the ranges only.
-    once = _cracks_once(scene)
+    once = cracks_once(scene)
     if shape is not None:
         # cracked_fraction is a number of grains over the stored scene's, at most all (and, where
         # grains crack once, the rising count above): a cheap check of the columns against the
@@ -519,7 +519,7 @@ def _read(h5: Any, path: Path) -> Result:
     else:  # a lattice whose size the scene does not give: any 1-D or 2-D map
         expected = ds.shape if len(ds.shape) in (1, 2) else (-1,)
     crack_time = np.asarray(_dataset(h5, "crack_time", expected or (), "i"), dtype=np.int64)
-    _check_columns(table, n, crack_time, scene, once)
+    check_columns(table, n, crack_time, scene, once)
     if scene.crack_map and once:
         # The grains the avalanches count have crack times; a rule's extra cracks may (up to nu).
         marked = np.count_nonzero(crack_time)
@@ -555,21 +555,22 @@ def _read(h5: Any, path: Path) -> Result:
     )
 
 
-def _cracks_once(scene: Scene) -> bool:
+def cracks_once(scene: Scene) -> bool:
     """Whether the scene's crack rule and loading are the package's own, which never heal a grain."""
     from granular_crack import builtins
 
     rules = {cls.name for cls in builtins.register_crack_rules()}
     protocols = {cls.name for cls in builtins.register_loading_protocols()}
-    return scene.crack in rules and scene.loading in protocols
+    named = isinstance(scene.crack, str) and isinstance(scene.loading, str)  # not objects
+    return named and scene.crack in rules and scene.loading in protocols
 
 
-def _check_columns(
+def check_columns(
     table: Mapping[str, np.ndarray], n: int, crack_time: np.ndarray, scene: Scene, once: bool
 ) -> None:
     """The ranges every run obeys (docs/model.md): damage, not physics, where they fail.
 
-    ``once``: the grains crack once (:func:`_cracks_once`), so the cracked fraction does not fall.
+    ``once``: the grains crack once (:func:`cracks_once`), so the cracked fraction does not fall.
     """
     for name in ("force", "force_after"):
         col = table[name]

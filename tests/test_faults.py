@@ -489,11 +489,11 @@ CKPT_DAMAGE = {
     "scalar f": (_replace("state/f", 1.0), "state/f has the shape ()"),
     "length-1 f": (_replace("state/f", np.ones(1)), "state/f has the shape (1,)"),
     "NaN f": (lambda h5: _replace("state/f", np.full(h5["state/f"].shape, np.nan))(h5), "not finite"),
-    # Fewer cracked grains than the avalanches cracked is no longer refused by itself (a rule may
-    # heal grains); the checksum still catches this file.
+    # Fewer cracked grains than the avalanches cracked: refused for the package's own rule and
+    # loading, which never heal a grain (a user's rule may: the checksum then catches this file).
     "all-false cracked": (
         lambda h5: _replace("state/cracked", np.zeros(h5["state/cracked"].shape, dtype=bool))(h5),
-        "do not match its checksum",
+        "state/cracked marks 0 grains",
     ),
     "empty variates": (_replace("state/variates", np.zeros(0)), "do not match its checksum"),
     "tampered stop_reason": (_attr("stop_reason", "all_cracked"), "do not match its checksum"),
@@ -504,6 +504,36 @@ CKPT_DAMAGE = {
     ),
     "avalanches beyond the run": (_attr("avalanches", 10**9), "avalanches=1000000000 is not an integer in"),
 }
+
+
+def _version_1(change):  # type: ignore[no-untyped-def]
+    """``change``, in a checkpoint claiming format version 1 (no checksum, still resumed)."""
+    return lambda h5: (_attr("format_version", 1)(h5), change(h5))
+
+
+def _entry(key: str, index: int, value: object):  # type: ignore[no-untyped-def]
+    return lambda h5: h5[key].__setitem__(index, value)
+
+
+# Without a checksum (version 1), the ranges every run keeps are checked: before, each of these
+# resumed and ran on, or wrote a run file that io.load refused after the checkpoint was removed.
+CKPT_DAMAGE.update(
+    {
+        "v1 NaN threshold": (_version_1(_entry("state/thresholds", 3, np.nan)), "state/thresholds holds"),
+        "v1 negative threshold": (_version_1(_entry("state/thresholds", 3, -5.0)), "state/thresholds"),
+        "v1 NaN share": (_version_1(_entry("state/share", 3, np.nan)), "state/share holds values"),
+        "v1 NaN elapsed": (_version_1(_attr("elapsed", np.nan)), "elapsed=nan is not a finite number"),
+        "v1 negative force": (_version_1(_entry("trace/force", 5, -1.0)), "avalanches/force holds"),
+        "v1 size 0": (_version_1(_entry("trace/sizes", 5, 0)), "avalanches/sizes and avalanches/sweeps"),
+        "v1 crack time ahead": (_version_1(_entry("state/crack_time", 0, 99)), "crack_time holds avalanches"),
+        "v1 grain healed": (
+            _version_1(
+                lambda h5: _entry("state/cracked", int(np.flatnonzero(h5["state/cracked"][()])[0]), False)(h5)
+            ),
+            "state/cracked marks",
+        ),
+    }
+)
 
 
 @pytest.mark.parametrize("kind", list(CKPT_DAMAGE))

@@ -270,6 +270,8 @@ def _read_checked(h5: Any, run: Checkpointed) -> dict[str, Any]:
     import h5py
 
     from granular_crack.engine.trace import STOP_REASONS
+    from granular_crack.io import RunFileError, check_columns, cracks_once
+    from granular_crack.scene import THRESHOLD_RANGE
 
     def number(value: Any) -> Any:
         return value.item() if isinstance(value, np.generic) else value
@@ -319,11 +321,41 @@ def _read_checked(h5: Any, run: Checkpointed) -> dict[str, Any]:
         stored["snapshots/avalanche"] = dataset("snapshots/avalanche", k if len(k) == 1 else (-1,), np.int64)
         shape = (len(stored["snapshots/avalanche"]), *run.state.graph.shape)
         stored["snapshots/stress"] = dataset("snapshots/stress", shape, np.float64)
-    f = stored["state/f"]
-    if not (np.isfinite(f).all() and (f >= 0).all()):
-        raise CheckpointError("state/f holds values that are not finite and >= 0")
-    # No count of state/cracked is checked against the trace's sizes: a crack rule may mark more
-    # grains cracked than its avalanches count, and one that heals grains leaves fewer.
+    # The ranges every run keeps, checked whatever the format version (version 1 has no
+    # checksum): a value out of them would run on as a meaningless pile, or write a run file
+    # that io.load refuses after the checkpoint was removed.
+    for name in ("f", "share"):
+        values = stored[f"state/{name}"]
+        if not (np.isfinite(values).all() and (values >= 0).all()):
+            raise CheckpointError(f"state/{name} holds values that are not finite and >= 0")
+    low, high = THRESHOLD_RANGE
+    thresholds = stored["state/thresholds"]
+    if not ((thresholds >= low) & (thresholds <= high)).all():  # NaN fails too
+        raise CheckpointError(f"state/thresholds holds values outside [{low:g}, {high:g}]")
+    if not np.isfinite(stored["state/variates"]).all():
+        raise CheckpointError("state/variates holds values that are not finite")
+    if not (np.isfinite(stored["elapsed"]) and stored["elapsed"] >= 0):
+        raise CheckpointError(f"elapsed={stored['elapsed']!r} is not a finite number >= 0")
+    if "snapshots/stress" in stored and not np.isfinite(stored["snapshots/stress"]).all():
+        raise CheckpointError("snapshots/stress holds values that are not finite")
+    table = {name: stored[f"trace/{name}"] for name in columns.NAMES}
+    once = cracks_once(run.scene)
+    try:  # the trace's and the crack map's ranges, as a run file's are checked
+        check_columns(table, t, stored["state/crack_time"], run.scene, once)
+    except RunFileError as exc:
+        raise CheckpointError(str(exc)) from None
+    cracked = stored["state/cracked"]
+    if once:  # the package's rule and loading: the cracked grains are those the trace counts
+        counted = round(float(table["cracked_fraction"][-1]) * cracked.size) if t else 0
+        if int(cracked.sum()) != counted:
+            raise CheckpointError(
+                f"state/cracked marks {int(cracked.sum())} grains, and the trace counts {counted} cracked"
+            )
+        crack_time = stored["state/crack_time"]
+        if crack_time.size and not np.array_equal(crack_time > 0, cracked):
+            raise CheckpointError("state/cracked and state/crack_time do not mark the same grains")
+    # A user's crack rule may mark more grains cracked than its avalanches count, and one that
+    # heals grains leaves fewer: their counts are checked only where the grains crack once.
     return stored
 
 
