@@ -137,7 +137,7 @@ def run(
     except ValueError as err:
         raise click.UsageError(str(err)) from None
     if out is not None:
-        _check_writable(out)
+        _check_writable(out, *([scene_file] if scene_file is not None else []))
     recorders = _recorders(records, scene, out)
     every = _checkpoint_every(checkpoint_every, out)
     if out is not None:
@@ -322,15 +322,24 @@ def _run_checkpointed(
     )
 
 
-def _check_writable(out: str) -> None:
-    """Fail before the run, not after it, when the output folder is missing."""
-    import os
+def _check_writable(out: str, *inputs: str | os.PathLike[str]) -> None:
+    """Fail before the work, not after it: a missing or read-only output folder, or an input as output.
 
+    ``inputs`` are the files the command reads (a scene file, a run file): writing the output
+    over one of them would destroy it.
+    """
     folder = os.path.dirname(out) or "."
     if not os.path.isdir(folder):
         raise click.UsageError(f"--out {out!r}: the folder {folder!r} does not exist")
     if not os.access(folder, os.W_OK):
         raise click.UsageError(f"--out {out!r}: the folder {folder!r} is not writable")
+    for path in inputs:
+        with contextlib.suppress(OSError):  # a missing output is no input
+            if os.path.samefile(out, path):
+                raise click.UsageError(
+                    f"--out {out!r} is the input file {os.fspath(path)!r}: writing it would destroy "
+                    "the input; give another path"
+                )
 
 
 @contextlib.contextmanager

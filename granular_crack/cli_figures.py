@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import shlex
 import sys
 from pathlib import Path
@@ -22,6 +21,7 @@ import click
 @click.option("--dpi", default=110, show_default=True, help="Resolution of the PNG.")
 def plot_command(run_file: Path, out: Path | None, dpi: int) -> None:
     """Draw any run (an HDF5 run file): crack map, F and nu, P^>(s) per window, depth profile."""
+    from granular_crack.cli import _check_writable
     from granular_crack.figures import plot_run
     from granular_crack.io import load
 
@@ -30,11 +30,7 @@ def plot_command(run_file: Path, out: Path | None, dpi: int) -> None:
     except (OSError, ValueError, KeyError) as err:
         raise click.UsageError(f"{run_file}: cannot read the run: {err}") from None
     out = out or run_file.with_suffix(".png")
-    folder = out.parent
-    if not folder.is_dir():
-        raise click.UsageError(f"--out {str(out)!r}: the folder {str(folder)!r} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise click.UsageError(f"--out {str(out)!r}: the folder {str(folder)!r} is not writable")
+    _check_writable(str(out), run_file)
     try:
         plot_run(result, out, dpi=dpi)
     except OSError as err:  # a full disk, a folder made read-only meanwhile
@@ -70,7 +66,7 @@ def animate_command(run_file: Path, out: Path | None, frames: int, fps: int, dpi
 
     if out is None:
         out = run_file.with_suffix(".mp4" if ffmpeg_settings() is not None else ".gif")
-    _check_writable(str(out))
+    _check_writable(str(out), run_file)
     try:
         result = load(run_file)
     except (OSError, ValueError, KeyError) as err:

@@ -330,6 +330,25 @@ def test_plot_into_a_missing_or_read_only_folder(tmp_path: Path) -> None:
         release(folder)
 
 
+def test_an_output_over_the_input_is_refused_before_the_work(tmp_path: Path) -> None:
+    """Before, ``run s.toml --out s.toml`` replaced the scene file with the run's HDF5, and ``plot
+    r.h5 --out r.h5`` the run file with the PNG."""
+    scene_file = tmp_path / "s.toml"
+    scene_file.write_text("width = 8\nheight = 8\nalpha = 0.9\nbeta = 0.25\nmax_avalanches = 5\n")
+    text = scene_file.read_text()
+    os.symlink(scene_file, tmp_path / "link.toml")
+    for out in (scene_file, tmp_path / "link.toml", tmp_path / "." / "s.toml"):
+        res = CliRunner().invoke(main, ["run", str(scene_file), "--quiet", "--out", str(out)])
+        assert res.exit_code == 2 and "is the input file" in res.output, res.output
+    assert scene_file.read_text() == text
+    run = gc.save(gc.simulate(SMALL), tmp_path / "r.h5")
+    before = run.read_bytes()
+    for command in ("plot", "animate"):
+        res = CliRunner().invoke(main, [command, str(run), "--out", str(run)])
+        assert res.exit_code == 2 and "is the input file" in res.output, res.output
+    assert run.read_bytes() == before
+
+
 # --- run files that lie --------------------------------------------------------------------
 
 
