@@ -441,6 +441,21 @@ def toml_value(value: Any) -> str:
 COMPONENT_FIELDS = ("lattice", "transfer", "q_distribution", "crack", "loading")
 
 
+def _naming_hint(field: str, component: Any) -> str:
+    """How to name a component object in a scene file: its registered name, where its class has one."""
+    from granular_crack.registry import get_registry
+
+    name = getattr(type(component), "name", None)
+    try:
+        registered = isinstance(name, str) and get_registry().get(field, name) is type(component)
+    except (KeyError, ValueError, LookupError):
+        registered = False
+    if registered:
+        params = getattr(type(component), "params_field", f"{field}_params")
+        return f"give its registered name, {field}={name!r}, and its parameters in {params}"
+    return "register the class (a granular_crack.hookimpl, docs/plugins.md) and give its name"
+
+
 def scene_to_toml(scene: Scene, *, header: str | None = None) -> str:
     """The scene as scene-file text; ``scene_from_toml(scene_to_toml(s)) == s``.
 
@@ -479,7 +494,7 @@ def scene_to_toml(scene: Scene, *, header: str | None = None) -> str:
         if f.name in COMPONENT_FIELDS and not isinstance(value, str):
             raise ValueError(
                 f"{f.name}={value!r} is a component object, and a scene file names its components: "
-                "register the class (a granular_crack.hookimpl, docs/plugins.md) and give its name"
+                + _naming_hint(f.name, value)
             )
         lines.append(f"{_key(f.name)} = {toml_value(value)}")
     for name, table in tables:

@@ -293,3 +293,34 @@ def test_snapshots_are_restored_from_a_checkpoint(tmp_path: Path) -> None:
     assert_same_run(got, plain)
     np.testing.assert_array_equal(got.snapshots.avalanche, plain.snapshots.avalanche)
     np.testing.assert_array_equal(got.snapshots.stress, plain.snapshots.stress)
+
+
+def test_a_scene_of_component_objects_is_refused_before_the_run(tmp_path: Path) -> None:
+    """A checkpoint stores its scene as a file, which names its components. Before, such a run
+    failed at its first save, the work done so far lost (every_seconds: that many seconds)."""
+    import attrs
+
+    from granular_crack.crack import ThresholdCrackRule
+    from granular_crack.loading import ExtremalLoading
+    from granular_crack.scenefile import scene_to_toml
+
+    calls = []
+
+    @attrs.frozen
+    class Counted(ThresholdCrackRule):
+        name = "counted-object"
+
+        def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
+            calls.append(1)
+            super().crack(state, grains, stream)
+
+    scene = gc.Scene(width=8, height=8, alpha=0.9, beta=0.25, max_avalanches=50, crack=Counted(alpha=0.9))
+    ckpt = tmp_path / "run.ckpt"
+    with pytest.raises(CheckpointError, match=r"cannot be checkpointed: crack=Counted\(.*register the class"):
+        run_with_checkpoints(scene, ckpt, every_avalanches=20)
+    assert not calls and not ckpt.exists()
+    # An object of a registered class: the message gives the name to write instead.
+    with pytest.raises(
+        ValueError, match="give its registered name, loading='extremal', and its parameters in"
+    ):
+        scene_to_toml(gc.Scene(width=8, height=8, alpha=0.9, beta=0.25, loading=ExtremalLoading()))

@@ -417,6 +417,12 @@ def run_with_checkpoints(
     why = not_chunkable(scene)
     if why:
         raise CheckpointError(f"{why}: checkpoints resume bit for bit only for exact runs")
+    from granular_crack.scenefile import scene_to_toml
+
+    try:  # a checkpoint stores its scene as a file: refused now, not at the first save
+        scene_to_toml(scene)
+    except ValueError as err:
+        raise CheckpointError(f"the scene cannot be checkpointed: {err}") from None
     path = Path(checkpoint)
     if path.exists():
         run = Checkpointed.restore(path, scene, backend, registry=registry, strict=strict)
