@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, ClassVar, NoReturn
 
 import attrs
+import numpy as np
 
 if TYPE_CHECKING:
     from typing import Self
@@ -83,7 +84,9 @@ def to_params(value: Mapping[str, Any] | None) -> Params:
     if not isinstance(value, Mapping):
         # Left to the validator, which names the field.
         return value  # type: ignore[return-value]
-    return Params(value)
+    # NumPy scalars (a value taken from an array) as the Python numbers they hold: the scene's
+    # own fields take them so, and a scene file writes Python numbers.
+    return Params({k: v.item() if isinstance(v, np.generic) else v for k, v in value.items()})
 
 
 def params_validator(name: str) -> Any:

@@ -82,7 +82,8 @@ def _is_int(value: Any) -> bool:
 
 
 def _is_real(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+    # NumPy's integers and floats too (np.float32(0.5), a value taken from an array); no bools.
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
 def at_least(name: str, low: int) -> Validator:

@@ -82,3 +82,24 @@ def test_numpy_scalars_are_accepted_as_python_numbers() -> None:
         gc.Scene(**{**GOOD, "width": True})
     with pytest.raises(ValueError, match="is not allowed: width must be an integer"):
         gc.Scene(**{**GOOD, "width": np.float64(10.0)})
+
+
+def test_numpy_scalars_are_accepted_as_component_parameters() -> None:
+    """Before, np.float32 and np.int64 were refused with "alpha=np.int64(1) is not allowed: alpha
+    must be a finite number in [0.0, 1.0]", in *_params and on component objects alike."""
+    import numpy as np
+
+    from granular_crack.crack import ThresholdCrackRule
+    from granular_crack.scenefile import scene_from_toml, scene_to_toml
+
+    for value, python in ((np.float32(2.0), 2.0), (np.int64(3), 3)):
+        scene = gc.Scene(**GOOD, q_distribution="beta", q_params={"a": value})
+        assert scene.q_params["a"] == python and type(scene.q_params["a"]) is type(python)
+        assert scene_from_toml(scene_to_toml(scene)) == scene  # a scene file writes Python numbers
+        assert gc.simulate(attrs.evolve(scene, max_avalanches=5)).n_avalanches == 5
+    rule = ThresholdCrackRule(alpha=np.int64(1), threshold=np.float32(2.0))
+    assert rule.kernel_parameters() == (1.0, 1e-12)
+    with pytest.raises(ValueError, match=r"alpha=np.float32\(2.0\) is not allowed: alpha must be"):
+        ThresholdCrackRule(alpha=np.float32(2.0))
+    with pytest.raises(ValueError, match=r"alpha=np.True_ is not allowed"):
+        ThresholdCrackRule(alpha=np.True_)
