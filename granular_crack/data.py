@@ -123,6 +123,7 @@ def scene_attrs(result: Result) -> dict[str, Any]:
             out[field.name] = value
     out.update(
         backend=result.backend,  # what ran (the scene's request is in scene_toml)
+        update=result.update,  # the field update and plain-Python paths that ran
         stop_reason=result.stop_reason,
         wall_time=float(result.wall_time),
         version=result.version,

@@ -210,8 +210,8 @@ class Result:
             attributes hold the scene (each number or string field, booleans
             as 0 or 1, and ``scene_toml``, the whole scene as a scene file, or
             ``scene_repr`` where it holds component objects)
-            and the run's ``backend``, ``stop_reason``, ``wall_time`` and
-            ``version``.
+            and the run's ``backend``, ``update``, ``stop_reason``,
+            ``wall_time``, ``version`` and ``n_avalanches``.
 
         Raises
         ------

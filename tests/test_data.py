@@ -55,6 +55,7 @@ def test_xarray_dataset(result: gc.Result) -> None:
     np.testing.assert_array_equal(ds["stress"].values, result.snapshots.stress)
     assert (ds.attrs["width"], ds.attrs["alpha"], ds.attrs["seed"]) == (16, 0.9, 3)
     assert ds.attrs["backend"] == result.backend and ds.attrs["stop_reason"] == result.stop_reason
+    assert ds.attrs["update"] == result.update != ""  # which path ran (was missing)
     # The attributes rebuild the scene, and none is a type netCDF cannot store.
     from granular_crack.scenefile import scene_from_toml
 
