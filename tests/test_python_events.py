@@ -1175,6 +1175,29 @@ def test_a_threshold_written_out_of_range_fails_alike_on_every_backend(backend: 
         gc.simulate(gc.Scene(**base, crack=BadThresholdCrack(alpha=0.9, value=value)), backend=backend)
 
 
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+def test_initial_thresholds_of_a_bad_shape_or_value_are_refused_naming_the_class(backend: str) -> None:
+    """Before, a subclass that keeps the built-in's name was refused as "crack rule 'threshold':
+    thresholds must be in [...] and of shape (80,)", without the shape it returned."""
+
+    @attrs.frozen
+    class Unnamed(ThresholdCrackRule):
+        value: float = 1.0
+        short: bool = False
+
+        def thresholds(self, graph, rng):  # type: ignore[no-untyped-def]
+            values = np.full(graph.n_grains, self.value)
+            values[5] = self.value if self.short else np.nan
+            return values[:-1] if self.short else values
+
+    base = {"width": 8, "height": 10, "alpha": 0.9, "beta": 0.3, "max_avalanches": 5}
+    who = r"crack rule 'threshold' \(.*Unnamed\): thresholds\(\) returned "
+    with pytest.raises(ValueError, match=who + r"an array of shape \(79,\); .* shape \(80,\)"):
+        gc.simulate(gc.Scene(**base, crack=Unnamed(alpha=0.9, short=True)), backend=backend)
+    with pytest.raises(ValueError, match=who + r"nan for grain 5; thresholds must be in \[1e-300"):
+        gc.simulate(gc.Scene(**base, crack=Unnamed(alpha=0.9)), backend=backend)
+
+
 @attrs.frozen
 class WritingTest(ThresholdCrackRule):
     """The paper's rule, whose threshold test writes the pile: in place, or a whole array."""

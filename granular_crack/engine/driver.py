@@ -248,10 +248,17 @@ def initial_state(scene: Scene, components: Components) -> tuple[PileState, Vari
     share = components.transfer.initial_shares(graph, rng)
     thresholds = np.ascontiguousarray(components.crack.thresholds(graph, rng), dtype=np.float64)
     low, high = THRESHOLD_RANGE  # beyond it float64 loads overflow or underflow
-    if thresholds.shape != (graph.n_grains,) or not ((thresholds >= low) & (thresholds <= high)).all():
+    what = f"crack rule {components.crack.name!r} ({type(components.crack).__qualname__}): thresholds()"
+    if thresholds.shape != (graph.n_grains,):
         raise ComponentError(
-            f"crack rule {components.crack.name!r}: thresholds must be in [{low:g}, {high:g}] "
-            f"and of shape ({graph.n_grains},)"
+            f"{what} returned an array of shape {thresholds.shape}; it must return one threshold per "
+            f"grain, shape ({graph.n_grains},)"
+        )
+    bad = np.flatnonzero(~((thresholds >= low) & (thresholds <= high)))  # NaN is out of range too
+    if bad.size:
+        raise ComponentError(
+            f"{what} returned {float(thresholds[bad[0]])!r} for grain {int(bad[0])}; thresholds must be "
+            f"in [{low:g}, {high:g}]"
         )
     state = PileState(
         graph=graph,
