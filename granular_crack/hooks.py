@@ -734,6 +734,8 @@ def run_load_hook(protocol: Any, state: Any) -> int:
     scale, trigger = hook(float(state.scale), params_of(protocol, what), pile, log)
     _note(state, log)
     trigger = int(trigger)
+    if trigger < -1:  # -1 is "no load"; below it, as the kernel does
+        raise bad_load(what, float(scale), trigger, g.n_grains)
     if trigger >= 0:
         if trigger >= g.n_grains or state.cracked[trigger] or not (scale > 0.0 and np.isfinite(scale)):
             raise bad_load(what, float(scale), trigger, g.n_grains)

@@ -687,3 +687,25 @@ def test_a_load_hook_with_two_faults_is_named_for_the_same_one_on_every_backend(
         ComponentError, match=r"'t-nan-and-no-scale': load_hook returned scale 0.0 and trigger"
     ):
         gc.simulate(scene, backend=backend)
+
+
+@numba.njit(cache=True)
+def trigger_minus_two(scale, params, pile, log):  # type: ignore[no-untyped-def]
+    return 1.0, -2
+
+
+@attrs.frozen
+class MinusTwoHook(LoadingProtocol):
+    """A load hook that returns trigger -2: neither a grain nor -1 (no load)."""
+
+    name = "t-minus-two"
+    load_hook = trigger_minus_two
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+def test_a_load_hook_trigger_below_minus_one_fails_alike_on_every_backend(backend: str) -> None:
+    """Before, the compiled engine took -2 for no load and stopped (no_load), and the reference
+    backend raised, naming load() instead of the hook."""
+    scene = gc.Scene(width=8, height=8, alpha=0.8, beta=0.3, seed=1, max_avalanches=5, loading=MinusTwoHook())
+    with pytest.raises(ComponentError, match=r"'t-minus-two': load_hook returned scale 1.0 and trigger -2; "):
+        gc.simulate(scene, backend=backend)

@@ -1143,8 +1143,10 @@ def run(inputs):  # type: ignore[no-untyped-def]
                 )  # fmt: skip
                 state_i[I_NSTALE] = 0
             # In the reference backend's order: the hook's (scale, trigger), then what it wrote.
-            if trigger >= 0 and (
-                trigger >= n or cracked[trigger] or not (scale > 0.0 and np.isfinite(scale))
+            # -1 is "no load"; any other trigger below 0 is as bad as one beyond the grains.
+            if trigger < -1 or (
+                trigger >= 0
+                and (trigger >= n or cracked[trigger] or not (scale > 0.0 and np.isfinite(scale)))
             ):
                 state_i[I_BAD] = trigger
                 state_f[1] = scale
