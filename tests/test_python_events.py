@@ -1208,23 +1208,66 @@ class WritingTest(ThresholdCrackRule):
     def at_threshold(self, state):  # type: ignore[no-untyped-def]
         if self.how == "in place":
             state.thresholds[0] *= 0.5
+        if self.how == "itself":  # no write: the array assigned to itself
+            state.f = state.f
         return super().at_threshold(state)
 
     def select(self, state, grains, stream):  # type: ignore[no-untyped-def]
         if self.how == "whole":
             state.f = state.f * 1.0
+        if self.how == "grains":
+            grains[::-1].sort()
         return super().select(state, grains, stream)
 
 
 @pytest.mark.parametrize("backend", ["reference", "numba"])
-@pytest.mark.parametrize("how", ["in place", "whole"])
-def test_a_threshold_test_that_writes_the_pile_fails_alike(backend: str, how: str) -> None:
-    """The compiled engine refused it; the reference backend let the test write (and ran on)."""
+@pytest.mark.parametrize(
+    ("how", "words"),
+    [
+        ("in place", "at_threshold() or select() wrote the pile's thresholds; the threshold test only"),
+        ("whole", "at_threshold() or select() wrote the pile's f; the threshold test only reads the pile"),
+        ("grains", "select() wrote the grains it was given (sort array is read-only); they are read-only"),
+    ],
+)
+def test_a_threshold_test_that_writes_the_pile_fails_alike(backend: str, how: str, words: str) -> None:
+    """The compiled engine refused it; the reference backend let the test write (and ran on). Then
+    the messages differed: the reference's named no array, and select() writing its own read-only
+    grains was a bare ValueError on the compiled engine and "wrote the pile" on the reference."""
     scene = gc.Scene(width=8, height=10, alpha=0.9, beta=0.3, seed=1, max_avalanches=40,
                      crack=WritingTest(alpha=0.9, how=how))  # fmt: skip
-    wrote = r"crack rule 'writing-test': at_threshold\(\) or select\(\) wrote the pile"
-    with pytest.raises(ComponentError, match=wrote + r".*; the threshold test only reads the pile"):
+    with pytest.raises(ComponentError) as info:
         gc.simulate(scene, backend=backend)
+    assert str(info.value) == f"crack rule 'writing-test': {words}" + str(info.value).split(words)[1]
+    assert words in str(info.value)
+
+
+def test_an_array_assigned_to_itself_in_the_threshold_test_is_no_write() -> None:
+    """Before, the reference backend refused ``state.f = state.f`` (its assignment copies) and the
+    compiled engine ran it."""
+    scene = gc.Scene(width=8, height=10, alpha=0.9, beta=0.3, seed=1, max_avalanches=40,
+                     crack=WritingTest(alpha=0.9, how="itself"))  # fmt: skip
+    _same(*[gc.simulate(scene, backend=b) for b in ("reference", "numba")])
+
+
+@attrs.frozen
+class CrackTimeAssign(ThresholdCrackRule):
+    """The paper's crack, then the whole crack map assigned: every cracked grain dated 7."""
+
+    name = "crack-time-assign"
+
+    def crack(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        super().crack(state, grains, stream)
+        state.crack_time = np.where(state.cracked, 7, 0)
+
+
+def test_a_crack_map_assigned_whole_is_kept_alike() -> None:
+    """Before, the compiled engine dropped ``state.crack_time = ...`` (the view's attribute was
+    rebound, not the engine's array), and the crack maps differed."""
+    scene = gc.Scene(width=8, height=10, alpha=0.9, beta=0.3, seed=1, max_avalanches=40,
+                     crack=CrackTimeAssign(alpha=0.9))  # fmt: skip
+    runs = [gc.simulate(scene, backend=b) for b in ("reference", "numba")]
+    _same(*runs)
+    assert set(np.unique(runs[1].crack_time)) <= {0, 7} and runs[1].crack_time.any()
 
 
 @attrs.frozen

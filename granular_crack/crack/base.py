@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -214,6 +216,55 @@ class SelectionError(ComponentError):
     Raised alike by both backends (:func:`checked_mask`, :func:`checked_grains`,
     :func:`checked_selection`); the conformance check reports it as "valid selection".
     """
+
+
+def wrote_the_pile(rule: CrackRule, name: str) -> ComponentError:
+    """The error for an ``at_threshold()`` or ``select()`` that wrote the pile's array ``name``.
+
+    Parameters
+    ----------
+    rule : CrackRule
+        The rule (named in the message).
+    name : str
+        The array written: ``"f"``, ``"share"``, ``"thresholds"``, ``"cracked"`` or ``"stress"``.
+
+    Returns
+    -------
+    ComponentError
+        To raise.
+    """
+    return ComponentError(
+        f"crack rule {rule.name!r}: at_threshold() or select() wrote the pile's {name}; "
+        "the threshold test only reads the pile (write in crack())"
+    )
+
+
+@contextlib.contextmanager
+def selecting(rule: CrackRule) -> Iterator[None]:
+    """Run a rule's ``select()`` inside: a write to the read-only ``grains`` it got is a ComponentError.
+
+    Both backends hand ``select()`` the grains at threshold as a read-only
+    array (:func:`checked_grains`); NumPy's bare ``ValueError`` named no
+    component.
+
+    Parameters
+    ----------
+    rule : CrackRule
+        The rule (named in the message).
+
+    Yields
+    ------
+    None
+    """
+    try:
+        yield
+    except ValueError as error:
+        if "read-only" not in str(error):
+            raise
+        raise ComponentError(
+            f"crack rule {rule.name!r}: select() wrote the grains it was given ({error}); they are "
+            "read-only: return a selection instead"
+        ) from None
 
 
 def checked_thresholds(what: str, thresholds: NDArray[np.float64], grains: NDArray[np.int64] | None) -> None:

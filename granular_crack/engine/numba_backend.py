@@ -25,11 +25,12 @@ from granular_crack.crack.base import (
     checked_scale_kept,
     checked_selection,
     checked_thresholds,
+    selecting,
+    wrote_the_pile,
 )
 from granular_crack.engine.state import PileState, Recorded, RecordedState
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import STOP_REASONS, Limits, Trace
-from granular_crack.errors import ComponentError
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.lattice.rows import ROTATED_SQUARE
 from granular_crack.loading.base import LoadingProtocol, checked_scale, checked_trigger
@@ -707,16 +708,15 @@ def _python_test(
     first = state_i[incremental.I_SWEEPS] == 0
     grains = checked_grains(crack, at, state.cracked, int(state_i[incremental.I_TRIGGER]) if first else -1)
     if grains.size:
-        grains = checked_selection(crack, crack.select(view, grains, stream), grains)
+        with selecting(crack):
+            chosen = crack.select(view, grains, stream)
+        grains = checked_selection(crack, chosen, grains)
         checked_scale_kept(crack, "select", scale, view.scale)
     candidates[: grains.size] = grains
     state_i[incremental.I_M] = grains.size
     written = changes.written()
     if written:
-        raise ComponentError(
-            f"crack rule {crack.name!r}: at_threshold() or select() wrote the pile's {written}; "
-            "the threshold test only reads the pile (write in crack())"
-        )
+        raise wrote_the_pile(crack, written)
 
 
 class _Changes:

@@ -21,19 +21,23 @@ from granular_crack.crack.base import (
     checked_scale_kept,
     checked_selection,
     checked_thresholds,
+    selecting,
+    wrote_the_pile,
 )
 from granular_crack.engine.state import (
     LOST_BELOW,
+    RECORDED,
     RENORMALISE_BELOW,
     RENORMALISE_BY,
     PileState,
+    Recorded,
+    RecordedState,
     column_mean,
     forces_lost,
     renormalise,
 )
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
-from granular_crack.errors import ComponentError
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.loading.base import LoadingProtocol, checked_scale, checked_trigger
 
@@ -168,16 +172,17 @@ def run(
         t += 1
         force = state.scale * column_mean(state.f)
         scale = state.scale
-        with _reading_only(crack, state):
-            at = checked_mask(crack, crack.at_threshold(state), n)
-        checked_scale_kept(crack, "at_threshold", scale, state.scale)
+        with _reading_only(crack, state, stream) as view:
+            at = checked_mask(crack, crack.at_threshold(view), n)
+        checked_scale_kept(crack, "at_threshold", scale, view.scale)
         size = sweeps = 0
         # The trigger is at threshold by construction, rounding aside: it cracks in the first sweep.
         at_threshold = checked_grains(crack, at, state.cracked, trigger)
         while at_threshold.size:
-            with _reading_only(crack, state):
-                grains = checked_selection(crack, crack.select(state, at_threshold, stream), at_threshold)
-            checked_scale_kept(crack, "select", scale, state.scale)
+            with _reading_only(crack, state, stream) as view, selecting(crack):
+                chosen = crack.select(view, at_threshold, stream)
+            grains = checked_selection(crack, chosen, at_threshold)
+            checked_scale_kept(crack, "select", scale, view.scale)
             state.cracked[grains] = True
             if state.crack_time.size:  # empty: the scene keeps no crack map
                 state.crack_time[grains] = t
@@ -188,9 +193,9 @@ def run(
             size += len(grains)
             sweeps += 1
             _set_stress(state, plan.propagate(state.f, state.share))
-            with _reading_only(crack, state):
-                at = checked_mask(crack, crack.at_threshold(state), n)
-            checked_scale_kept(crack, "at_threshold", scale, state.scale)
+            with _reading_only(crack, state, stream) as view:
+                at = checked_mask(crack, crack.at_threshold(view), n)
+            checked_scale_kept(crack, "at_threshold", scale, view.scale)
             at_threshold = checked_grains(crack, at, state.cracked)
         force_after = state.scale * column_mean(state.f)
         trace.record(
@@ -229,34 +234,20 @@ def stress_field(
     return LevelPlan(graph).propagate(f, share)
 
 
-#: The pile's arrays a threshold test only reads (the compiled engine refuses a write to any).
-_PILE_ARRAYS = ("f", "share", "thresholds", "cracked", "stress")
-
-
 @contextlib.contextmanager
-def _reading_only(crack: CrackRule, state: PileState) -> Iterator[None]:
-    """Run a rule's ``at_threshold()`` or ``select()`` with the pile read-only, as the compiled engine does.
+def _reading_only(crack: CrackRule, state: PileState, stream: VariateStream) -> Iterator[RecordedState]:
+    """A view of the pile for a rule's ``at_threshold()`` or ``select()``, the writes to it refused after.
 
-    The arrays are made read-only for the call (an in-place write raises
-    NumPy's ``ValueError``), and one assigned whole is seen by identity; either
-    is the compiled engine's ``ComponentError``, which sees the same writes
-    through its recorded arrays. Before, this backend let the test write.
+    The view is the compiled engine's own kind (:class:`RecordedState`: the
+    state's arrays, which note the entries written), so that both backends see
+    the same writes, an assignment of an array to itself being none, and raise
+    the same :func:`~granular_crack.crack.base.wrote_the_pile` naming the array.
+    Before, this backend let the test write, then refused by read-only flags
+    and identity with other messages.
     """
-    arrays = {name: getattr(state, name) for name in _PILE_ARRAYS}
-    writeable = {name: array.flags.writeable for name, array in arrays.items()}
-    for array in arrays.values():
-        array.flags.writeable = False
-    what = f"crack rule {crack.name!r}: at_threshold() or select() wrote the pile"
-    rule = "the threshold test only reads the pile (write in crack())"
-    try:
-        yield
-    except ValueError as error:
-        if "read-only" not in str(error):
-            raise
-        raise ComponentError(f"{what} ({error}); {rule}") from None
-    finally:
-        for name, array in arrays.items():
-            array.flags.writeable = writeable[name]
-    replaced = [name for name, array in arrays.items() if getattr(state, name) is not array]
-    if replaced:
-        raise ComponentError(f"{what}'s {replaced[0]}; {rule}")
+    view = RecordedState(state, stream)
+    yield view
+    for name in RECORDED:
+        array = getattr(view, name)
+        if isinstance(array, Recorded) and array.written():
+            raise wrote_the_pile(crack, name)

@@ -654,7 +654,9 @@ class RecordedState(PileState):
         return (float(peak), int(grain)) if grain >= 0 else (0.0, -1)
 
     def __setattr__(self, name: str, value: Any) -> None:
-        if name in RECORDED and hasattr(self, name):
+        # Into the engine's own array (crack_time too, which the engine keeps but does not follow):
+        # rebinding the view's attribute would leave the engine's unchanged.
+        if name in (*RECORDED, "crack_time") and hasattr(self, name):
             mine = getattr(self, name)
             if value is not mine:
                 mine[...] = _assigned(self, name, value)
