@@ -403,7 +403,11 @@ class _Watch:
             if not whole and missing.size:
                 i = missing[0]
                 if not hooked:
-                    how = f"write through state.{name}, not np.asarray(state.{name}) or a plain view of it"
+                    how = (
+                        f"write through state.{name} with NumPy, not np.asarray(state.{name}), a plain "
+                        "view of it, or code that takes its memory directly (rng.shuffle, a compiled "
+                        "function)"
+                    )
                 elif name == "cracked":
                     how = "a hook never writes cracked"
                 else:

@@ -696,6 +696,9 @@ def _recorded(n: int = 6) -> Recorded:
         (lambda a: a.put(np.array([-7, 9]), [2.0], mode="clip"), [0, 5]),
         (lambda a: np.put(a, np.array([8]), 2.0, mode="wrap"), [2]),
         (lambda a: np.put(a, [-1], 2.0), [5]),
+        # Before, these went unseen (the field was silently stale on the compiled engine).
+        (lambda a: a.flat.__setitem__(3, 2.0), [3]),
+        (lambda a: a.flat.__setitem__([0, -1], 2.0), [0, 5]),
     ],
 )
 def test_recorded_arrays_note_the_entries_written(write, expected) -> None:  # type: ignore[no-untyped-def]
@@ -715,12 +718,28 @@ def test_recorded_arrays_note_the_entries_written(write, expected) -> None:  # t
         lambda a: a.fill(3.0),
         lambda a: np.copyto(a, 1.0),
         lambda a: a[1:4].__setitem__(0, 1.0),  # through a slice: every entry
+        # Before, these went unseen (the field was silently stale on the compiled engine).
+        lambda a: a.partition(2),
+        lambda a: a[1:].partition(2),
+        lambda a: np.put_along_axis(a, np.array([1]), 2.0, axis=0),
+        lambda a: a[1:].flat.__setitem__(0, 1.0),
     ],
 )
 def test_recorded_arrays_note_whole_writes(write) -> None:  # type: ignore[no-untyped-def]
     a = _recorded()
+    a[...] = np.arange(6.0)[::-1]  # not sorted: partition moves entries
+    a.take_log()
     write(a)
     assert a.take_log()[1]
+
+
+def test_a_recorded_arrays_flat_reads_as_numpys() -> None:
+    a = _recorded()
+    a[...] = np.arange(6.0)
+    assert a.flat[2] == 2.0 and list(a.flat) == list(range(6)) and len(a.flat) == 6
+    assert np.array_equal(np.asarray(a.flat), np.arange(6.0))
+    assert a.take_log()[1]  # the setup's write (every entry); the reads note nothing more
+    assert a.take_log() == (None, False)
 
 
 def test_a_reused_index_array_does_not_change_the_log() -> None:

@@ -267,9 +267,13 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
     NumPy functions that write into an argument (``np.copyto``, ``np.put``,
     ``np.place``, ``np.putmask``) are noted: by index where they name
     entries, as "every entry" otherwise. A write into an array derived from
-    it (a slice ``v = a[2:5]; v[0] = 1``) counts as "every entry". Not seen:
-    writes through ``np.asarray(a)`` or ``a.view(np.ndarray)``, which drop
-    the recording; don't write through those.
+    it (a slice ``v = a[2:5]; v[0] = 1``) counts as "every entry", and so do
+    ``partition``, ``a.flat[i] = v`` (by index), ``np.put_along_axis`` and
+    ``np.fill_diagonal``. Not seen: writes through ``np.asarray(a)`` or
+    ``a.view(np.ndarray)``, which drop the recording, and writes by code
+    outside NumPy's dispatch, which takes the array's memory directly (a
+    generator's ``rng.shuffle(a)``, a compiled function of your own, a
+    buffer); don't write through those.
     """
 
     _log: list[NDArray[np.int64]] | None
@@ -549,8 +553,56 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         self.view(np.ndarray).sort(*args, **kwargs)
         self.note(None)
 
+    def partition(self, *args: Any, **kwargs: Any) -> None:
+        """``ndarray.partition``, logged as a write of every entry.
 
-_WRITERS = {np.copyto, np.put, np.place, np.putmask}
+        Parameters
+        ----------
+        *args, **kwargs
+            Passed on to ``ndarray.partition`` (``kth``, ``axis``, ``kind``, ``order``).
+        """
+        self.view(np.ndarray).partition(*args, **kwargs)
+        self.note(None)
+
+    @property
+    def flat(self) -> _Flat:  # type: ignore[override]
+        """``ndarray.flat``, whose writes (``a.flat[i] = v``) are noted.
+
+        Returns
+        -------
+        _Flat
+            Reads and writes as ``ndarray.flat`` does.
+        """
+        return _Flat(self)
+
+
+class _Flat:
+    """A recorded array's ``flat``: ``ndarray.flat`` whose item assignments are noted."""
+
+    def __init__(self, owner: Recorded) -> None:
+        self._owner = owner
+        self._flat = owner.view(np.ndarray).flat
+
+    def __getitem__(self, key: Any) -> Any:
+        return self._flat[_plain(key)]
+
+    def __setitem__(self, key: Any, value: Any) -> None:
+        self._flat[_plain(key)] = _plain(value)
+        # A flat index is the entry's on the engine's 1-D arrays; of a derived array, any entry.
+        self._owner.note(_plain(key) if self._owner.ndim == 1 else None)
+
+    def __iter__(self) -> Iterator[Any]:
+        return iter(self._flat)
+
+    def __len__(self) -> int:
+        return len(self._flat)
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> NDArray[Any]:
+        return np.asarray(self._flat.copy(), dtype=dtype)
+
+
+# NumPy functions that write into their first argument (np.put's entries are logged by index).
+_WRITERS = {np.copyto, np.put, np.place, np.putmask, np.put_along_axis, np.fill_diagonal}
 
 
 def _put_indices(indices: Any, mode: Any, n: int) -> NDArray[np.int64]:
