@@ -15,7 +15,7 @@ A crack hook is an ``@numba.njit`` function ``hook(grains, params, pile, log)
 this sweep (already marked in ``pile.cracked``), ``params`` the rule's
 ``hook_parameters()`` as ``float64 (P,)``, ``pile`` a :class:`Pile` and
 ``log`` a :class:`Log`. A load hook is ``hook(scale, params, pile, log) ->
-(scale, trigger)``: from the last avalanche's scale (0.0 before the first),
+(scale, trigger)``: from the last avalanche's scale (1.0, the pile's starting scale, before the first),
 the scale of the next avalanche and the grain that triggers it, or ``(0.0,
 -1)`` when no finite force cracks another grain (the run stops, ``no_load``).
 
