@@ -272,6 +272,26 @@ def test_an_error_that_names_no_key_of_the_file_is_reported_as_it_is(tmp_path: P
     assert str(scene_file) not in res.output
 
 
+@pytest.mark.parametrize("every", ["infs", "nans", "0s", "-3", "ten"])
+def test_a_checkpoint_interval_that_never_saves_is_refused(tmp_path: Path, every: str) -> None:
+    """Before, --checkpoint-every infs was taken, and the run never saved."""
+    res = CliRunner().invoke(
+        main, ["run", str(write(tmp_path)), "--out", str(tmp_path / "r.h5"), "--checkpoint-every", every]
+    )
+    assert res.exit_code == 2 and f"--checkpoint-every {every!r} is not allowed" in res.output
+    assert not list(tmp_path.glob("r.h5*"))
+
+
+def test_a_checkpoint_path_that_is_a_folder_is_named_in_one_line(tmp_path: Path) -> None:
+    """Before, h5py's multi-line error was printed."""
+    out = tmp_path / "r.h5"
+    Path(f"{out}.ckpt").mkdir()
+    res = CliRunner().invoke(
+        main, ["run", str(write(tmp_path)), "--out", str(out), "--checkpoint-every", "10", "--quiet"]
+    )
+    assert res.exit_code == 2 and f"Error: {out}.ckpt: is a folder, not a checkpoint file" in res.output
+
+
 class _NotAGraph(Lattice):
     name = "not-a-graph"
 

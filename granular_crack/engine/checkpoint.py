@@ -162,10 +162,13 @@ class Checkpointed(Run):
 
         path = Path(path)
         run = cls(scene, backend, registry=registry, strict=strict)
+        if path.is_dir():
+            raise CheckpointError(f"{path}: is a folder, not a checkpoint file")
         try:
             h5 = h5py.File(path, "r")
         except OSError as exc:
-            raise CheckpointError(f"{path}: unreadable checkpoint (truncated or damaged?): {exc}") from None
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise CheckpointError(f"{path}: unreadable checkpoint (truncated or damaged?): {first}") from None
         with h5:
             fmt = h5.attrs.get("format", "")
             if fmt != FORMAT:
@@ -177,7 +180,8 @@ class Checkpointed(Run):
             except (KeyError, ValueError, TypeError) as exc:
                 raise CheckpointError(f"{path}: damaged checkpoint: {exc!r}") from None
             if not isinstance(version, int | np.integer) or version < 1:
-                raise CheckpointError(f"{path}: damaged checkpoint: format_version={version!r}")
+                shown = version.item() if isinstance(version, np.generic) else version
+                raise CheckpointError(f"{path}: damaged checkpoint: format_version={shown!r}")
             if version > FORMAT_VERSION:
                 raise CheckpointError(
                     f"{path}: checkpoint format_version={version} is newer than this package reads "
