@@ -197,6 +197,10 @@ def test_a_finished_run_restored_names_its_update(tmp_path: Path) -> None:
     restored = Checkpointed.restore(run.save(tmp_path / "c.ckpt"), scene)
     assert restored.result().update == "square"
     assert_same_run(restored.result(), run.result())
+    # Restored for another backend, it still names the one that ran it, beside that one's update
+    # (before: backend 'reference' with update 'square').
+    other = Checkpointed.restore(tmp_path / "c.ckpt", scene, "reference").result()
+    assert (other.backend, other.update) == ("numba", "square")
 
 
 @pytest.mark.parametrize("options", [{"precision": "float32"}, {"recompute_every": 5}], ids=str)

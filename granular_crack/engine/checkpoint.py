@@ -31,7 +31,7 @@ from granular_crack._version import __version__
 from granular_crack.engine.driver import Run, not_chunkable
 from granular_crack.registry import Registry
 from granular_crack.result import Result
-from granular_crack.scene import Scene
+from granular_crack.scene import BACKENDS, Scene
 
 FORMAT = "granular-crack-checkpoint"
 #: 2: a checksum of the state (version 1 files, which have none, still resume).
@@ -207,6 +207,12 @@ class Checkpointed(Run):
             update = h5.attrs.get("update")  # absent from checkpoints written before it
             if isinstance(update, str | bytes) and update:
                 run.info["update"] = update.decode() if isinstance(update, bytes) else update
+            # A finished run runs no more: its result names the backend that ran it, beside that
+            # backend's update (a run resumed on another backend is that one's from its next chunk).
+            ran_on = h5.attrs.get("backend")
+            ran_on = ran_on.decode() if isinstance(ran_on, bytes) else ran_on
+            if stored["stop_reason"] and ran_on in BACKENDS:
+                run.backend = ran_on
             if version >= 2 and checksum != _checksum(stored):
                 raise CheckpointError(
                     f"{path}: damaged checkpoint: its contents do not match its checksum; "
