@@ -48,7 +48,7 @@ def main() -> None:
     "max_avalanches",
     default=5000,
     show_default=True,
-    type=int,
+    type=click.IntRange(min=0),  # its own name in the message (the scene's is max_avalanches)
     help="Stop after this many avalanches (0: no limit).",
 )
 @click.option(

@@ -75,6 +75,12 @@ def test_bad_override_is_an_error(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "alpha=2.0" in res.output
 
 
+def test_a_negative_avalanche_count_names_the_flag(tmp_path: Path) -> None:
+    """Before, the message named the scene field, max_avalanches=-1, not the flag given."""
+    res = CliRunner().invoke(main, ["run", "--avalanches", "-1"])
+    assert res.exit_code == 2 and "'--avalanches': -1 is not in the range x>=0" in res.output, res.output
+
+
 def test_missing_output_folder_fails_before_the_run(tmp_path: Path) -> None:
     res = CliRunner().invoke(main, ["run", str(write(tmp_path)), "--out", str(tmp_path / "no" / "r.h5")])
     assert res.exit_code == 2 and "does not exist" in res.output
