@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import shutil
 import sys
@@ -291,10 +290,10 @@ def _checkpoint_every(value: str | None, out: str | None) -> tuple[int | None, f
         number = float(text[:-1]) if text.endswith("s") else int(text)
     except ValueError:
         number = -1
-    if not (number > 0 and math.isfinite(number)):  # "infs" would never save
+    if not number > 0:  # NaN too; "infs" is allowed: no save before the end
         raise click.UsageError(
             f"--checkpoint-every {value!r} is not allowed: give avalanches (an integer >= 1) "
-            "or seconds with a trailing s (a finite number > 0, e.g. 30s)"
+            "or seconds with a trailing s (a number > 0, e.g. 30s)"
         )
     return (None, float(number)) if text.endswith("s") else (int(number), None)
 

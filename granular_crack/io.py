@@ -556,7 +556,19 @@ def _read(h5: Any, path: Path) -> Result:
 
 
 def cracks_once(scene: Scene) -> bool:
-    """Whether the scene's crack rule and loading are the package's own, which never heal a grain."""
+    """Whether the scene's crack rule and loading are the package's own, which never heal a grain.
+
+    Parameters
+    ----------
+    scene : Scene
+        The run's scene.
+
+    Returns
+    -------
+    bool
+        True where both are named and built in: the cracked count then rises by at least each
+        avalanche's size. A user's component may heal grains or crack uncounted ones.
+    """
     from granular_crack import builtins
 
     rules = {cls.name for cls in builtins.register_crack_rules()}
@@ -568,9 +580,25 @@ def cracks_once(scene: Scene) -> bool:
 def check_columns(
     table: Mapping[str, np.ndarray], n: int, crack_time: np.ndarray, scene: Scene, once: bool
 ) -> None:
-    """The ranges every run obeys (docs/model.md): damage, not physics, where they fail.
+    """Check the ranges every run obeys (docs/model.md): damage, not physics, where they fail.
 
-    ``once``: the grains crack once (:func:`cracks_once`), so the cracked fraction does not fall.
+    Parameters
+    ----------
+    table : mapping of str to ndarray
+        The avalanche columns (``granular_crack.columns.NAMES``), ``n`` rows each.
+    n : int
+        The number of avalanches.
+    crack_time : ndarray of int64
+        The crack map (empty where the scene keeps none).
+    scene : Scene
+        The run's scene.
+    once : bool
+        The grains crack once (:func:`cracks_once`): the cracked fraction does not fall.
+
+    Raises
+    ------
+    RunFileError
+        A column or the map out of its range.
     """
     for name in ("force", "force_after"):
         col = table[name]

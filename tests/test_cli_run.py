@@ -278,9 +278,9 @@ def test_an_error_that_names_no_key_of_the_file_is_reported_as_it_is(tmp_path: P
     assert str(scene_file) not in res.output
 
 
-@pytest.mark.parametrize("every", ["infs", "nans", "0s", "-3", "ten"])
-def test_a_checkpoint_interval_that_never_saves_is_refused(tmp_path: Path, every: str) -> None:
-    """Before, --checkpoint-every infs was taken, and the run never saved."""
+@pytest.mark.parametrize("every", ["nans", "0s", "-3", "ten"])
+def test_a_checkpoint_interval_that_is_no_interval_is_refused(tmp_path: Path, every: str) -> None:
+    """("infs" is allowed: a run that saves no checkpoint before its end, tests/test_faults.py.)"""
     res = CliRunner().invoke(
         main, ["run", str(write(tmp_path)), "--out", str(tmp_path / "r.h5"), "--checkpoint-every", every]
     )

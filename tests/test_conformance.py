@@ -480,7 +480,7 @@ def test_a_conforming_hook_rule_conforms_on_random_scenes(scene: gc.Scene) -> No
             {"crack": HiddenWrite(alpha=0.9)},
             "writes seen",
             "crack='hidden-write' (HiddenWrite object",
-            "write through state.thresholds, not np.asarray(state.thresholds)",
+            "write through state.thresholds with NumPy, not np.asarray(state.thresholds)",
         ),
         (
             {"crack": BadTest(alpha=0.9, how="none")},
