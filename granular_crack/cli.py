@@ -137,7 +137,11 @@ def run(
     except ValueError as err:
         raise click.UsageError(str(err)) from None
     if out is not None:
-        _check_writable(out, *([scene_file] if scene_file is not None else []))
+        # The scene file, and any file a component reads (a dag lattice's graph, lattice_params.path).
+        params = ("lattice_params", "transfer_params", "q_params", "crack_params", "loading_params")
+        named = [v for field in params for v in getattr(scene, field).values() if isinstance(v, str)]
+        inputs = [*([scene_file] if scene_file is not None else []), *filter(os.path.isfile, named)]
+        _check_writable(out, *inputs)
     recorders = _recorders(records, scene, out)
     every = _checkpoint_every(checkpoint_every, out)
     if out is not None:

@@ -593,7 +593,8 @@ def check_columns(
     scene : Scene
         The run's scene.
     once : bool
-        The grains crack once (:func:`cracks_once`): the cracked fraction does not fall.
+        The grains crack once (:func:`cracks_once`): the cracked fraction does not fall, and
+        the crack map holds avalanche numbers (a user's ``crack()`` may write it otherwise).
 
     Raises
     ------
@@ -613,5 +614,6 @@ def check_columns(
     trigger = table["trigger"]
     if (trigger < 0).any() or (scene.crack_map and n and trigger.max() >= crack_time.size):
         raise RunFileError(f"avalanches/trigger holds grains outside [0, {crack_time.size})")
-    if crack_time.size and (crack_time.min() < 0 or crack_time.max() > n):
+    # The package's rule dates each crack; a user's crack() may write the map itself (any value).
+    if once and crack_time.size and (crack_time.min() < 0 or crack_time.max() > n):
         raise RunFileError(f"crack_time holds avalanches outside [0, {n}]")

@@ -448,7 +448,7 @@ def _naming_hint(field: str, component: Any) -> str:
     name = getattr(type(component), "name", None)
     try:
         registered = isinstance(name, str) and get_registry().get(field, name) is type(component)
-    except (KeyError, ValueError, LookupError):
+    except Exception:  # only a hint: a registry that fails to load (a broken plugin) gives none
         registered = False
     if registered:
         params = getattr(type(component), "params_field", f"{field}_params")

@@ -349,6 +349,21 @@ def test_an_output_over_the_input_is_refused_before_the_work(tmp_path: Path) -> 
     assert run.read_bytes() == before
 
 
+def test_an_output_over_a_file_the_scene_reads_is_refused(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A dag lattice's graph file (lattice_params.path) was replaced by the run's HDF5."""
+    pytest.importorskip("granular_crack_geometry")
+    monkeypatch.chdir(tmp_path)
+    Path("g.txt").write_text("a b\na c\nb d\nc d\n")
+    graph = Path("g.txt").read_text()
+    Path("s.toml").write_text(
+        'width = 8\nheight = 8\nalpha = 0.9\nbeta = 0.25\nmax_avalanches = 3\nlattice = "dag"\n'
+        '[lattice_params]\npath = "g.txt"\n'
+    )
+    res = CliRunner().invoke(main, ["run", "s.toml", "--quiet", "--out", "g.txt"])
+    assert res.exit_code == 2 and "--out 'g.txt' is the input file 'g.txt'" in res.output, res.output
+    assert Path("g.txt").read_text() == graph
+
+
 # --- run files that lie --------------------------------------------------------------------
 
 

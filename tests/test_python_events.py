@@ -738,8 +738,13 @@ def test_a_recorded_arrays_flat_reads_as_numpys() -> None:
     a[...] = np.arange(6.0)
     assert a.flat[2] == 2.0 and list(a.flat) == list(range(6)) and len(a.flat) == 6
     assert np.array_equal(np.asarray(a.flat), np.arange(6.0))
+    # The rest of numpy.flatiter (a first version had only indexing: copy() and next() failed).
+    assert np.array_equal(a.flat.copy(), np.arange(6.0)) and next(a.flat) == 0.0
+    assert a.flat.base is not None and a.flat.index == 0
     assert a.take_log()[1]  # the setup's write (every entry); the reads note nothing more
     assert a.take_log() == (None, False)
+    a.flat = 3.0  # assigned whole, as NumPy does
+    assert a.take_log()[1] and (np.asarray(a) == 3.0).all()
 
 
 def test_a_reused_index_array_does_not_change_the_log() -> None:
@@ -1245,7 +1250,7 @@ class WritingTest(ThresholdCrackRule):
     [
         ("in place", "at_threshold() or select() wrote the pile's thresholds; the threshold test only"),
         ("whole", "at_threshold() or select() wrote the pile's f; the threshold test only reads the pile"),
-        ("grains", "select() wrote the grains it was given (sort array is read-only); they are read-only"),
+        ("grains", "select() wrote a read-only array (sort array is read-only); the grains it is given"),
     ],
 )
 def test_a_threshold_test_that_writes_the_pile_fails_alike(backend: str, how: str, words: str) -> None:
@@ -1279,7 +1284,7 @@ class CrackTimeAssign(ThresholdCrackRule):
         state.crack_time = np.where(state.cracked, 7, 0)
 
 
-def test_a_crack_map_assigned_whole_is_kept_alike() -> None:
+def test_a_crack_map_assigned_whole_is_kept_alike(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """Before, the compiled engine dropped ``state.crack_time = ...`` (the view's attribute was
     rebound, not the engine's array), and the crack maps differed."""
     scene = gc.Scene(width=8, height=10, alpha=0.9, beta=0.3, seed=1, max_avalanches=40,
@@ -1287,6 +1292,69 @@ def test_a_crack_map_assigned_whole_is_kept_alike() -> None:
     runs = [gc.simulate(scene, backend=b) for b in ("reference", "numba")]
     _same(*runs)
     assert set(np.unique(runs[1].crack_time)) <= {0, 7} and runs[1].crack_time.any()
+    # Dates ahead of the run are the rule's own: its run file and checkpoints are read back.
+    reg = Registry(load_entry_points=False)
+
+    class P:
+        @gc.hookimpl
+        def register_crack_rules(self) -> list:
+            return [CrackTimeAssign]
+
+    reg.register(P(), name="crack-time")
+    named = attrs.evolve(scene, crack="crack-time-assign", max_avalanches=3)
+    short = gc.simulate(named, registry=reg)
+    assert short.crack_time.max() == 7 > short.n_avalanches
+    np.testing.assert_array_equal(io.load(io.save(short, tmp_path / "r.h5")).crack_time, short.crack_time)
+    run = Checkpointed(attrs.evolve(named, max_avalanches=40), registry=reg)
+    run.advance(3)
+    back = Checkpointed.restore(run.save(tmp_path / "c.ckpt"), run.scene, registry=reg)
+    back.advance()
+    _same(back.result(), gc.simulate(attrs.evolve(named, max_avalanches=40), registry=reg))
+
+
+@attrs.frozen
+class HiddenWriteTest(ThresholdCrackRule):
+    """A threshold test that writes around the recording (np.asarray), which no engine sees."""
+
+    name = "hidden-write-test"
+
+    def at_threshold(self, state):  # type: ignore[no-untyped-def]
+        np.asarray(state.thresholds)[:] *= 0.999
+        return super().at_threshold(state)
+
+
+def test_a_threshold_test_writing_around_the_recording_is_caught_by_the_reference() -> None:
+    """The compiled engine cannot see such a write; the reference backend is where it is caught,
+    naming the array (a first version of its recorded view let it run on: 20 avalanches there, 1
+    on the compiled engine)."""
+    scene = gc.Scene(width=8, height=10, alpha=0.9, beta=0.3, seed=1, max_avalanches=40,
+                     crack=HiddenWriteTest(alpha=0.9))  # fmt: skip
+    with pytest.raises(ComponentError, match=r"changed the pile's thresholds without writing through"):
+        gc.simulate(scene, backend="reference")
+
+
+@attrs.frozen
+class WriteThenBadSelect(ThresholdCrackRule):
+    """Two faults: the test writes the pile, and select() returns no grain."""
+
+    name = "write-then-bad-select"
+
+    def at_threshold(self, state):  # type: ignore[no-untyped-def]
+        state.thresholds[0] *= 1.0
+        return super().at_threshold(state)
+
+    def select(self, state, grains, stream):  # type: ignore[no-untyped-def]
+        return grains[:0]
+
+
+@pytest.mark.parametrize("backend", ["reference", "numba"])
+def test_a_test_with_two_faults_is_named_for_the_first_on_every_backend(backend: str) -> None:
+    """Before, the compiled engine checked the writes after select() (its empty selection was
+    named) and the reference right after at_threshold()."""
+    scene = gc.Scene(width=8, height=10, alpha=0.9, beta=0.3, seed=1, max_avalanches=40,
+                     crack=WriteThenBadSelect(alpha=0.9))  # fmt: skip
+    with pytest.raises(ComponentError, match=r"wrote the pile's thresholds"):
+        gc.simulate(scene, backend=backend)
 
 
 @attrs.frozen

@@ -92,6 +92,7 @@ def test_numpy_scalars_are_accepted_as_component_parameters() -> None:
     from granular_crack.crack import ThresholdCrackRule
     from granular_crack.scenefile import scene_from_toml, scene_to_toml
 
+    pytest.importorskip("granular_crack_qlaws")  # the "beta" q law
     for value, python in ((np.float32(2.0), 2.0), (np.int64(3), 3)):
         scene = gc.Scene(**GOOD, q_distribution="beta", q_params={"a": value})
         assert scene.q_params["a"] == python and type(scene.q_params["a"]) is type(python)

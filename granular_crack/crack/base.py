@@ -261,10 +261,11 @@ def selecting(rule: CrackRule) -> Iterator[None]:
     except ValueError as error:
         if "read-only" not in str(error):
             raise
+        # NumPy does not say which array: most often the grains, but the traceback shows the line.
         raise ComponentError(
-            f"crack rule {rule.name!r}: select() wrote the grains it was given ({error}); they are "
-            "read-only: return a selection instead"
-        ) from None
+            f"crack rule {rule.name!r}: select() wrote a read-only array ({error}); the grains it is "
+            "given are read-only: return a selection instead of changing them"
+        ) from error
 
 
 def checked_thresholds(what: str, thresholds: NDArray[np.float64], grains: NDArray[np.int64] | None) -> None:

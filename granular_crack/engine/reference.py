@@ -38,6 +38,7 @@ from granular_crack.engine.state import (
 )
 from granular_crack.engine.stream import VariateStream
 from granular_crack.engine.trace import Limits, Trace
+from granular_crack.errors import ComponentError
 from granular_crack.lattice.base import LatticeGraph
 from granular_crack.loading.base import LoadingProtocol, checked_scale, checked_trigger
 
@@ -242,12 +243,25 @@ def _reading_only(crack: CrackRule, state: PileState, stream: VariateStream) -> 
     state's arrays, which note the entries written), so that both backends see
     the same writes, an assignment of an array to itself being none, and raise
     the same :func:`~granular_crack.crack.base.wrote_the_pile` naming the array.
-    Before, this backend let the test write, then refused by read-only flags
-    and identity with other messages.
+    A change made around the recording (``np.asarray(state.f)[0] = 1``), which
+    the compiled engine cannot see, is found by comparing the arrays with
+    copies taken before. Before, this backend let the test write, then refused
+    by read-only flags and identity with other messages.
     """
+    # And what the compiled engine cannot see (a write through np.asarray(state.f) or a plain
+    # view), by comparison: this backend is where such a test is caught, naming the array.
+    before = {name: getattr(state, name).copy() for name in RECORDED}
     view = RecordedState(state, stream)
     yield view
     for name in RECORDED:
         array = getattr(view, name)
         if isinstance(array, Recorded) and array.written():
             raise wrote_the_pile(crack, name)
+    for name, kept in before.items():
+        now = getattr(state, name)
+        if not np.array_equal(now, kept, equal_nan=now.dtype.kind == "f"):
+            raise ComponentError(
+                f"crack rule {crack.name!r}: at_threshold() or select() changed the pile's {name} "
+                f"without writing through state.{name} (through np.asarray or a plain view of it, which "
+                "the compiled engine does not see); the threshold test only reads the pile"
+            )

@@ -564,24 +564,38 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
         self.view(np.ndarray).partition(*args, **kwargs)
         self.note(None)
 
-    @property
-    def flat(self) -> _Flat:  # type: ignore[override]
-        """``ndarray.flat``, whose writes (``a.flat[i] = v``) are noted.
+    @property  # type: ignore[override]
+    def flat(self) -> _Flat:
+        """``ndarray.flat``, whose writes (``a.flat[i] = v``, ``a.flat = v``) are noted.
 
         Returns
         -------
         _Flat
-            Reads and writes as ``ndarray.flat`` does.
+            Reads and writes as ``ndarray.flat`` does (every other attribute is the flatiter's).
         """
         return _Flat(self)
 
+    @flat.setter
+    def flat(self, value: Any) -> None:
+        self.view(np.ndarray).flat = _plain(value)  # type: ignore[misc]  # NumPy assigns it
+        self.note(None)
+
 
 class _Flat:
-    """A recorded array's ``flat``: ``ndarray.flat`` whose item assignments are noted."""
+    """A recorded array's ``flat``: ``ndarray.flat`` whose item assignments are noted.
+
+    Not a ``numpy.flatiter`` itself (``isinstance`` says no); everything else is the flatiter's.
+    """
 
     def __init__(self, owner: Recorded) -> None:
         self._owner = owner
         self._flat = owner.view(np.ndarray).flat
+
+    def __getattr__(self, name: str) -> Any:  # base, index, coords, copy()...
+        return getattr(self._flat, name)
+
+    def __next__(self) -> Any:
+        return next(self._flat)
 
     def __getitem__(self, key: Any) -> Any:
         return self._flat[_plain(key)]
