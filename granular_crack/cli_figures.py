@@ -29,13 +29,23 @@ def plot_command(run_file: Path, out: Path | None, dpi: int) -> None:
         result = load(run_file)
     except (OSError, ValueError, KeyError) as err:
         raise click.UsageError(f"{run_file}: cannot read the run: {err}") from None
-    out = out or run_file.with_suffix(".png")
+    out = out or _default_out(run_file, ".png")
     _check_writable(str(out), run_file)
     try:
         plot_run(result, out, dpi=dpi)
     except OSError as err:  # a full disk, a folder made read-only meanwhile
         raise click.ClickException(f"cannot write {out}: {err.strerror or err}") from None
     click.echo(f"wrote {out}")
+
+
+def _default_out(run_file: Path, suffix: str) -> Path:
+    """RUN_FILE with ``suffix``, the default ``--out``; a usage error where that is the run file itself."""
+    out = run_file.with_suffix(suffix)
+    if out == run_file:
+        raise click.UsageError(
+            f"{run_file}: the default output, RUN_FILE with {suffix}, is the run file itself: give --out"
+        )
+    return out
 
 
 @click.command("animate")
@@ -65,7 +75,7 @@ def animate_command(run_file: Path, out: Path | None, frames: int, fps: int, dpi
     from granular_crack.io import load
 
     if out is None:
-        out = run_file.with_suffix(".mp4" if ffmpeg_settings() is not None else ".gif")
+        out = _default_out(run_file, ".mp4" if ffmpeg_settings() is not None else ".gif")
     _check_writable(str(out), run_file)
     try:
         result = load(run_file)

@@ -347,6 +347,11 @@ def test_an_output_over_the_input_is_refused_before_the_work(tmp_path: Path) -> 
         res = CliRunner().invoke(main, [command, str(run), "--out", str(run)])
         assert res.exit_code == 2 and "is the input file" in res.output, res.output
     assert run.read_bytes() == before
+    # A run file named as the default output: refused without naming a flag the user did not give.
+    png = Path(os.replace(run, tmp_path / "r.png") or tmp_path / "r.png")
+    res = CliRunner().invoke(main, ["plot", str(png)])
+    assert res.exit_code == 2 and "the default output, RUN_FILE with .png, is the run file" in res.output
+    assert png.read_bytes() == before
 
 
 def test_an_output_over_a_file_the_scene_reads_is_refused(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
