@@ -41,7 +41,7 @@ import os
 import secrets
 import threading
 import tomllib
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Generator, Iterable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
@@ -527,8 +527,9 @@ def execute(
         there_before = {str(r.path) for r in runs if r.path.exists()}
         jobs = [(scene_to_toml(r.scene), str(r.path)) for r in runs]
         rows_by_file: dict[str, dict[str, Any]] = {}
+        results = _map(jobs, workers=workers, client=client)
         try:
-            for row in _map(jobs, workers=workers, client=client):
+            for row in results:
                 row["skipped"] = bool(row["skipped"]) and row["file"] in there_before
                 rows_by_file[row["file"]] = row
                 if on_done:
@@ -541,6 +542,10 @@ def execute(
                 f"{exc}: {kept} of {len(runs)} runs are done and kept in {runs_dir}; "
                 "start the sweep again to run the rest"
             ) from None
+        finally:
+            # A Ctrl-C here (not inside _map) leaves the pool to the interpreter's exit, which
+            # waits for every queued run: closing the generator stops it (_map's _stop) now.
+            results.close()
     finally:
         if client is not None:
             with contextlib.suppress(Exception):
@@ -590,7 +595,7 @@ def pool_sweep(sweep: Sweep, *, n_boot: int = 200) -> list[dict[str, Any]]:
     return pool((load(r.path) for r in sweep.runs()), by=by, n_boot=n_boot)
 
 
-def _map(jobs: list[tuple[str, str]], *, workers: int | None, client: Any) -> Iterator[dict[str, Any]]:
+def _map(jobs: list[tuple[str, str]], *, workers: int | None, client: Any) -> Generator[dict[str, Any]]:
     if client is not None:
         scenes, paths = zip(*jobs, strict=True)
         # All runs are submitted at once and run concurrently (Dask retries a task
@@ -623,18 +628,38 @@ def _map(jobs: list[tuple[str, str]], *, workers: int | None, client: Any) -> It
         return
     from concurrent.futures.process import BrokenProcessPool
 
-    with ProcessPoolExecutor(
+    pool = ProcessPoolExecutor(
         max_workers=workers,
         mp_context=get_context("spawn"),
         initializer=_exit_with_parent,
         initargs=(os.getpid(),),
-    ) as pool:
+    )
+    try:
         futures = [pool.submit(run_one, *job) for job in jobs]
-        try:
-            for future in as_completed(futures):
-                yield future.result()
-        except BrokenProcessPool:
-            raise _LostWorkersError("a worker process died (killed, or out of memory)") from None
+        for future in as_completed(futures):
+            yield future.result()
+    except BrokenProcessPool:
+        _stop(pool)
+        raise _LostWorkersError("a worker process died (killed, or out of memory)") from None
+    except BaseException:
+        # Ctrl-C, or the caller stopped: no queued run starts, and the runs in flight are lost
+        # (each writes its file atomically, when done). Before, the pool's exit waited for every
+        # queued run: a sweep went on for minutes after Ctrl-C.
+        _stop(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """End ``pool`` now: cancel what has not started, and end the workers' runs in flight."""
+    # CPython's own table of the pool's processes (the executor has no public way to end them),
+    # taken first: shutdown() drops it.
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(5)
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -650,6 +675,9 @@ def _exit_with_parent(parent: int) -> None:
     import signal
     import sys
 
+    # A terminal's Ctrl-C reaches the whole process group: the sweep handles it (_stop), and a
+    # worker that took it for a failed run went on to the next one.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         import ctypes
 

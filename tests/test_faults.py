@@ -1118,3 +1118,35 @@ def test_a_checkpoint_does_not_resume_onto_a_changed_graph_file(tmp_path: Path) 
     nx.write_graphml(layered(7), graph)  # same nodes, other edges
     with pytest.raises(CheckpointError, match=r"c.h5: the checkpoint was written on another lattice"):
         Checkpointed.restore(saved, scene)
+
+
+def test_ctrl_c_stops_a_sweep_of_two_workers_at_once(tmp_path: Path) -> None:
+    """A terminal's Ctrl-C (SIGINT to the process group). Before, the pool's exit waited for every
+    queued run: 4 -> 38 of 40 run files in the 9.9 s after Ctrl-C, and workers took their own
+    interrupt for a failed run and went on."""
+    import signal
+    import time
+
+    (tmp_path / "s.toml").write_text(
+        '[scene]\nwidth = 30\nheight = 30\nalpha = 0.9\nmax_avalanches = 300\nbackend = "reference"\n'
+        '[grid]\nbeta = [0.25, 0.5]\n[seeds]\ncount = 30\n[output]\ndirectory = "o"\n'
+    )
+    command = [*CLI, "sweep", str(tmp_path / "s.toml"), "--workers", "2", "--quiet"]
+    sweep = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             start_new_session=True, cwd=tmp_path)  # fmt: skip
+    _run_files(tmp_path / "o", 2, sweep)
+    os.killpg(sweep.pid, signal.SIGINT)
+    interrupted = time.monotonic()
+    at_interrupt = len(list((tmp_path / "o").glob("runs/*.h5")))
+    sweep.communicate(timeout=120)
+    assert time.monotonic() - interrupted < 15 and sweep.returncode != 0
+    kept = len(list((tmp_path / "o").glob("runs/*.h5")))
+    # At most the runs in flight and the few already handed to the workers finish after it.
+    assert kept <= at_interrupt + 6, (at_interrupt, kept)
+    assert not (tmp_path / "o" / "summary.csv").exists()
+    # Started again, it runs the rest and keeps what was done (a write cut off is a temporary,
+    # which it removes).
+    done = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert f"skipped {kept}" in done.stdout + done.stderr
+    assert leftovers(tmp_path / "o" / "runs") == []
