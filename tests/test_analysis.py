@@ -591,3 +591,43 @@ def test_fishers_combination_of_p_values() -> None:
     rng = np.random.default_rng(3)
     rejected = np.mean([combined_p(rng.random(5)) < 0.01 for _ in range(4000)])
     assert 0.005 < rejected < 0.016
+
+
+def test_a_run_without_a_stationary_window_has_no_tau_and_is_not_pooled_as_one() -> None:
+    """Before, tau fell back to every avalanche of such a run (transient and final rise), and the
+    pooled row said runs=3 over an F_av that was one run's."""
+    import granular_crack as gc
+
+    runs = [
+        gc.simulate(gc.Scene(width=24, height=24, alpha=0.9, beta=1.0, seed=seed, max_avalanches=200))
+        for seed in (1, 2, 3)
+    ]
+    rows = [an.ensemble.run_statistics(r) for r in runs]
+    without = [row for row in rows if not np.isfinite(row["F_av"])]
+    assert without, "the scene no longer has a run without a window: pick another"
+    assert all(np.isnan(row["tau"]) and row["n_tail"] == 0 for row in without)
+    (pooled,) = an.pool(runs, by=("beta",), window="detected", n_boot=0)
+    windowed = [row for row in rows if np.isfinite(row["F_av"])]
+    assert pooled["runs"] == 3 and pooled["F_av_runs"] == len(windowed)
+    assert pooled["avalanches_pooled"] == sum(
+        row["window_stop"] - row["window_start"] + 1 for row in windowed
+    )
+
+
+@pytest.mark.parametrize("sizes", [np.ones(1000, dtype=np.int64), np.full(500, 7), np.tile([1, 2], 300)])
+def test_a_fit_at_the_end_of_its_range_is_no_exponent_in_the_statistics(sizes) -> None:  # type: ignore[no-untyped-def]
+    """fit_power_law returns tau = 7.99999999 for sizes with no power law; the run statistics and
+    the pool reported it as an exponent (summary.csv: tau=7.99999999, tau_sigma=1.1)."""
+    assert an.fit_power_law(sizes, n_boot=0, min_tail=30).tau >= an.powerlaw.AT_TAU_MAX
+
+    class Run:  # what run_statistics reads of a run: a stationary F, these sizes
+        n_avalanches = len(sizes)
+        force = 0.6 + 0.01 * np.random.default_rng(0).standard_normal(len(sizes))
+        cracked_fraction = np.linspace(0.2, 0.6, len(sizes))
+        stop_reason = "max_avalanches"
+        wall_time = 0.0
+
+    Run.sizes = sizes  # type: ignore[attr-defined]
+    row = an.ensemble.run_statistics(Run())
+    assert np.isfinite(row["F_av"])  # a window was found: the sizes were fitted
+    assert np.isnan(row["tau"]) and np.isnan(row["tau_sigma"])

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from granular_crack.analysis.errors import ensemble_mean
-from granular_crack.analysis.powerlaw import fit_power_law
+from granular_crack.analysis.powerlaw import AT_TAU_MAX, fit_power_law
 from granular_crack.analysis.stationary import NU_WINDOW, nu_window, rise_onset, stationary_window
 
 __all__ = ["pool", "run_statistics"]
@@ -41,7 +41,8 @@ def _detected(result: Any) -> tuple[np.ndarray, dict[str, Any]]:
     try:
         w = stationary_window(result.force, result.cracked_fraction)
     except ValueError:
-        return np.asarray(result.sizes), {
+        # No window: no sizes either (tau is NaN), not the whole run with its transient and rise.
+        return np.zeros(0, dtype=np.int64), {
             "F_av": NAN, "F_av_err": NAN, "F_tau_int": NAN, "window_start": 0, "window_stop": 0,
         }  # fmt: skip
     stats = {
@@ -98,11 +99,11 @@ def run_statistics(result: Any, nu_range: tuple[float, float] = NU_WINDOW) -> di
         with contextlib.suppress(ValueError):
             fitted = rise_onset([result.force], [result.cracked_fraction], nu_range=(nu_range[0], NU_FIT_END))
             nu_max = fitted.nu_max
-    try:
+    tau = {"tau": NAN, "tau_sigma": NAN, "x_min": 0, "n_tail": 0}
+    with contextlib.suppress(ValueError):
         fit = fit_power_law(sizes, n_boot=0, min_tail=30)
-        tau = {"tau": fit.tau, "tau_sigma": fit.sigma, "x_min": fit.x_min, "n_tail": fit.n_tail}
-    except ValueError:
-        tau = {"tau": NAN, "tau_sigma": NAN, "x_min": 0, "n_tail": 0}
+        if fit.tau < AT_TAU_MAX:  # else at the search bound: no power law found
+            tau = {"tau": fit.tau, "tau_sigma": fit.sigma, "x_min": fit.x_min, "n_tail": fit.n_tail}
     return {
         "avalanches": int(result.n_avalanches),
         "stop_reason": result.stop_reason,
@@ -147,8 +148,9 @@ def pool(
     -------
     list of dict of str to object
         One row per group: the group's values, ``runs``; ``F_av`` and
-        ``F_nu`` (means over runs) with ``*_err`` (time noise and disorder,
-        see the module docstring) and ``*_seed_sd``; ``nu_max`` with
+        ``F_nu`` (means over the ``F_av_runs`` and ``F_nu_runs`` runs that
+        have a window) with ``*_err`` (time noise and disorder, see the
+        module docstring) and ``*_seed_sd``; ``nu_max`` with
         ``nu_max_err`` (bootstrap over runs, NaN unless every run reaches
         nu = 0.95); ``window``; ``tau`` with a 95 % bootstrap interval
         ``tau_lo``, ``tau_hi`` from one fit to every run's window avalanches.
@@ -181,18 +183,20 @@ def pool(
                 nu_max, nu_max_err = onset.nu_max, onset.err
         chosen = nus if window == "nu" else detected
         sizes = np.concatenate([c[0] for c in chosen])
-        try:
+        tau = {"tau": NAN, "tau_lo": NAN, "tau_hi": NAN, "x_min": 0}
+        with contextlib.suppress(ValueError):
             fit = fit_power_law(sizes, n_boot=n_boot, seed=seed, min_tail=30)
-            tau = {"tau": fit.tau, "tau_lo": fit.ci[0], "tau_hi": fit.ci[1], "x_min": fit.x_min}
-        except ValueError:
-            tau = {"tau": NAN, "tau_lo": NAN, "tau_hi": NAN, "x_min": 0}
+            if fit.tau < AT_TAU_MAX:  # else at the search bound: no power law found
+                tau = {"tau": fit.tau, "tau_lo": fit.ci[0], "tau_hi": fit.ci[1], "x_min": fit.x_min}
         rows.append(
             {
                 **dict(zip(by, key, strict=True)),
                 "runs": len(members),
+                "F_av_runs": f_av.runs,  # the runs with a window, which F_av averages
                 "F_av": f_av.mean,
                 "F_av_err": f_av.err,
                 "F_av_seed_sd": f_av.seed_sd,
+                "F_nu_runs": f_nu.runs,
                 "F_nu": f_nu.mean,
                 "F_nu_err": f_nu.err,
                 "F_nu_seed_sd": f_nu.seed_sd,

@@ -235,6 +235,13 @@ def _scan(
     return float(taus[best]), int(cand[best]), int(n[best]), float(ks[best])
 
 
+#: The upper end of :func:`fit_power_law`'s default search interval for ``tau``.
+TAU_MAX = 8.0
+#: A fit at or above this sits at that end: it found no power law in the range (all sizes
+#: equal, two distinct sizes, a tail steeper than any tau searched). Callers report NaN.
+AT_TAU_MAX = 7.99
+
+
 def fit_power_law(
     sizes: ArrayLike,
     *,
@@ -243,7 +250,7 @@ def fit_power_law(
     max_candidates: int = 80,
     n_boot: int = 200,
     ci_level: float = 0.95,
-    tau_bounds: tuple[float, float] = (1.0001, 8.0),
+    tau_bounds: tuple[float, float] = (1.0001, TAU_MAX),
     seed: int = 0,
 ) -> PowerLawFit:
     """Fit ``tau`` (and ``x_min``) to avalanche sizes; see the module docstring.

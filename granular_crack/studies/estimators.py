@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from granular_crack.analysis.force import spectral_peak
-from granular_crack.analysis.powerlaw import compare_tail, fit_power_law
+from granular_crack.analysis.powerlaw import AT_TAU_MAX, compare_tail, fit_power_law
 from granular_crack.result import Result
 
 __all__ = [
@@ -171,7 +171,7 @@ class TauFit:
 
 
 #: A fit at the upper end of fit_power_law's search interval found no power law.
-TAU_BOUND = 7.99
+TAU_BOUND = AT_TAU_MAX
 
 
 def _tau_at(x: NDArray[np.int64], x_min: int) -> float:
