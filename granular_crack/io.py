@@ -503,11 +503,13 @@ def _read(h5: Any, path: Path) -> Result:
         nu = table["cracked_fraction"]
         counted = np.cumsum(table["sizes"]) / n_grains
         whole = np.abs(nu * n_grains - np.round(nu * n_grains)) <= 1e-6  # a number of grains
-        rising = not once or ((np.diff(nu) >= 0).all() and (nu >= counted * (1 - 1e-12)).all())
+        # The package's rule counts every grain it cracks in its avalanche's size: the count is
+        # the sizes' running total exactly.
+        rising = not once or np.array_equal(np.round(nu * n_grains), np.round(counted * n_grains))
         if not (whole.all() and (nu <= 1).all() and rising):
             raise RunFileError(
                 "avalanches/cracked_fraction is not "
-                + ("a rising count, at least the running total of avalanches/sizes, " if once else "a count ")
+                + ("the running total of avalanches/sizes " if once else "a count ")
                 + f"over the {n_grains} grains of the stored scene"
             )
     check_memory(scene)  # the map is as large as the scene's lattice: refuse one that cannot fit
@@ -521,10 +523,9 @@ def _read(h5: Any, path: Path) -> Result:
     crack_time = np.asarray(_dataset(h5, "crack_time", expected or (), "i"), dtype=np.int64)
     check_columns(table, n, crack_time, scene, once)
     if scene.crack_map and once:
-        # The grains the avalanches count have crack times; a rule's extra cracks may (up to nu).
-        marked = np.count_nonzero(crack_time)
-        most = round(float(table["cracked_fraction"][-1]) * crack_time.size) if n else 0
-        if not table["sizes"].sum() <= marked <= max(most, int(table["sizes"].sum())):
+        # Each avalanche's grains carry its number: the map's count of each is that avalanche's size.
+        dated = np.bincount(crack_time.ravel(), minlength=n + 1)[1 : n + 1]
+        if not np.array_equal(dated, table["sizes"]):
             raise RunFileError("the crack map does not match the avalanche sizes")
     snapshots = None
     if "snapshots" in h5:

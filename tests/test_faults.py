@@ -434,7 +434,22 @@ DAMAGE = {
     # The built-in rule and loading never heal a grain (a user's components may: not damage).
     "cracked fraction falls": (
         lambda h5: _replace("avalanches/cracked_fraction", h5["avalanches/cracked_fraction"][()][::-1])(h5),
-        "is not a rising count",
+        "is not the running total of avalanches/sizes",
+    ),
+    # Before, these were read as good runs (and a sweep pooled them).
+    "every size 1": (
+        lambda h5: _replace("avalanches/sizes", np.ones(80, dtype=np.int64))(h5),
+        "is not the running total of avalanches/sizes",
+    ),
+    "the count off by one grain": (
+        lambda h5: _replace("avalanches/cracked_fraction", h5["avalanches/cracked_fraction"][()] + 1 / 3600)(
+            h5
+        ),
+        "is not the running total of avalanches/sizes",
+    ),
+    "a crack dated to another avalanche": (
+        lambda h5: _replace("crack_time", np.where(_crack_time(h5) == 5, 6, _crack_time(h5)))(h5),
+        "the crack map does not match the avalanche sizes",
     ),
     "negative crack times": (lambda h5: _replace("crack_time", -_crack_time(h5))(h5), "crack_time"),
     "NaN force": (lambda h5: _replace("avalanches/force", np.full(80, np.nan))(h5), "avalanches/force"),
