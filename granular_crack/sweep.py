@@ -405,7 +405,8 @@ def existing_run(target: Path, scene_toml: str) -> tuple[Any, str]:
     try:
         result = load(target)
     except (ValueError, OSError, MemoryError) as exc:
-        return None, f"damaged run file: {str(exc).removeprefix(f'{target}: ')}"
+        why = str(exc).removeprefix(f"{target}: ").removeprefix("damaged run file: ")  # said once
+        return None, f"damaged run file: {why}"
     if scene_to_toml(result.scene) != scene_toml:
         return None, f"the file holds another scene (id {scene_id(result.scene)}), not this run's"
     return result, "done"

@@ -693,6 +693,22 @@ def test_a_truncated_run_file_is_redone_and_kept_aside(tmp_path: Path) -> None:
     assert gc.load(victim).n_avalanches == first[1]["avalanches"]
 
 
+def test_a_run_file_that_contradicts_itself_is_redone_saying_so_once(tmp_path: Path) -> None:
+    """Before: "damaged run file: damaged run file: seed=999 ..."."""
+    import h5py
+
+    from granular_crack.scenefile import scene_to_toml
+    from granular_crack.sweep import execute, existing_run
+
+    sweep = make_sweep(tmp_path / "o")
+    execute(sweep, workers=1, pooled=False)
+    run = sweep.runs()[1]
+    with h5py.File(run.path, "a") as h5:
+        h5.attrs["seed"] = 999
+    result, why = existing_run(run.path, scene_to_toml(run.scene))
+    assert result is None and why.startswith("damaged run file: seed=999 but the stored scene has"), why
+
+
 def test_another_runs_file_copied_over_an_id_is_not_taken_for_it(tmp_path: Path) -> None:
     import shutil
 
