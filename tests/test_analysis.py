@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import networkx as nx
 import numpy as np
 import pytest
@@ -631,3 +633,24 @@ def test_a_fit_at_the_end_of_its_range_is_no_exponent_in_the_statistics(sizes) -
     row = an.ensemble.run_statistics(Run())
     assert np.isfinite(row["F_av"])  # a window was found: the sizes were fitted
     assert np.isnan(row["tau"]) and np.isnan(row["tau_sigma"])
+
+
+@pytest.mark.parametrize(
+    ("call", "words"),
+    [
+        (
+            lambda: an.stationary_window(np.ones(400), np.ones(300)),
+            "force has 400 values and cracked_fraction 300",
+        ),
+        (lambda: an.fit_power_law(np.arange(1, 200), n_boot=-1), "n_boot=-1 is not allowed"),
+        (lambda: an.fit_power_law(np.arange(1, 200), x_min=0), "x_min=0 is not allowed"),
+        (lambda: an.fit_power_law(np.array([1, 2**63 + 5], dtype=np.uint64)), "sizes must be at most 2**62"),
+        (lambda: an.ensemble_mean([1.0, 2.0], [0.1, -0.5]), "errors holds -0.5"),
+        (lambda: an.ensemble_mean([1.0, 2.0], [0.1, np.inf]), "errors holds inf"),
+    ],
+)
+def test_bad_analysis_inputs_are_named(call, words) -> None:  # type: ignore[no-untyped-def]
+    """Before: a bare IndexError, "negative dimensions", tau = 8 for x_min = 0, an int64 wrap
+    ("found -9223372036854775808"), and an error of 3.5 from a negative one."""
+    with pytest.raises(ValueError, match=re.escape(words)):
+        call()

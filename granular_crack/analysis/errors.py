@@ -206,6 +206,9 @@ def ensemble_mean(values: ArrayLike, errors: ArrayLike | None = None) -> Ensembl
     e = np.full(v.shape, NAN) if errors is None else np.asarray(errors, dtype=np.float64).ravel()
     if e.shape != v.shape:
         raise ValueError(f"errors has {e.size} values for {v.size} values: one error per value is needed")
+    if (e < 0).any() or np.isposinf(e).any():  # NaN stays "no error known"
+        bad = float(e[(e < 0) | np.isposinf(e)][0])
+        raise ValueError(f"errors holds {bad!r}: an error must be >= 0 and finite (NaN: unknown)")
     keep = np.isfinite(v)
     v, e = v[keep], e[keep]
     n = v.size

@@ -286,6 +286,12 @@ def fit_power_law(
         raise ValueError(f"sizes must be whole numbers >= 1, not {raw.dtype}")
     if not 0 < ci_level < 1:
         raise ValueError(f"ci_level={ci_level!r} is not allowed: ci_level must be in (0, 1)")
+    if not (isinstance(n_boot, int | np.integer) and n_boot >= 0):
+        raise ValueError(f"n_boot={n_boot!r} is not allowed: n_boot must be an integer >= 0")
+    if x_min is not None and not (isinstance(x_min, int | np.integer) and x_min >= 1):
+        raise ValueError(f"x_min={x_min!r} is not allowed: x_min must be None or an integer >= 1")
+    if raw.size and raw.max() > 2**62:  # the cast to int64 below would wrap
+        raise ValueError(f"sizes must be at most 2**62 (found {raw.max()!r})")
     x = raw.astype(np.int64)
     if x.size == 0:
         raise ValueError("sizes is empty: cannot fit a power law")

@@ -238,6 +238,10 @@ def stationary_window(
     """
     f = np.asarray(force, dtype=np.float64)
     t = f.size
+    if cracked_fraction is not None and np.size(cracked_fraction) != t:  # (was a bare IndexError)
+        raise ValueError(
+            f"force has {t} values and cracked_fraction {np.size(cracked_fraction)}: they must match"
+        )
     if block is None:
         block = int(np.clip(t // 20, 10, 100))
     if block < 1:
