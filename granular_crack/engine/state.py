@@ -455,6 +455,8 @@ class Recorded(np.ndarray):  # type: ignore[type-arg]
 
     def __getitem__(self, key: Any) -> Any:
         engine = self._engine
+        if engine is not None and type(key) is int:
+            return engine[key]  # one entry (a rule's loop over grains): a scalar, nothing to record
         if engine is not None and type(key) is np.ndarray and key.dtype.kind in "biu":
             return engine[key]  # a rule's most common read (``cracked[idx]``): a plain copy, see below
         plain = engine if engine is not None else self.view(np.ndarray)
