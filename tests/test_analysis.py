@@ -654,3 +654,9 @@ def test_bad_analysis_inputs_are_named(call, words) -> None:  # type: ignore[no-
     ("found -9223372036854775808"), and an error of 3.5 from a negative one."""
     with pytest.raises(ValueError, match=re.escape(words)):
         call()
+
+
+def test_a_tail_of_one_size_has_no_p_value() -> None:
+    """Before, p = 0: a constant tail 'significantly' favoured one law."""
+    comparison = an.compare_tail(np.full(200, 5), x_min=5, tau=2.0)
+    assert np.isnan(comparison.p_value)

@@ -419,7 +419,7 @@ def compare_tail(sizes: ArrayLike, x_min: int, tau: float | None = None) -> Tail
     -------
     TailComparison
         The log-likelihood ratio and its p-value (NaN for fewer than 2 sizes
-        in the tail).
+        in the tail, or a tail of one size).
     """
     from scipy.special import erfc
 
@@ -441,5 +441,8 @@ def compare_tail(sizes: ArrayLike, x_min: int, tau: float | None = None) -> Tail
     diff = log_power - log_exp
     ratio = float(diff.sum())
     sd = float(diff.std(ddof=1)) * np.sqrt(n)
-    p = float(erfc(abs(ratio) / (sd * np.sqrt(2)))) if sd > 0 else 0.0
+    # A tail of one size gives no spread to judge the ratio by (its sd is 0, or rounding): no
+    # p-value; 0.0 claimed significance.
+    one_size = bool(tail.min() == tail.max())
+    p = float(erfc(abs(ratio) / (sd * np.sqrt(2)))) if sd > 0 and not one_size else float("nan")
     return TailComparison(ratio, p, int(x_min), int(n))
