@@ -558,7 +558,7 @@ def execute(
         if "error" in row:
             failed.append(row["error"])
             continue
-        rows.append({"id": run.id, "seed": run.scene.seed, **dict(run.point), **row})
+        rows.append({"id": run.id, "seed": run.scene.seed, **dict(run.point), **_scene_values(run), **row})
     write_summary(rows, sweep.directory / "summary.csv")
     if failed:
         raise SweepError(
@@ -750,6 +750,23 @@ def _quiet_dask() -> None:
 
     for name in ("distributed", "distributed.client", "distributed.comm", "distributed.core"):
         logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
+def _scene_values(run: Any) -> dict[str, Any]:
+    """The run's other scene values (numbers and names), so that a row says what it ran.
+
+    The grid values and seed come first in a row; these are the base scene's (its size, alpha,
+    components...), which a summary otherwise leaves to the sweep file.
+    """
+    import attrs
+
+    skip = {"seed", "backend", *dict(run.point)}  # the backend that ran is the row's own column
+    out = {}
+    for field in attrs.fields(type(run.scene)):
+        value = getattr(run.scene, field.name)
+        if field.name not in skip and isinstance(value, int | float | str) and not isinstance(value, bool):
+            out[field.name] = value
+    return out
 
 
 def write_summary(rows: Iterable[Mapping[str, Any]], path: Path) -> Path:

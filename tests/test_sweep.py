@@ -49,6 +49,9 @@ def test_a_sweep_runs_once_and_skips_what_is_done(tmp_path: Path) -> None:
     summary = read_summary(tmp_path / "summary.csv")
     assert [float(r["beta"]) for r in summary] == [0.25, 0.25, 1.0, 1.0]
     assert all(r["stop_reason"] for r in summary)
+    # A row says what it ran, the base scene's values too (before: only the grid's and the seed).
+    assert all((r["width"], r["alpha"], r["max_avalanches"], r["crack"]) == ("24", "0.9", "150", "threshold")
+               for r in summary)  # fmt: skip
     pooled = read_summary(tmp_path / "pooled.csv")
     assert [(float(r["beta"]), int(r["runs"])) for r in pooled] == [(0.25, 2), (1.0, 2)]
     mtimes = {p: p.stat().st_mtime_ns for p in (tmp_path / "runs").glob("*.h5")}
