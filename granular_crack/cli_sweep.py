@@ -91,8 +91,12 @@ def sweep_command(
     finally:
         if bar is not None:
             bar.close()
-    ran = sum(not row["skipped"] for row in rows)
+    meanwhile = sum(bool(row.get("done_meanwhile")) for row in rows)
+    skipped = sum(bool(row["skipped"]) for row in rows)
+    ran = len(rows) - skipped - meanwhile
     redone = [row for row in rows if "redone" in row]
     for row in redone:
         click.echo(f"redone {Path(row['file']).name}: {row['redone']}", err=True)
-    click.echo(f"ran {ran}, skipped {len(rows) - ran}; summary: {sweep.directory / 'summary.csv'}")
+    # Runs another sweep into this folder finished meanwhile were counted as run here.
+    also = f", found done meanwhile {meanwhile}" if meanwhile else ""
+    click.echo(f"ran {ran}, skipped {skipped}{also}; summary: {sweep.directory / 'summary.csv'}")

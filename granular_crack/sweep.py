@@ -531,7 +531,10 @@ def execute(
         results = _map(jobs, workers=workers, client=client)
         try:
             for row in results:
-                row["skipped"] = bool(row["skipped"]) and row["file"] in there_before
+                found = bool(row["skipped"])
+                row["skipped"] = found and row["file"] in there_before
+                # Done by another sweep into this folder, or a worker lost after writing it.
+                row["done_meanwhile"] = found and not row["skipped"]
                 rows_by_file[row["file"]] = row
                 if on_done:
                     on_done(len(rows_by_file), len(runs))

@@ -173,3 +173,21 @@ def test_only_old_temporary_files_are_cleaned(tmp_path: Path) -> None:
     os.utime(old, (past, past))
     execute(Sweep.from_toml(BASE, directory=tmp_path), workers=1)
     assert not old.exists() and fresh.exists()  # another sweep may be writing the fresh one
+
+
+def test_runs_another_sweep_finished_meanwhile_are_not_counted_as_run(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Two copies of one sweep into one folder: each reported "ran" for runs the other finished."""
+    import granular_crack.sweep as sweep_module
+
+    real = sweep_module.run_one
+
+    def other_sweep_first(scene_toml: str, path: str):  # type: ignore[no-untyped-def]
+        real(scene_toml, path)  # another sweep writes the run just before this one gets to it
+        return real(scene_toml, path)
+
+    monkeypatch.setattr(sweep_module, "run_one", other_sweep_first)
+    (tmp_path / "sweep.toml").write_text(BASE)
+    out = CliRunner().invoke(main, ["sweep", str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "o"),
+                                    "--workers", "1", "--quiet"])  # fmt: skip
+    assert out.exit_code == 0, out.output
+    assert "ran 0, skipped 0, found done meanwhile 4;" in out.output, out.output
