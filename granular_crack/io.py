@@ -491,27 +491,22 @@ def _read(h5: Any, path: Path) -> Result:
         for name, dtype in COLUMNS.items()
     }
     shape = lattice_shape(scene)
-    # The package's rule and loading crack grains only: the cracked count then rises, by at
-    # least each avalanche's size. A component of a user's may heal grains (the count falls)
-    # or crack some its avalanches do not count: such a run is checked against the ranges only.
+    # The package's rule and loading crack each grain once and count it in its avalanche's
+    # size (check_counts). A component of a user's may heal grains (the count falls) or crack
+    # some its avalanches do not count: such a run is checked against the ranges only.
     once = cracks_once(scene)
     if shape is not None:
-        # cracked_fraction is a number of grains over the stored scene's, at most all (and, where
-        # grains crack once, the rising count above): a cheap check of the columns against the
-        # scene before the (possibly large) map is read.
+        # cracked_fraction is a number of grains over the stored scene's, at most all: a cheap
+        # check of the columns against the scene before the (possibly large) map is read.
         n_grains = math.prod(shape)
         nu = table["cracked_fraction"]
-        counted = np.cumsum(table["sizes"]) / n_grains
         whole = np.abs(nu * n_grains - np.round(nu * n_grains)) <= 1e-6  # a number of grains
-        # The package's rule counts every grain it cracks in its avalanche's size: the count is
-        # the sizes' running total exactly.
-        rising = not once or np.array_equal(np.round(nu * n_grains), np.round(counted * n_grains))
-        if not (whole.all() and (nu <= 1).all() and rising):
+        if not (whole.all() and (nu <= 1).all()):
             raise RunFileError(
-                "avalanches/cracked_fraction is not "
-                + ("the running total of avalanches/sizes " if once else "a count ")
-                + f"over the {n_grains} grains of the stored scene"
+                f"avalanches/cracked_fraction is not a count over the {n_grains} grains of the stored scene"
             )
+        if once:
+            check_counts(table, n_grains)
     check_memory(scene)  # the map is as large as the scene's lattice: refuse one that cannot fit
     ds = h5["crack_time"]
     if not scene.crack_map:
@@ -523,10 +518,7 @@ def _read(h5: Any, path: Path) -> Result:
     crack_time = np.asarray(_dataset(h5, "crack_time", expected or (), "i"), dtype=np.int64)
     check_columns(table, n, crack_time, scene, once)
     if scene.crack_map and once:
-        # Each avalanche's grains carry its number: the map's count of each is that avalanche's size.
-        dated = np.bincount(crack_time.ravel(), minlength=n + 1)[1 : n + 1]
-        if not np.array_equal(dated, table["sizes"]):
-            raise RunFileError("the crack map does not match the avalanche sizes")
+        check_counts(table, crack_time.size, crack_time)
     snapshots = None
     if "snapshots" in h5:
         k = h5["snapshots/avalanche"].shape
@@ -556,6 +548,40 @@ def _read(h5: Any, path: Path) -> Result:
     )
 
 
+def check_counts(
+    table: Mapping[str, np.ndarray], n_grains: int, crack_time: np.ndarray | None = None
+) -> None:
+    """Check the counts of a run of the package's rule and loading (:func:`cracks_once`).
+
+    Its cracked fraction is the running total of its avalanche sizes, and its crack map (where
+    given) dates each avalanche's grains with its number.
+
+    Parameters
+    ----------
+    table : mapping of str to ndarray
+        The avalanche columns (``sizes``, ``cracked_fraction``), one row per avalanche.
+    n_grains : int
+        The grains of the pile.
+    crack_time : ndarray of int64 or None, optional
+        The crack map, its values checked to lie in ``[0, avalanches]`` (:func:`check_columns`).
+
+    Raises
+    ------
+    RunFileError
+        A count that does not add up.
+    """
+    sizes = table["sizes"]
+    if not np.array_equal(np.round(table["cracked_fraction"] * n_grains), np.cumsum(sizes)):
+        raise RunFileError(
+            "avalanches/cracked_fraction is not the running total of avalanches/sizes over the "
+            f"{n_grains} grains of the stored scene"
+        )
+    if crack_time is not None and crack_time.size:
+        dated = np.bincount(crack_time.ravel(), minlength=sizes.size + 1)[1 : sizes.size + 1]
+        if not np.array_equal(dated, sizes):
+            raise RunFileError("the crack map does not match the avalanche sizes")
+
+
 def cracks_once(scene: Scene) -> bool:
     """Whether the scene's crack rule and loading are the package's own, which never heal a grain.
 
@@ -567,8 +593,8 @@ def cracks_once(scene: Scene) -> bool:
     Returns
     -------
     bool
-        True where both are named and built in: the cracked count then rises by at least each
-        avalanche's size. A user's component may heal grains or crack uncounted ones.
+        True where both are named and built in: their counts add up (:func:`check_counts`). A
+        user's component may heal grains or crack uncounted ones.
     """
     from granular_crack import builtins
 

@@ -579,6 +579,11 @@ CKPT_DAMAGE.update(
         "v1 NaN elapsed": (_version_1(_attr("elapsed", np.nan)), "elapsed=nan is not a finite number"),
         "v1 negative force": (_version_1(_entry("trace/force", 5, -1.0)), "avalanches/force holds"),
         "v1 size 0": (_version_1(_entry("trace/sizes", 5, 0)), "avalanches/sizes and avalanches/sweeps"),
+        # The counts a run file's are checked by (io.check_counts): the same rules, one function.
+        "v1 a size one more": (
+            _version_1(lambda h5: _entry("trace/sizes", 5, int(h5["trace/sizes"][5]) + 1)(h5)),
+            "is not the running total of avalanches/sizes",
+        ),
         "v1 crack time ahead": (_version_1(_entry("state/crack_time", 0, 99)), "crack_time holds avalanches"),
         "v1 grain healed": (
             _version_1(

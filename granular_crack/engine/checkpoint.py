@@ -280,7 +280,7 @@ def _read_checked(h5: Any, run: Checkpointed) -> dict[str, Any]:
     import h5py
 
     from granular_crack.engine.trace import STOP_REASONS
-    from granular_crack.io import RunFileError, check_columns, cracks_once
+    from granular_crack.io import RunFileError, check_columns, check_counts, cracks_once
     from granular_crack.scene import THRESHOLD_RANGE
 
     def number(value: Any) -> Any:
@@ -355,7 +355,11 @@ def _read_checked(h5: Any, run: Checkpointed) -> dict[str, Any]:
     except RunFileError as exc:
         raise CheckpointError(str(exc)) from None
     cracked = stored["state/cracked"]
-    if once:  # the package's rule and loading: the cracked grains are those the trace counts
+    if once:  # the package's rule and loading: the trace adds up, and the pile is what it counts
+        try:
+            check_counts(table, cracked.size, stored["state/crack_time"])
+        except RunFileError as exc:
+            raise CheckpointError(str(exc)) from None
         counted = round(float(table["cracked_fraction"][-1]) * cracked.size) if t else 0
         if int(cracked.sum()) != counted:
             raise CheckpointError(
