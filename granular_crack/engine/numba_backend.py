@@ -703,7 +703,7 @@ def _python_test(
     """
     scale = view.scale
     at = checked_mask(crack, crack.at_threshold(view), state.graph.n_grains)
-    _read_only(crack, changes)  # each call's writes before what comes after it, as the reference
+    _refuse_writes(crack, changes)  # each call's writes before what comes after it, as the reference
     checked_scale_kept(crack, "at_threshold", scale, view.scale)
     # The trigger cracks whatever its stress, on the avalanche's first sweep.
     first = state_i[incremental.I_SWEEPS] == 0
@@ -711,14 +711,14 @@ def _python_test(
     if grains.size:
         with selecting(crack):
             chosen = crack.select(view, grains, stream)
-        _read_only(crack, changes)
+        _refuse_writes(crack, changes)
         grains = checked_selection(crack, chosen, grains)
         checked_scale_kept(crack, "select", scale, view.scale)
     candidates[: grains.size] = grains
     state_i[incremental.I_M] = grains.size
 
 
-def _read_only(crack: CrackRule, changes: _Changes) -> None:
+def _refuse_writes(crack: CrackRule, changes: _Changes) -> None:
     """Raise if the threshold test's call just made wrote the pile (the reference backend's order)."""
     written = changes.written()
     if written:

@@ -636,6 +636,7 @@ def _plain(x: Any) -> Any:
 #: The arrays of a :class:`RecordedState` whose writes the engine follows.
 RECORDED = ("f", "share", "thresholds", "cracked", "stress")
 _RATIO = ("stress", "thresholds", "cracked")  # what the max structure is a function of
+_ASSIGNED_INTO = (*RECORDED, "crack_time")  # a whole-array assignment copies into the engine's
 
 
 class RecordedState(PileState):
@@ -724,7 +725,7 @@ class RecordedState(PileState):
     def __setattr__(self, name: str, value: Any) -> None:
         # Into the engine's own array (crack_time too, which the engine keeps but does not follow):
         # rebinding the view's attribute would leave the engine's unchanged.
-        if name in (*RECORDED, "crack_time") and hasattr(self, name):
+        if name in _ASSIGNED_INTO and hasattr(self, name):
             mine = getattr(self, name)
             if value is not mine:
                 mine[...] = _assigned(self, name, value)
